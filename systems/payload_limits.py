@@ -1,0 +1,212 @@
+"""PayloadLimits: per-axis wrench capacity of an arm from its joint torque limits.
+
+Notation:
+    W    world frame.
+    T    tool frame of the arm (at the grasp; coincides with G_i when grasped).
+    O    object frame; R_OT is the tool's fixed orientation in it while grasped.
+    J    6xn Jacobian of the tool point with rows (translational; rotational)
+         velocity, so that joint torques tau = J^T h for a wrench h = (f; t)
+         the arm applies at T (static, gravity aside).
+    tau_max  joint effort limits (n,), N·m (or N for prismatic joints).
+    Capacities are (f_x, f_y, f_z, t_x, t_y, t_z) in N and N·m.
+
+Eq. (14) of the IROS'15 paper, hbar = J^-T tau_max, assumes a 6-joint arm and
+is not a per-axis capacity even then: J^-T tau_max is the one wrench that
+drives every joint exactly to its limit, and its components can be near zero
+on an axis the arm carries easily. This module uses the per-axis rule of
+ERRATA item 4 for every J: hbar_k = min_j tau_max_j / |(J^T)_{j,k}|, the
+largest magnitude of wrench component k alone that keeps every joint within
+its limit (infinite where no joint resists the axis). ``eq14_capacity`` keeps
+the printed formula for comparison.
+"""
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from systems.validation import as_float_array, require_finite
+
+#: Axis names of a wrench in (force; torque) order.
+WRENCH_AXES = ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z")
+
+
+def _checked(J, tau_max) -> tuple[np.ndarray, np.ndarray]:
+    J = as_float_array(J, "J")
+    if J.ndim != 2 or J.shape[0] != 6:
+        raise ValueError(f"J must have shape (6, n), got {J.shape}")
+    require_finite(J, "J")
+    tau_max = as_float_array(tau_max, "tau_max")
+    if tau_max.shape != (J.shape[1],):
+        raise ValueError(
+            f"tau_max must have shape ({J.shape[1]},), one per joint, got"
+            f" {tau_max.shape}"
+        )
+    if not (np.isfinite(tau_max).all() and tau_max.min() > 0.0):
+        raise ValueError(f"tau_max must be finite and > 0, got {tau_max.tolist()}")
+    return J, tau_max
+
+
+def payload_capacity(J, tau_max) -> np.ndarray:
+    """Per-axis wrench capacity hbar (6,): ERRATA item 4's rule.
+
+    hbar_k = min_j tau_max_j / |J_{k,j}|, the largest |h_k| of a wrench along
+    axis k alone with |J^T h| <= tau_max; +inf where column k of J^T is zero.
+
+    Args:
+        J: (6, n) tool Jacobian, rows (translational; rotational), m/rad and 1.
+        tau_max: (n,) joint effort limits > 0, N·m.
+    """
+    J, tau_max = _checked(J, tau_max)
+    lever = np.abs(J)
+    with np.errstate(divide="ignore"):
+        return np.min(np.where(lever > 0.0, tau_max / lever, np.inf), axis=1)
+
+
+def eq14_capacity(J, tau_max) -> np.ndarray:
+    """|J^-T tau_max| (6,), eq. (14) as printed, for a square (6, 6) J only."""
+    J, tau_max = _checked(J, tau_max)
+    if J.shape[1] != 6:
+        raise ValueError(f"eq. (14) needs a 6-joint arm, J has {J.shape[1]} columns")
+    return np.abs(np.linalg.solve(J.T, tau_max))
+
+
+class PayloadLimits(LeafSystem):
+    """Wrench limits of one arm from its configuration (ERRATA item 4's rule).
+
+    .. pydrake_system::
+
+        name: PayloadLimits
+        input_ports:
+        - arm_state
+        output_ports:
+        - wrench_limits
+
+    - ``arm_state`` (n_q + n_v): the arm's (q; v) in the controller plant's
+      order.
+    - ``wrench_limits`` (6): the per-axis capacity, (f; t) in N and N·m, of
+      the wrench the arm applies at the tool point, along the axes of the
+      object frame O (R_OT given) -- the frame and order of the allocated
+      arm wrenches. Capped at ``max_limit`` where no joint resists an axis.
+
+    Args:
+        controller_plant: a finalized MultibodyPlant of this arm alone.
+        tool_frame: the tool frame T of that plant.
+        R_OT: orientation of T in the object frame while grasped (identity
+            when the tool frame is aligned with the object frame).
+        max_limit: cap (N and N·m) for axes no joint resists.
+    """
+
+    def __init__(
+        self,
+        controller_plant,
+        tool_frame,
+        R_OT: RotationMatrix | None = None,
+        max_limit: float = 1e4,
+    ):
+        super().__init__()
+        if not controller_plant.is_finalized():
+            raise ValueError("controller_plant must be finalized")
+        self._plant = controller_plant
+        self._tool_frame = tool_frame
+        self._R_OT = (R_OT or RotationMatrix()).matrix()
+        self._max_limit = float(max_limit)
+        self._tau_max = controller_plant.GetEffortUpperLimits()
+        if not np.isfinite(self._tau_max).all():
+            raise ValueError(
+                "controller_plant: every joint needs a finite effort limit"
+            )
+        state_size = controller_plant.num_multibody_states()
+        self._arm_state = self.DeclareVectorInputPort("arm_state", state_size)
+        self._plant_context = self.DeclareCacheEntry(
+            "plant_context",
+            ValueProducer(
+                allocate=Value(controller_plant.CreateDefaultContext()).Clone,
+                calc=self._calc_plant_context,
+            ),
+            {self._arm_state.ticket()},
+        )
+        self._wrench_limits = self.DeclareVectorOutputPort(
+            "wrench_limits",
+            6,
+            self._calc_wrench_limits,
+            prerequisites_of_calc={self._arm_state.ticket()},
+        )
+
+    def get_input_port_arm_state(self):
+        return self._arm_state
+
+    def get_output_port_wrench_limits(self):
+        return self._wrench_limits
+
+    def _calc_plant_context(self, context, plant_context_value):
+        self._plant.SetPositionsAndVelocities(
+            plant_context_value.get_mutable_value(), self._arm_state.Eval(context)
+        )
+
+    def _calc_wrench_limits(self, context, output: BasicVector):
+        plant_context = self._plant_context.Eval(context)
+        world = self._plant.world_frame()
+        J_V_WT_W = self._plant.CalcJacobianSpatialVelocity(
+            plant_context,
+            JacobianWrtVariable.kV,
+            self._tool_frame,
+            np.zeros(3),
+            world,
+            world,
+        )
+        R_OW = (
+            self._R_OT
+            @ self._tool_frame.CalcRotationMatrixInWorld(plant_context).matrix().T
+        )
+        # (translational; rotational) rows, expressed in O.
+        J_O = np.vstack((R_OW @ J_V_WT_W[3:], R_OW @ J_V_WT_W[:3]))
+        capacity = payload_capacity(J_O, self._tau_max)
+        output.set_value(np.minimum(capacity, self._max_limit))
+
+
+def scripted_wrench_limits(initial_limits, changes=(), *, end_time: float = 1e6):
+    """A TrajectorySource of ``wrench_limit_profile(...)`` (6N,) for scenarios."""
+    return TrajectorySource(
+        wrench_limit_profile(initial_limits, changes, end_time=end_time)
+    )
+
+
+def wrench_limit_profile(initial_limits, changes=(), *, end_time: float = 1e6):
+    """A piecewise-linear profile of wrench limits (6N,) for scenarios.
+
+    Args:
+        initial_limits: limits at t = 0, shape (6N,), N and N·m, >= 0.
+        changes: (start_s, duration_s, index, value) tuples: component
+            ``index`` of the stack moves linearly to ``value`` over
+            [start, start + duration]; duration 0 is a step (a 1 µs ramp, so
+            the profile stays continuous for error-controlled integrators).
+        end_time: the profile holds its last value until this time, s.
+    """
+    limits = as_float_array(initial_limits, "initial_limits")
+    if limits.ndim != 1 or not (np.isfinite(limits).all() and limits.min() >= 0.0):
+        raise ValueError("initial_limits must be a finite vector >= 0")
+    knots = {0.0: limits.copy()}
+    current = limits.copy()
+    previous_end = 0.0
+    for start, duration, index, value in sorted(changes):
+        if not (start >= previous_end and duration >= 0.0 and value >= 0.0):
+            raise ValueError(
+                f"limit change {(start, duration, index, value)}: value and duration"
+                " must be >= 0 and changes must not overlap in time"
+            )
+        if not 0 <= index < limits.size:
+            raise ValueError(
+                f"limit change index must be in [0, {limits.size}), got {index}"
+            )
+        knots[start] = current.copy()
+        current[index] = value
+        previous_end = start + max(duration, 1e-6)
+        knots[previous_end] = current.copy()
+    knots[max(end_time, previous_end + 1.0)] = current.copy()
+    times = sorted(knots)
+    values = np.column_stack([knots[t] for t in times])
+    return PiecewisePolynomial.FirstOrderHold(times, values)

@@ -1,0 +1,243 @@
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+
+from systems.dynamic_allocator import (
+    MIN_WRENCH_LIMIT,
+    DynamicAllocator,
+    allocation_cost,
+    allocation_weights,
+    allocator_flow,
+    lyapunov_hessian,
+    lyapunov_value,
+    max_stable_euler_step,
+    null_space_projector,
+    saturate,
+)
+from systems.grasp import grasp_matrix
+from systems.static_allocation import allocate_wrench
+from tests.strategies import grasps, shares, wrenches
+
+BEAM_P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
+BEAM_H_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
+BEAM_LIMITS = np.tile([50.0, 50.0, 50.0, 10.0, 10.0, 10.0], 2)
+# A 4-arm case on which the cost (17) rises along the flow (ERRATA 5b).
+FOUR_ARM_P_OGS_O = np.array(
+    [
+        [0.19, -0.33, 0.33],
+        [-0.17, -0.02, -0.47],
+        [-0.35, 0.31, 0.18],
+        [-0.5, 0.26, 0.13],
+    ]
+)
+FOUR_ARM_F_O = np.array([16.4, -19.7, 12.1, -37.0, 9.0, 5.1])
+FOUR_ARM_LIMITS = np.array(
+    [9.0, 3.3, 8.2, 6.8, 4.6, 0.9, 7.8, 12.2, 9.9, 10.3, 2.0, 1.3]
+    + [5.4, 4.4, 2.7, 6.8, 3.8, 0.7, 7.3, 7.4, 1.9, 7.2, 3.9, 0.7]
+)
+
+
+def make_beam_allocator(limits=BEAM_LIMITS, beta=(0.5, 0.5)):
+    dut = DynamicAllocator(BEAM_P_OGS_O, beta, K=100.0, epsilon=0.05)
+    context = dut.CreateDefaultContext()
+    h = allocate_wrench(BEAM_H_O, BEAM_P_OGS_O, beta)
+    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_wrench_limits().FixValue(context, limits)
+    return dut, context, h
+
+
+def test_saturation_clips_each_component():
+    np.testing.assert_array_equal(
+        saturate(np.array([3.0, -5.0, 0.5]), np.array([2.0, 2.0, 2.0])), [2, -2, 0.5]
+    )
+
+
+def test_weights_span_their_bounds():
+    hbar = np.array([10.0, 10.0, 10.0])
+    U = allocation_weights(np.array([0.0, 10.0, 30.0]), hbar, 0.05)
+    np.testing.assert_allclose(U, [1 / 10.5, 1 / 0.5, 1 / 0.5])
+
+
+def test_phi_is_the_integral_of_u_h():
+    rng = np.random.default_rng(1)
+    hbar = rng.uniform(1.0, 5.0, 12)
+    h_tilde = rng.uniform(-8.0, 8.0, 12)
+    step = 1e-6
+    for k in range(12):
+        dh = np.zeros(12)
+        dh[k] = step
+        derivative = (
+            lyapunov_value(h_tilde + dh, hbar, 0.05)
+            - lyapunov_value(h_tilde - dh, hbar, 0.05)
+        ) / (2 * step)
+        gradient = allocation_weights(h_tilde, hbar, 0.05)[k] * h_tilde[k]
+        assert derivative == pytest.approx(gradient, rel=1e-6)
+        second = (
+            allocation_weights(h_tilde + dh, hbar, 0.05)[k] * (h_tilde[k] + step)
+            - allocation_weights(h_tilde - dh, hbar, 0.05)[k] * (h_tilde[k] - step)
+        ) / (2 * step)
+        assert second == pytest.approx(
+            lyapunov_hessian(h_tilde, hbar, 0.05)[k], rel=1e-5
+        )
+    assert lyapunov_value(np.zeros(12), hbar, 0.05) == 0.0
+
+
+def test_state_size_is_6n_and_starts_at_zero():
+    dut, context, _ = make_beam_allocator()
+    assert context.num_continuous_states() == 12
+    np.testing.assert_array_equal(
+        context.get_continuous_state_vector().CopyToVector(), 0
+    )
+
+
+@given(st.data())
+def test_derivatives_are_eq_20a_in_the_range_of_g_perp_transpose(data):
+    p_OGs_O = data.draw(grasps(max_count=4))
+    count = len(p_OGs_O)
+    beta = data.draw(shares(count))
+    h = allocate_wrench(data.draw(wrenches()), p_OGs_O, beta)
+    rng = np.random.default_rng(data.draw(st.integers(0, 1000)))
+    hbar = rng.uniform(1.0, 30.0, 6 * count)
+    w = rng.normal(scale=5.0, size=6 * count)
+    dut = DynamicAllocator(p_OGs_O, beta, K=50.0, epsilon=0.1)
+    context = dut.CreateDefaultContext()
+    context.SetContinuousState(w)
+    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_wrench_limits().FixValue(context, hbar)
+    w_dot = dut.EvalTimeDerivatives(context).CopyToVector()
+    G_perp = null_space_projector(p_OGs_O, beta)
+    np.testing.assert_allclose(
+        w_dot, allocator_flow(w, h, hbar, G_perp, 50.0 * np.eye(6 * count), 0.1)
+    )
+    # In range(G_perp^T): w_dot = G_perp^T z for some z.
+    z = np.linalg.lstsq(G_perp.T, w_dot, rcond=None)[0]
+    np.testing.assert_allclose(G_perp.T @ z, w_dot, atol=1e-9 * np.abs(w_dot).max())
+    G = grasp_matrix(p_OGs_O)
+    # G h_tilde = G h for any state (eq. 16).
+    h_tilde = dut.get_output_port_arm_wrenches().Eval(context)
+    np.testing.assert_allclose(G @ h_tilde, G @ h, atol=1e-9 * max(1, np.abs(h).max()))
+
+
+def test_outputs_match_the_functions():
+    limits = BEAM_LIMITS.copy()
+    limits[8] = 12.0
+    dut, context, h = make_beam_allocator(limits)
+    w = np.linspace(-3.0, 3.0, 12)
+    context.SetContinuousState(w)
+    h_tilde = h + dut.G_perp @ w
+    np.testing.assert_allclose(
+        dut.get_output_port_arm_wrenches().Eval(context), h_tilde
+    )
+    assert dut.get_output_port_allocation_cost().Eval(context)[0] == pytest.approx(
+        allocation_cost(h_tilde, limits, 0.05)
+    )
+    assert dut.get_output_port_lyapunov_value().Eval(context)[0] == pytest.approx(
+        lyapunov_value(h_tilde, limits, 0.05)
+    )
+    np.testing.assert_allclose(
+        dut.get_output_port_saturation().Eval(context), np.abs(h_tilde) / limits
+    )
+
+
+def test_arm_wrenches_do_not_depend_on_the_limits():
+    dut, _, _ = make_beam_allocator()
+    limits = dut.get_input_port_wrench_limits().get_index()
+    static = dut.get_input_port_static_arm_wrenches().get_index()
+    arm_wrenches = dut.get_output_port_arm_wrenches().get_index()
+    assert not dut.HasDirectFeedthrough(limits, arm_wrenches)
+    assert dut.HasDirectFeedthrough(static, arm_wrenches)
+
+
+def test_beam_flow_settles_at_the_errata_5b_point():
+    limits = BEAM_LIMITS.copy()
+    limits[8] = 12.0
+    dut, context, _ = make_beam_allocator(limits)
+    Simulator(dut, context).AdvanceTo(0.5)
+    h_tilde = dut.get_output_port_arm_wrenches().Eval(context).reshape(2, 6)
+    np.testing.assert_allclose(h_tilde[:, 2], [26.01, 7.40], atol=0.005)
+    np.testing.assert_allclose(h_tilde[:, 3], [3.72, 3.72], atol=0.005)
+
+
+def simulate_cost_and_phi(dut, context, duration, period=1e-3):
+    simulator = Simulator(dut, context)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-10)
+    costs, phis = [], []
+    for time in np.arange(0.0, duration, period):
+        simulator.AdvanceTo(time)
+        costs.append(dut.get_output_port_allocation_cost().Eval(context)[0])
+        phis.append(dut.get_output_port_lyapunov_value().Eval(context)[0])
+    return np.array(costs), np.array(phis)
+
+
+def test_phi_never_rises_while_the_cost_17_can():
+    dut = DynamicAllocator(FOUR_ARM_P_OGS_O, np.full(4, 0.25), K=100.0, epsilon=0.05)
+    context = dut.CreateDefaultContext()
+    h = allocate_wrench(FOUR_ARM_F_O, FOUR_ARM_P_OGS_O, np.full(4, 0.25))
+    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_wrench_limits().FixValue(context, FOUR_ARM_LIMITS)
+    costs, phis = simulate_cost_and_phi(dut, context, 0.2, period=1e-4)
+    assert np.diff(phis).max() <= 1e-9 * phis[0]
+    assert phis[-1] < 0.6 * phis[0]
+    assert np.diff(costs).max() > 1e-3  # V of eq. (17) is not a Lyapunov function
+
+
+def test_a_zero_limit_drives_its_axis_to_zero_without_nan():
+    limits = BEAM_LIMITS.copy()
+    limits[6:12] = [50.0, 50.0, 0.0, 10.0, 10.0, 10.0]  # arm 2 cannot lift
+    dut, context, _ = make_beam_allocator(limits)
+    simulator = Simulator(dut, context)
+    # The zero limit makes the flow stiff: the documented implicit integrator.
+    ResetIntegratorFromFlags(simulator, "implicit_euler", 0.01)
+    simulator.AdvanceTo(0.5)
+    h_tilde = dut.get_output_port_arm_wrenches().Eval(context)
+    assert np.isfinite(h_tilde).all()
+    assert abs(h_tilde[8]) < 1e-3
+    assert h_tilde[2] == pytest.approx(BEAM_H_O[2], abs=1e-3)
+    saturation = dut.get_output_port_saturation().Eval(context)
+    assert saturation[8] == pytest.approx(abs(h_tilde[8]) / MIN_WRENCH_LIMIT)
+
+
+@pytest.mark.parametrize(
+    "bad_limits, message",
+    [
+        (np.r_[-1.0, np.ones(11)], "wrench_limits must be finite and >= 0"),
+        (np.r_[np.nan, np.ones(11)], "wrench_limits must be finite and >= 0"),
+        (np.r_[np.inf, np.ones(11)], "wrench_limits must be finite and >= 0"),
+    ],
+)
+def test_bad_limits_raise_at_run_time(bad_limits, message):
+    dut, context, _ = make_beam_allocator(bad_limits)
+    with pytest.raises(ValueError, match=message):
+        dut.EvalTimeDerivatives(context)
+
+
+@pytest.mark.parametrize(
+    "K, epsilon, message",
+    [
+        (100.0, 0.0, r"epsilon must lie in \(0, 1\)"),
+        (100.0, 1.0, r"epsilon must lie in \(0, 1\)"),
+        (-1.0, 0.05, "K must be > 0"),
+        (np.ones((12, 12)), 0.05, "K must be positive definite"),
+        (np.triu(np.ones((12, 12))), 0.05, "K must be symmetric"),
+        (np.eye(6), 0.05, r"K must have shape \(12, 12\)"),
+    ],
+)
+def test_bad_parameters_are_named(K, epsilon, message):
+    with pytest.raises(ValueError, match=message):
+        DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, epsilon)
+
+
+def test_a_matrix_gain_is_accepted():
+    K = np.diag(np.linspace(10.0, 100.0, 12))
+    dut = DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, 0.05)
+    np.testing.assert_array_equal(dut.K, K)
+
+
+def test_euler_step_bound_shrinks_with_the_limits():
+    G_perp = null_space_projector(BEAM_P_OGS_O, [0.5, 0.5])
+    large = max_stable_euler_step(100.0, BEAM_LIMITS, 0.05, G_perp)
+    small = max_stable_euler_step(100.0, BEAM_LIMITS / 10, 0.05, G_perp)
+    assert large == pytest.approx(10 * small)
+    assert large > 1e-3  # 1 ms Euler is stable for the Sec. V limits

@@ -1,0 +1,163 @@
+import numpy as np
+import pytest
+from pydrake.math import RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+
+from systems.payload_limits import (
+    PayloadLimits,
+    eq14_capacity,
+    payload_capacity,
+    wrench_limit_profile,
+)
+
+L1, L2 = 0.5, 0.3  # m
+TAU_MAX = np.array([10.0, 4.0])  # N·m
+PLANAR_ARM_SDF = f"""<?xml version="1.0"?>
+<sdf version="1.7"><model name="planar">
+  <link name="base"/>
+  <joint name="weld" type="fixed"><parent>world</parent><child>base</child></joint>
+  <link name="upper"><inertial><mass>1</mass><pose>{L1 / 2} 0 0 0 0 0</pose>
+    <inertia><ixx>0.01</ixx><iyy>0.01</iyy><izz>0.01</izz>
+    <ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial></link>
+  <joint name="shoulder" type="revolute"><parent>base</parent><child>upper</child>
+    <axis><xyz>0 0 1</xyz><limit><effort>{TAU_MAX[0]}</effort></limit></axis></joint>
+  <link name="lower"><pose>{L1} 0 0 0 0 0</pose><inertial><mass>1</mass>
+    <inertia><ixx>0.01</ixx><iyy>0.01</iyy><izz>0.01</izz>
+    <ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial></link>
+  <joint name="elbow" type="revolute"><parent>upper</parent><child>lower</child>
+    <axis><xyz>0 0 1</xyz><limit><effort>{TAU_MAX[1]}</effort></limit></axis></joint>
+  <frame name="tool" attached_to="lower">
+    <pose relative_to="lower">{L2} 0 0 0 0 0</pose></frame>
+</model></sdf>"""
+
+
+def planar_jacobian(q1: float, q2: float) -> np.ndarray:
+    """By hand: tool velocity (v_x, v_y, v_z, w_x, w_y, w_z) per joint rate."""
+    s1, c1 = np.sin(q1), np.cos(q1)
+    s12, c12 = np.sin(q1 + q2), np.cos(q1 + q2)
+    return np.array(
+        [
+            [-L1 * s1 - L2 * s12, -L2 * s12],
+            [L1 * c1 + L2 * c12, L2 * c12],
+            [0.0, 0.0],
+            [0.0, 0.0],
+            [0.0, 0.0],
+            [1.0, 1.0],
+        ]
+    )
+
+
+def test_capacity_of_a_two_link_planar_arm_by_hand():
+    q1, q2 = 0.3, 0.6
+    J = planar_jacobian(q1, q2)
+    # f_x alone needs tau = (J_x1 f, J_x2 f): the tighter joint decides.
+    f_x = min(TAU_MAX[0] / abs(J[0, 0]), TAU_MAX[1] / abs(J[0, 1]))
+    f_y = min(TAU_MAX[0] / abs(J[1, 0]), TAU_MAX[1] / abs(J[1, 1]))
+    t_z = min(TAU_MAX[0], TAU_MAX[1])
+    expected = [f_x, f_y, np.inf, np.inf, np.inf, t_z]
+    np.testing.assert_allclose(payload_capacity(J, TAU_MAX), expected)
+    assert f_x == pytest.approx(4.0 / (L2 * np.sin(0.9)))
+
+
+def test_capacity_keeps_every_joint_within_its_limit_with_one_at_it():
+    rng = np.random.default_rng(2)
+    J = rng.normal(size=(6, 7))
+    tau_max = rng.uniform(10.0, 300.0, 7)
+    capacity = payload_capacity(J, tau_max)
+    for axis in range(6):
+        torques = np.abs(J.T @ (capacity[axis] * np.eye(6)[axis]))
+        assert np.all(torques <= tau_max * (1 + 1e-12))
+        assert np.isclose(torques / tau_max, 1.0).any()
+
+
+def test_eq_14_agrees_only_for_an_uncoupled_arm():
+    tau_max = np.arange(1.0, 7.0)
+    J = np.diag([2.0, 1.0, 0.5, 1.0, 4.0, 1.0])
+    np.testing.assert_allclose(eq14_capacity(J, tau_max), payload_capacity(J, tau_max))
+    coupled = np.eye(6)
+    coupled[0, 1] = coupled[1, 0] = 1.0
+    coupled[1, 1] = -1.0
+    # J^-T tau puts joints 1 and 2 at their limits with only |f_y| = 0.5 N,
+    # though f_y alone can reach min(1, 2) = 1 N.
+    assert eq14_capacity(coupled, tau_max)[1] == pytest.approx(0.5)
+    assert payload_capacity(coupled, tau_max)[1] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "J, tau_max, message",
+    [
+        (np.ones((5, 2)), [1.0, 1.0], r"J must have shape \(6, n\)"),
+        (np.ones((6, 2)), [1.0], r"tau_max must have shape \(2,\)"),
+        (np.ones((6, 2)), [1.0, 0.0], "tau_max must be finite and > 0"),
+        (np.ones((6, 2)), [1.0, -3.0], "tau_max must be finite and > 0"),
+        (np.full((6, 2), np.nan), [1.0, 1.0], "J must be finite"),
+    ],
+)
+def test_bad_input_is_named(J, tau_max, message):
+    with pytest.raises(ValueError, match=message):
+        payload_capacity(J, tau_max)
+
+
+def make_planar_plant():
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(PLANAR_ARM_SDF, "sdf")
+    plant.Finalize()
+    return plant
+
+
+def test_payload_limits_system_uses_the_tool_jacobian_in_the_object_frame():
+    plant = make_planar_plant()
+    q = np.array([0.3, 0.6])
+    R_WT = RotationMatrix.MakeZRotation(q.sum()).matrix()
+    J_W = planar_jacobian(*q)
+    cases = [(None, R_WT.T), (RotationMatrix.MakeZRotation(q.sum()), np.eye(3))]
+    for R_OT, R_OW in cases:
+        dut = PayloadLimits(plant, plant.GetFrameByName("tool"), R_OT)
+        context = dut.CreateDefaultContext()
+        dut.get_input_port_arm_state().FixValue(context, np.r_[q, 0.0, 0.0])
+        rotate = np.kron(np.eye(2), R_OW)
+        expected = payload_capacity(rotate @ J_W, TAU_MAX)
+        expected = np.minimum(expected, 1e4)
+        np.testing.assert_allclose(
+            dut.get_output_port_wrench_limits().Eval(context), expected, rtol=1e-9
+        )
+
+
+def test_payload_limits_contexts_are_independent():
+    plant = make_planar_plant()
+    dut = PayloadLimits(plant, plant.GetFrameByName("tool"))
+    first, second = dut.CreateDefaultContext(), dut.CreateDefaultContext()
+    dut.get_input_port_arm_state().FixValue(first, [0.3, 0.6, 0, 0])
+    dut.get_input_port_arm_state().FixValue(second, [1.0, -0.4, 0, 0])
+    limits_first = dut.get_output_port_wrench_limits().Eval(first).copy()
+    dut.get_output_port_wrench_limits().Eval(second)
+    np.testing.assert_array_equal(
+        dut.get_output_port_wrench_limits().Eval(first), limits_first
+    )
+    assert not np.allclose(
+        limits_first, dut.get_output_port_wrench_limits().Eval(second)
+    )
+
+
+def test_payload_limits_need_a_finalized_plant():
+    with pytest.raises(ValueError, match="finalized"):
+        PayloadLimits(MultibodyPlant(0.0), None)
+
+
+def test_limit_profile_steps_and_ramps():
+    profile = wrench_limit_profile(
+        [50.0, 40.0], [(1.0, 0.0, 1, 12.0), (2.0, 1.0, 0, 20.0)]
+    )
+    values = profile.vector_values([0.0, 0.999, 1.001, 2.0, 2.5, 3.0, 10.0])
+    np.testing.assert_allclose(values[1], [40, 40, 12, 12, 12, 12, 12], atol=1e-9)
+    np.testing.assert_allclose(values[0], [50, 50, 50, 50, 35, 20, 20], atol=1e-9)
+
+
+def test_limit_profile_rejects_overlaps_and_bad_values():
+    with pytest.raises(ValueError, match="must not overlap"):
+        wrench_limit_profile([1.0, 1.0], [(0.0, 2.0, 0, 0.5), (1.0, 0.0, 1, 0.5)])
+    with pytest.raises(ValueError, match="index"):
+        wrench_limit_profile([1.0, 1.0], [(0.0, 0.0, 5, 0.5)])
+    with pytest.raises(ValueError, match="initial_limits"):
+        wrench_limit_profile([1.0, -1.0])
