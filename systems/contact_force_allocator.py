@@ -1,0 +1,105 @@
+"""ContactForceAllocator: point-contact forces for a desired object wrench.
+
+Notation: O object frame at the center of mass (also the frame the forces
+are expressed in); contact points p_OCs_O (N, 3) in m; inner unit normals
+(N, 3); forces in N; wrenches (force; torque) about O in N and N·m.
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from systems.contact_forces import check_contacts, optimal_hold_force
+from systems.grasp import point_contact_grasp_matrix
+from systems.validation import as_points
+
+#: |W f_m - F_O| (N, N·m) above which the moving part cannot realise F_O.
+WRENCH_RESIDUAL_TOLERANCE = 1e-6
+
+
+class ContactForceAllocator(LeafSystem):
+    """Moving part (minimum-norm through W) plus the optimal hold part (SOCP).
+
+    .. pydrake_system::
+
+        name: ContactForceAllocator
+        input_ports:
+        - desired_object_wrench
+        output_ports:
+        - contact_forces
+        - feasible
+
+    - ``desired_object_wrench`` (6): F_O = (f; t) the contacts must produce
+      about O, expressed in O, N and N·m.
+    - ``contact_forces`` (3N): f_i = f_i^m + f_i^h, expressed in O, N:
+      f^m = W^+ F_O (precomputed pseudo-inverse) and f^h the exact optimum of
+      problem (7) for that f^m (``optimal_hold_force``, Clarabel).
+    - ``feasible`` (1): 1.0 when every contact force is inside its friction
+      cone and W f = F_O; 0.0 when the object would slip (then
+      ``contact_forces`` holds the moving part alone).
+
+    One SOCP per new input value (about a millisecond); both outputs share it.
+    """
+
+    def __init__(self, p_OCs_O, normals, eta):
+        super().__init__()
+        self._p_OCs_O = as_points(p_OCs_O, "p_OCs_O")
+        count = self._p_OCs_O.shape[0]
+        if np.shape(normals) != self._p_OCs_O.shape:
+            raise ValueError(
+                f"normals must have shape {self._p_OCs_O.shape}, one per point, got"
+                f" {np.shape(normals)}"
+            )
+        self._normals, self._eta, _ = check_contacts(normals, eta, np.zeros((count, 3)))
+        self._W = point_contact_grasp_matrix(self._p_OCs_O)
+        self._W_pinv = np.linalg.pinv(self._W)
+        self._desired_object_wrench = self.DeclareVectorInputPort(
+            "desired_object_wrench", 6
+        )
+        reads = {self._desired_object_wrench.ticket()}
+        self._solution = self.DeclareCacheEntry(
+            "contact_force_solution",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros(3 * count + 1)).Clone,
+                calc=self._calc_solution,
+            ),
+            reads,
+        )
+        self._contact_forces = self.DeclareVectorOutputPort(
+            "contact_forces",
+            3 * count,
+            self._calc_contact_forces,
+            prerequisites_of_calc={self._solution.ticket()},
+        )
+        self._feasible = self.DeclareVectorOutputPort(
+            "feasible",
+            1,
+            self._calc_feasible,
+            prerequisites_of_calc={self._solution.ticket()},
+        )
+
+    def get_input_port_desired_object_wrench(self):
+        return self._desired_object_wrench
+
+    def get_output_port_contact_forces(self):
+        return self._contact_forces
+
+    def get_output_port_feasible(self):
+        return self._feasible
+
+    def _calc_solution(self, context, value):
+        F_O = self._desired_object_wrench.Eval(context)
+        f_moving = (self._W_pinv @ F_O).reshape(-1, 3)
+        realisable = np.abs(self._W @ f_moving.ravel() - F_O).max() <= (
+            WRENCH_RESIDUAL_TOLERANCE * max(1.0, np.abs(F_O).max())
+        )
+        hold = optimal_hold_force(self._p_OCs_O, self._normals, self._eta, f_moving)
+        feasible = realisable and hold.feasible
+        forces = f_moving + hold.forces if feasible else f_moving
+        value.set_value(np.r_[forces.ravel(), float(feasible)])
+
+    def _calc_contact_forces(self, context, output: BasicVector):
+        output.set_value(self._solution.Eval(context)[:-1])
+
+    def _calc_feasible(self, context, output: BasicVector):
+        output.SetAtIndex(0, self._solution.Eval(context)[-1])

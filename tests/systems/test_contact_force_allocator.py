@@ -1,0 +1,52 @@
+import numpy as np
+import pytest
+
+from systems.contact_force_allocator import ContactForceAllocator
+from systems.contact_forces import friction_cone_margin
+from systems.grasp import point_contact_grasp_matrix
+
+P_OCS_O = np.array([[-1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+NORMALS = np.array(
+    [[np.sqrt(2) / 2, -np.sqrt(2) / 2, 0.0], [-np.sqrt(3) / 2, -0.5, 0.0]]
+)
+
+
+def evaluate(dut, F_O):
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_desired_object_wrench().FixValue(context, F_O)
+    forces = dut.get_output_port_contact_forces().Eval(context)
+    return forces.reshape(-1, 3), dut.get_output_port_feasible().Eval(context)[0]
+
+
+def test_object_a_contact_forces_are_moving_plus_hold():
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5)
+    forces, feasible = evaluate(dut, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    assert feasible == 1.0
+    np.testing.assert_allclose(
+        forces, [[2.488, 2 / 3, 0], [-2.488, 1 / 3, 0]], atol=1e-3
+    )
+    W = point_contact_grasp_matrix(P_OCS_O)
+    np.testing.assert_allclose(W @ forces.ravel(), [0, 1.0, 0, 0, 0, 0], atol=1e-6)
+    assert friction_cone_margin(forces, NORMALS, 0.5).min() >= -1e-6
+
+
+def test_an_unrealisable_wrench_is_reported():
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5)
+    # Two point contacts cannot produce a torque about the line joining them.
+    _, feasible = evaluate(dut, [0.0, 1.0, 0.0, 1.0, 0.0, 0.0])
+    assert feasible == 0.0
+
+
+def test_a_slipping_grasp_is_reported():
+    normals = np.array([NORMALS[0], [0.0, -1.0, 0.0]])
+    dut = ContactForceAllocator(P_OCS_O, normals, 0.5)
+    forces, feasible = evaluate(dut, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    assert feasible == 0.0
+    np.testing.assert_allclose(forces, [[0, 2 / 3, 0], [0, 1 / 3, 0]], atol=1e-12)
+
+
+def test_bad_parameters_are_named():
+    with pytest.raises(ValueError, match="normals must be unit vectors"):
+        ContactForceAllocator(P_OCS_O, 2 * NORMALS, 0.5)
+    with pytest.raises(ValueError, match=r"normals must have shape \(2, 3\)"):
+        ContactForceAllocator(P_OCS_O, np.vstack([NORMALS, NORMALS[:1]]), 0.5)
