@@ -1,0 +1,364 @@
+"""The cooperative plant: N arms whose tools are welded to one object.
+
+Notation:
+    W    world; A_i base frame of arm i (pose X_WA from the scenario).
+    O    object frame at its center of mass; G_i its grasp frames.
+    T_i  tool frame of arm i (on the body below its wrist sensor).
+    Wrenches are (force; torque), N and N·m; angles rad; lengths m.
+
+Design: the arms and the object form a closed kinematic chain. Every grasp is
+a weld *constraint* (``AddWeldConstraint``, discrete plant with SAP), none a
+weld joint: the arms are treated alike, any arm can be changed or removed
+without re-rooting the object's tree, and the object keeps its own floating
+state, so its pose and drift are read directly. The price, a constraint that
+SAP enforces to within micrometers rather than exactly, is measured in the
+tests.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.solvers import SnoptSolver, SolverOptions
+
+from diagrams.scenario import Scenario
+from models import configure_parser
+from systems.grasp_wrench_sensor import GraspWrenchSensor
+from systems.wrench_convention import wrench_to_drake_order
+
+#: Names shared by the arm models.
+BASE_LINK = "link0"
+TOOL_FRAME = "tool"
+SENSOR_JOINT = "ft_sensor"
+#: Bodies near the grasp whose collisions with the object are filtered.
+DISTAL_LINKS = ("link6", "link7", "ft_tool")
+#: An initial configuration must meet each grasp to this (m and rad).
+GRASP_TOLERANCE = 1e-6
+
+
+@dataclass
+class ArmHandles:
+    """One arm of the cooperative plant."""
+
+    name: str
+    model_instance: object
+    controller_plant: MultibodyPlant
+    tool_frame: object
+    q0: np.ndarray
+    grasp_error_m: float
+    grasp_error_rad: float
+    sensor: GraspWrenchSensor
+
+    @property
+    def controller_tool_frame(self):
+        return self.controller_plant.GetFrameByName(TOOL_FRAME)
+
+    @property
+    def num_joints(self) -> int:
+        return self.controller_plant.num_positions()
+
+
+@dataclass
+class CooperativePlant:
+    """What ``build_cooperative_plant`` added, with the set-up's figures."""
+
+    plant: MultibodyPlant
+    scene_graph: object
+    arms: list[ArmHandles]
+    object_body: object
+    X_WO: RigidTransform
+    p_OGs_O: np.ndarray
+    object_mass: float
+    I_OO_O: np.ndarray
+
+    def get_output_port_arm_state(self, arm: int):
+        return self.plant.get_state_output_port(self.arms[arm].model_instance)
+
+    def get_input_port_arm_actuation(self, arm: int):
+        return self.plant.get_actuation_input_port(self.arms[arm].model_instance)
+
+    def get_output_port_measured_wrench(self, arm: int):
+        return self.arms[arm].sensor.get_output_port_measured_wrench()
+
+
+def _add_model(parser: Parser, url: str, what: str):
+    try:
+        (instance,) = parser.AddModels(url=url)
+    except RuntimeError as error:
+        raise ValueError(f"{what}: {url} does not resolve: {error}") from error
+    return instance
+
+
+def make_controller_plant(scenario: Scenario, arm: int) -> MultibodyPlant:
+    """A finalized plant of arm ``arm`` alone, its base welded at X_WA.
+
+    Controllers and payload models of that arm use it (never the simulation
+    plant); its world frame is the simulation's.
+    """
+    config = scenario.arms[arm]
+    plant = MultibodyPlant(0.0)
+    _add_model(configure_parser(Parser(plant)), config.model, f"{config.name}.model")
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName(BASE_LINK),
+        config.X_WA.GetDeterministicValue(),
+    )
+    plant.Finalize()
+    return plant
+
+
+def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: str):
+    """Joint angles that put the tool frame at X_WT_target, within joint limits.
+
+    Inverse kinematics (SNOPT) with the grasp as an exact constraint and a
+    posture cost toward q_nominal.
+
+    Returns:
+        (q, position error in m, orientation error in rad).
+
+    Raises:
+        ValueError: when the grasp is unreachable, naming the arm and by how
+            much it misses.
+    """
+    tool = controller_plant.GetFrameByName(TOOL_FRAME)
+    world = controller_plant.world_frame()
+    ik = InverseKinematics(controller_plant, with_joint_limits=True)
+    q = ik.q()
+    p_target = X_WT_target.translation()
+    ik.AddPositionConstraint(tool, np.zeros(3), world, p_target, p_target)
+    ik.AddOrientationConstraint(
+        tool, RigidTransform().rotation(), world, X_WT_target.rotation(), 0.0
+    )
+    prog = ik.get_mutable_prog()
+    q_nominal = np.asarray(q_nominal, dtype=float)
+    if q_nominal.shape != (controller_plant.num_positions(),):
+        raise ValueError(
+            f"{name}.q_nominal must have {controller_plant.num_positions()} entries,"
+            f" got {q_nominal.size}"
+        )
+    prog.AddQuadraticErrorCost(np.eye(q_nominal.size), q_nominal, q)
+    prog.SetInitialGuess(q, q_nominal)
+    solver = SnoptSolver()
+    options = SolverOptions()
+    options.SetOption(solver.solver_id(), "Major feasibility tolerance", 1e-12)
+    options.SetOption(solver.solver_id(), "Major optimality tolerance", 1e-9)
+    result = solver.Solve(prog, None, options)
+    q_solution = _polish_grasp(
+        controller_plant, tool, X_WT_target, result.GetSolution(q)
+    )
+    context = controller_plant.CreateDefaultContext()
+    controller_plant.SetPositions(context, q_solution)
+    X_WT = tool.CalcPoseInWorld(context)
+    position_error = float(np.linalg.norm(X_WT.translation() - p_target))
+    angle_error = float(
+        X_WT.rotation().InvertAndCompose(X_WT_target.rotation()).ToAngleAxis().angle()
+    )
+    lower = controller_plant.GetPositionLowerLimits()
+    upper = controller_plant.GetPositionUpperLimits()
+    within_limits = np.all(q_solution >= lower - 1e-9) and np.all(
+        q_solution <= upper + 1e-9
+    )
+    if not (
+        position_error <= GRASP_TOLERANCE
+        and angle_error <= GRASP_TOLERANCE
+        and within_limits
+    ):
+        raise ValueError(
+            f"{name} cannot reach its grasp within its joint limits: the best"
+            f" configuration misses it by {position_error:.4g} m and"
+            f" {angle_error:.4g} rad"
+        )
+    return q_solution, position_error, angle_error
+
+
+def _polish_grasp(controller_plant, tool, X_WT_target, q, iterations: int = 20):
+    """Newton steps on the 6-D pose error from SNOPT's answer.
+
+    The orientation constraint leaves errors near 1e-6 rad (it bounds
+    1 - cos(angle)); a few minimum-norm Newton steps bring both errors to
+    round-off without moving far from the posture SNOPT chose.
+    """
+    context = controller_plant.CreateDefaultContext()
+    world = controller_plant.world_frame()
+    for _ in range(iterations):
+        controller_plant.SetPositions(context, q)
+        X_WT = tool.CalcPoseInWorld(context)
+        rotation_error = X_WT_target.rotation().multiply(X_WT.rotation().inverse())
+        angle_axis = rotation_error.ToAngleAxis()
+        error = np.concatenate(
+            (
+                angle_axis.angle() * angle_axis.axis(),
+                X_WT_target.translation() - X_WT.translation(),
+            )
+        )
+        if np.abs(error).max() < 1e-14:
+            break
+        J_V_WT_W = controller_plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kQDot, tool, np.zeros(3), world, world
+        )
+        q = q + np.linalg.lstsq(J_V_WT_W, error, rcond=None)[0]
+    return q
+
+
+def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
+    """Adds the plant, scene graph and wrist sensors of ``scenario`` to builder.
+
+    The plant is discrete (``scenario.time_step``, SAP with the lagged contact
+    approximation, which weld constraints need). Each arm's default positions
+    are an exact grasp configuration from inverse kinematics; the object's
+    default pose is ``scenario.X_WO``, at rest.
+    """
+    config = MultibodyPlantConfig(
+        time_step=scenario.time_step, discrete_contact_approximation="lagged"
+    )
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    parser = configure_parser(Parser(plant))
+    object_instance = _add_model(parser, scenario.object_model, "object_model")
+    bodies = plant.GetBodyIndices(object_instance)
+    if len(bodies) != 1:
+        raise ValueError(
+            f"object_model must hold one body, {scenario.object_model} has"
+            f" {len(bodies)}"
+        )
+    object_body = plant.get_body(bodies[0])
+    plant.RenameModelInstance(object_instance, "object")
+
+    instances = []
+    for config_arm in scenario.arms:
+        instance = _add_model(parser, config_arm.model, f"{config_arm.name}.model")
+        plant.RenameModelInstance(instance, config_arm.name)
+        plant.WeldFrames(
+            plant.world_frame(),
+            plant.GetFrameByName(BASE_LINK, instance),
+            config_arm.X_WA.GetDeterministicValue(),
+        )
+        instances.append(instance)
+
+    X_WO = scenario.X_WO.GetDeterministicValue()
+    X_OGs = []
+    for config_arm, instance in zip(scenario.arms, instances, strict=True):
+        if not plant.HasFrameNamed(config_arm.grasp_frame, object_instance):
+            raise ValueError(
+                f"{config_arm.name}.grasp_frame: the object has no frame"
+                f" {config_arm.grasp_frame!r}"
+            )
+        grasp = plant.GetFrameByName(config_arm.grasp_frame, object_instance)
+        tool = plant.GetFrameByName(TOOL_FRAME, instance)
+        X_OG = grasp.GetFixedPoseInBodyFrame()
+        plant.AddWeldConstraint(
+            tool.body(), tool.GetFixedPoseInBodyFrame(), object_body, X_OG
+        )
+        X_OGs.append(X_OG)
+    plant.Finalize()
+    _filter_collisions(plant, scene_graph, instances, object_body)
+
+    inertia = object_body.default_spatial_inertia()
+    if np.linalg.norm(inertia.get_com()) > 1e-9:
+        raise ValueError(
+            f"object_model: the body frame must be at the center of mass, it is"
+            f" {inertia.get_com().tolist()} m away"
+        )
+    plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO)
+
+    arms = []
+    for index, (config_arm, instance, X_OG) in enumerate(
+        zip(scenario.arms, instances, X_OGs, strict=True)
+    ):
+        controller_plant = make_controller_plant(scenario, index)
+        q0, position_error, angle_error = solve_grasp_configuration(
+            controller_plant, X_WO @ X_OG, config_arm.q_nominal, config_arm.name
+        )
+        plant.SetDefaultPositions(instance, q0)
+        sensor = builder.AddNamedSystem(
+            f"{config_arm.name}.wrist_sensor",
+            GraspWrenchSensor(
+                plant,
+                plant.GetJointByName(SENSOR_JOINT, instance),
+                plant.GetFrameByName(TOOL_FRAME, instance),
+                object_body,
+            ),
+        )
+        builder.Connect(
+            plant.get_reaction_forces_output_port(),
+            sensor.get_input_port_reaction_forces(),
+        )
+        builder.Connect(
+            plant.get_body_poses_output_port(), sensor.get_input_port_body_poses()
+        )
+        arms.append(
+            ArmHandles(
+                name=config_arm.name,
+                model_instance=instance,
+                controller_plant=controller_plant,
+                tool_frame=plant.GetFrameByName(TOOL_FRAME, instance),
+                q0=q0,
+                grasp_error_m=position_error,
+                grasp_error_rad=angle_error,
+                sensor=sensor,
+            )
+        )
+    return CooperativePlant(
+        plant=plant,
+        scene_graph=scene_graph,
+        arms=arms,
+        object_body=object_body,
+        X_WO=X_WO,
+        p_OGs_O=np.array([X_OG.translation() for X_OG in X_OGs]),
+        object_mass=inertia.get_mass(),
+        I_OO_O=inertia.CalcRotationalInertia().CopyToFullMatrix3(),
+    )
+
+
+def _filter_collisions(plant, scene_graph, instances, object_body) -> None:
+    """No collisions within an arm, nor between the object and the grasping
+    links (they touch it by design); arm-arm and arm-object contact stays."""
+    manager = scene_graph.collision_filter_manager()
+    object_geometry = plant.CollectRegisteredGeometries([object_body])
+    for instance in instances:
+        arm_bodies = [plant.get_body(index) for index in plant.GetBodyIndices(instance)]
+        manager.Apply(
+            CollisionFilterDeclaration().ExcludeWithin(
+                plant.CollectRegisteredGeometries(arm_bodies)
+            )
+        )
+        distal = [plant.GetBodyByName(name, instance) for name in DISTAL_LINKS]
+        manager.Apply(
+            CollisionFilterDeclaration().ExcludeBetween(
+                plant.CollectRegisteredGeometries(distal), object_geometry
+            )
+        )
+
+
+def holding_torques(arm: ArmHandles, q, h_O, R_WO) -> np.ndarray:
+    """Joint torques (N·m) that hold arm at q while it applies h_O to the object.
+
+    tau = -tau_g(q) + J_T(q)^T h_W: gravity compensation of the arm (its
+    sensor and gripper included) plus the static torque of the wrench
+    h_O = (f; t) at T, expressed in O, rotated into W by R_WO.
+    """
+    plant = arm.controller_plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    world = plant.world_frame()
+    J_V_WT_W = plant.CalcJacobianSpatialVelocity(
+        context,
+        JacobianWrtVariable.kV,
+        arm.controller_tool_frame,
+        np.zeros(3),
+        world,
+        world,
+    )
+    R_WO = np.asarray(R_WO, dtype=float)
+    h_W = np.concatenate((R_WO @ h_O[:3], R_WO @ h_O[3:]))
+    return -plant.CalcGravityGeneralizedForces(context) + J_V_WT_W.T @ (
+        wrench_to_drake_order(h_W)
+    )

@@ -1,0 +1,108 @@
+"""The cooperative plant held by Drake's C++ PidController with feedforward.
+
+Each arm gets tau = PD(q0 - q, -v) + tau_ff with tau_ff = -tau_g(q0) +
+J_T(q0)^T h_i: gravity compensation plus the static torque of its allocated
+share h_i of the object's weight (``holding_torques``). The PD only damps:
+at q0 the feedforward alone is an equilibrium. This is the plant check of
+``examples/show_plant.py`` and the C++ baseline of the benchmarks.
+
+Units: N·m/rad (kp), N·m·s/rad (kd), N, N·m, m, s.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.controllers import PidController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource
+
+from diagrams.cooperative_plant import (
+    CooperativePlant,
+    build_cooperative_plant,
+    holding_torques,
+)
+from diagrams.scenario import Scenario
+from diagrams.visualization import add_recording_visualizer
+from systems.static_allocation import allocate_wrench
+
+#: Standard gravity (m/s^2) for the object's weight, as in the paper.
+GRAVITY = 9.81
+
+
+def hold_at_rest_wrench(object_mass: float) -> np.ndarray:
+    """h_o = (0, 0, m g, 0, 0, 0): the wrench that holds the object at rest."""
+    return np.array([0.0, 0.0, object_mass * GRAVITY, 0.0, 0.0, 0.0])
+
+
+@dataclass
+class JointHoldDiagram:
+    diagram: object
+    cooperative: CooperativePlant
+    visualizer: object | None
+
+
+def build_joint_hold_diagram(
+    scenario: Scenario, *, kp: float = 100.0, kd: float = 10.0, meshcat=None
+) -> JointHoldDiagram:
+    """Builds the plant with every arm held at its grasp configuration.
+
+    Exported ports (arm names from the scenario): ``<arm>.state`` and
+    ``<arm>.measured_wrench`` outputs, and the plant's
+    ``applied_spatial_force`` input (for external wrenches on the object).
+
+    Args:
+        scenario: the set-up; beta and lam give the feedforward shares.
+        kp, kd: joint PD gains about q0.
+        meshcat: when given, a recording MeshcatVisualizer is added.
+    """
+    builder = DiagramBuilder()
+    cooperative = build_cooperative_plant(builder, scenario)
+    h = allocate_wrench(
+        hold_at_rest_wrench(cooperative.object_mass),
+        cooperative.p_OGs_O,
+        scenario.beta,
+        scenario.compensation_weights,
+    ).reshape(-1, 6)
+    R_WO = cooperative.X_WO.rotation().matrix()
+    for index, arm in enumerate(cooperative.arms):
+        joints = arm.num_joints
+        pid = builder.AddNamedSystem(
+            f"{arm.name}.pid",
+            PidController(np.full(joints, kp), np.zeros(joints), np.full(joints, kd)),
+        )
+        desired = builder.AddNamedSystem(
+            f"{arm.name}.desired_state",
+            ConstantVectorSource(np.concatenate((arm.q0, np.zeros(joints)))),
+        )
+        feedforward = builder.AddNamedSystem(
+            f"{arm.name}.feedforward",
+            ConstantVectorSource(holding_torques(arm, arm.q0, h[index], R_WO)),
+        )
+        total = builder.AddNamedSystem(f"{arm.name}.torque", Adder(2, joints))
+        builder.Connect(
+            cooperative.get_output_port_arm_state(index),
+            pid.get_input_port_estimated_state(),
+        )
+        builder.Connect(desired.get_output_port(), pid.get_input_port_desired_state())
+        builder.Connect(pid.get_output_port_control(), total.get_input_port(0))
+        builder.Connect(feedforward.get_output_port(), total.get_input_port(1))
+        builder.Connect(
+            total.get_output_port(), cooperative.get_input_port_arm_actuation(index)
+        )
+        builder.ExportOutput(
+            cooperative.get_output_port_arm_state(index), f"{arm.name}.state"
+        )
+        builder.ExportOutput(
+            cooperative.get_output_port_measured_wrench(index),
+            f"{arm.name}.measured_wrench",
+        )
+    builder.ExportInput(
+        cooperative.plant.get_applied_spatial_force_input_port(),
+        "applied_spatial_force",
+    )
+    visualizer = None
+    if meshcat is not None:
+        visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
+    diagram = builder.Build()
+    diagram.set_name("cooperative_plant_hold")
+    return JointHoldDiagram(diagram, cooperative, visualizer)
