@@ -23,8 +23,9 @@ def build_allocator_diagram(
     - output ``static_arm_wrenches`` (6N): h of eq. (12).
     - output ``arm_wrenches`` (6N): h_tilde of eq. (16) when ``dynamic``,
       else h.
-    - outputs ``allocation_cost`` (1), ``lyapunov_value`` (1) and
-      ``saturation`` (6N), only when ``dynamic``.
+    - outputs ``allocation_cost`` (1), ``lyapunov_value`` (1),
+      ``saturation`` (6N) and ``allocator_state`` (w, 6N), only when
+      ``dynamic``.
 
     Args:
         p_OGs_O: grasp points from O, expressed in O, shape (N, 3), m.
@@ -64,6 +65,7 @@ def build_allocator_diagram(
             allocator.get_output_port_lyapunov_value(), "lyapunov_value"
         )
         builder.ExportOutput(allocator.get_output_port_saturation(), "saturation")
+        builder.ExportOutput(allocator.get_output_port_state(), "allocator_state")
     diagram = builder.Build()
     diagram.set_name("allocator")
     return diagram

@@ -76,6 +76,7 @@ class CooperativePlant:
     arms: list[ArmHandles]
     object_body: object
     X_WO: RigidTransform
+    X_OGs: list[RigidTransform]
     p_OGs_O: np.ndarray
     object_mass: float
     I_OO_O: np.ndarray
@@ -312,6 +313,7 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
         arms=arms,
         object_body=object_body,
         X_WO=X_WO,
+        X_OGs=X_OGs,
         p_OGs_O=np.array([X_OG.translation() for X_OG in X_OGs]),
         object_mass=inertia.get_mass(),
         I_OO_O=inertia.CalcRotationalInertia().CopyToFullMatrix3(),

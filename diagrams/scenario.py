@@ -50,14 +50,14 @@ def _default_arms() -> list[ArmConfig]:
             name="arm1",
             model=model_url("arm7.sdf"),
             X_WA=_transform(0.0, -0.4, 0.0),
-            q_nominal=[0.0, 0.4, 0.0, -1.3, 0.0, 1.45, 0.0],
+            q_nominal=[0.0, 0.2, 0.0, -1.8, 0.0, 1.15, 0.0],
             grasp_frame="grasp1",
         ),
         ArmConfig(
             name="arm2",
             model=model_url("arm7_light.sdf"),
             X_WA=_transform(0.0, 0.4, 0.0),
-            q_nominal=[0.0, 0.0, 0.0, -1.7, 0.0, 1.7, 0.0],
+            q_nominal=[0.0, -0.33, 0.0, -2.3, 0.0, 1.95, 0.0],
             grasp_frame="grasp2",
         ),
     ]
@@ -127,7 +127,7 @@ class Scenario:
     arms: list[ArmConfig] = field(default_factory=_default_arms)
     object_model: str = model_url("beam.sdf")
     # Pose X_WO of the object frame (its center of mass) at t = 0.
-    X_WO: Transform = field(default_factory=lambda: _transform(0.55, 0.0, 0.5))
+    X_WO: Transform = field(default_factory=lambda: _transform(0.45, 0.0, 0.4))
     # Load shares beta (sum 1, each in (0, 1)) and compensation weights
     # lambda (sum 1, each in [0, 1]; empty: lambda = beta).
     beta: list[float] = field(default_factory=lambda: [0.5, 0.5])

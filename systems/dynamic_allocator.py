@@ -26,7 +26,7 @@ DynamicAllocator and ``max_stable_euler_step``).
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, ContinuousStateIndex, LeafSystem
 
 from systems.grasp import grasp_matrix
 from systems.static_allocation import allocation_matrix
@@ -176,6 +176,7 @@ class DynamicAllocator(LeafSystem):
         - allocation_cost
         - lyapunov_value
         - saturation
+        - state
 
     Continuous state w (6N) with w_dot = -K G_perp^T U(h_tilde) h_tilde
     (eq. 20a), w(0) = 0. Ports (wrench stacks are (f_1, t_1, ..., f_N, t_N)
@@ -190,6 +191,7 @@ class DynamicAllocator(LeafSystem):
     - ``allocation_cost`` (1): V of eq. (17).
     - ``lyapunov_value`` (1): phi of ERRATA 5b, non-increasing along (20).
     - ``saturation`` (6N): |h_tilde_k| / hbar_k, 1 at the limit.
+    - ``state`` (6N): w, N and N·m.
 
     Integration: beside a 1 kHz discrete plant, use a fixed-step explicit
     Euler at the plant period (``ResetIntegratorFromFlags(simulator,
@@ -251,6 +253,7 @@ class DynamicAllocator(LeafSystem):
             self._calc_saturation,
             prerequisites_of_calc=reads_limits,
         )
+        self._state = self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
 
     @property
     def G_perp(self) -> np.ndarray:
@@ -283,6 +286,9 @@ class DynamicAllocator(LeafSystem):
 
     def get_output_port_saturation(self):
         return self._saturation
+
+    def get_output_port_state(self):
+        return self._state
 
     def _h_tilde_and_limits(self, context):
         h_tilde = self._arm_wrenches.Eval(context)

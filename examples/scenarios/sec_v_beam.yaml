@@ -7,18 +7,18 @@ arms:
   X_WA:
     translation: [0.0, -0.4, 0.0]
     rotation: {}
-  q_nominal: [0.0, 0.4, 0.0, -1.3, 0.0, 1.45, 0.0]
+  q_nominal: [0.0, 0.2, 0.0, -1.8, 0.0, 1.15, 0.0]
   grasp_frame: grasp1
 - name: arm2
   model: package://coopdrake_models/arm7_light.sdf
   X_WA:
     translation: [0.0, 0.4, 0.0]
     rotation: {}
-  q_nominal: [0.0, 0.0, 0.0, -1.7, 0.0, 1.7, 0.0]
+  q_nominal: [0.0, -0.33, 0.0, -2.3, 0.0, 1.95, 0.0]
   grasp_frame: grasp2
 object_model: package://coopdrake_models/beam.sdf
 X_WO:
-  translation: [0.55, 0.0, 0.5]
+  translation: [0.45, 0.0, 0.4]
   rotation: {}
 beta: [0.5, 0.5]
 lam: []

@@ -30,6 +30,7 @@ def test_ports_are_exported_by_name():
         "allocation_cost",
         "lyapunov_value",
         "saturation",
+        "allocator_state",
     }
     static_only = build_allocator_diagram(BEAM_P_OGS_O, [0.5, 0.5], dynamic=False)
     assert static_only.num_input_ports() == 1

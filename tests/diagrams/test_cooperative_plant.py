@@ -225,13 +225,13 @@ def test_a_yaml_scenario_changes_only_what_it_names():
 
 def test_grasps_follow_the_object_pose():
     scenario = Scenario()
-    scenario.X_WO.translation = [0.5, 0.05, 0.55]
+    scenario.X_WO.translation = [0.5, 0.05, 0.45]
     cooperative = build_cooperative_plant(DiagramBuilder(), scenario)
     context = cooperative.plant.CreateDefaultContext()
     X_WG = cooperative.plant.GetFrameByName("grasp1").CalcPoseInWorld(context)
     X_WT = cooperative.arms[0].tool_frame.CalcPoseInWorld(context)
     assert X_WG.IsNearlyEqualTo(X_WT, 1e-9)
-    assert X_WG.IsNearlyEqualTo(RigidTransform([0.5, -0.35, 0.55]), 1e-12)
+    assert X_WG.IsNearlyEqualTo(RigidTransform([0.5, -0.35, 0.45]), 1e-12)
 
 
 def test_the_shipped_sec_v_scenario_is_the_default():

@@ -1,0 +1,273 @@
+"""The full control stack of N arms holding one object, wired to the plant.
+
+desired object motion (ObjectTrajectorySource)
+  -> ObjectInverseDynamics -> allocator (StaticAllocator [-> DynamicAllocator
+     with PayloadLimits or scripted limits]) -> one CartesianImpedanceController
+     per arm -> the cooperative plant -> wrist GraspWrenchSensors.
+
+Notation: W world, O object frame at its center of mass, T_i tool frames;
+wrenches (force; torque) in N and N·m at the grasp points, expressed in O;
+stacks (f_1, t_1, ..., f_N, t_N).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
+
+from diagrams.allocator import build_allocator_diagram
+from diagrams.cooperative_plant import CooperativePlant, build_cooperative_plant
+from diagrams.scenario import WRENCH_AXES, Scenario
+from diagrams.visualization import add_recording_visualizer
+from systems.dynamic_allocator import max_stable_euler_step, null_space_projector
+from systems.impedance_controller import CartesianImpedanceController
+from systems.object_inverse_dynamics import ObjectInverseDynamics
+from systems.object_trajectory_source import ObjectTrajectorySource
+from systems.payload_limits import (
+    PayloadLimits,
+    scripted_wrench_limits,
+    wrench_limit_profile,
+)
+
+#: Sampling period (s) of the loggers.
+LOG_PERIOD = 0.01
+
+
+@dataclass
+class CooperativeStack:
+    """The built stack: the diagram, its plant, and its loggers by name."""
+
+    diagram: object
+    cooperative: CooperativePlant
+    allocator: object
+    visualizer: object | None
+    logs: dict = field(default_factory=dict)
+
+    @property
+    def dynamic(self) -> bool:
+        return "lyapunov_value" in self.logs
+
+
+def scripted_limit_profile_args(scenario: Scenario):
+    """(initial_limits (6N,), [(start, duration, index, value)]) of a scenario."""
+    config = scenario.dynamic_allocation
+    count = len(scenario.arms)
+    limits = np.asarray(config.initial_limits, dtype=float)
+    if limits.shape != (6 * count,):
+        raise ValueError(
+            f"dynamic_allocation.initial_limits must have {6 * count} entries"
+            f" (6 per arm), got {limits.size}"
+        )
+    changes = []
+    for change in config.limit_changes:
+        if not 1 <= change.arm <= count or change.axis not in WRENCH_AXES:
+            raise ValueError(
+                f"limit change: arm must be 1..{count} and axis one of"
+                f" {', '.join(WRENCH_AXES)}, got arm {change.arm}, axis {change.axis}"
+            )
+        index = 6 * (change.arm - 1) + WRENCH_AXES.index(change.axis)
+        changes.append((change.start, change.duration, index, change.value))
+    return limits, changes
+
+
+def _check_euler_step(scenario: Scenario, p_OGs_O) -> None:
+    """Explicit Euler must be stable for the smallest scripted limits."""
+    config = scenario.dynamic_allocation
+    if scenario.integrator != "explicit_euler" or config.limits != "scripted":
+        return
+    limits, changes = scripted_limit_profile_args(scenario)
+    profile = wrench_limit_profile(limits, changes)
+    smallest = profile.vector_values(profile.get_segment_times()).min(axis=1)
+    G_perp = null_space_projector(p_OGs_O, scenario.beta, scenario.compensation_weights)
+    bound = max_stable_euler_step(config.K, smallest, config.epsilon, G_perp)
+    if scenario.integrator_step > bound:
+        raise ValueError(
+            f"integrator: explicit_euler at {scenario.integrator_step:g} s is"
+            f" unstable for these limits (stable below {bound:.3g} s); lower K,"
+            " raise the limits, or use integrator: implicit_euler"
+        )
+
+
+def build_cooperative_stack(
+    scenario: Scenario, *, meshcat=None, log_period: float = LOG_PERIOD
+) -> CooperativeStack:
+    """Builds the whole stack for ``scenario``.
+
+    Named subsystems: ``trajectory``, ``object_inverse_dynamics``,
+    ``allocator`` (a diagram: ``static_allocator`` [, ``dynamic_allocator``]),
+    ``arm_wrench_split``, ``<arm>.impedance``, ``<arm>.payload_limits`` (with
+    configuration limits), ``wrench_limits``, the plant and the
+    ``<arm>.wrist_sensor`` systems.
+
+    Exported outputs: ``desired_object_wrench``, ``arm_wrenches`` (sent to the
+    controllers), ``static_arm_wrenches``, ``object.state``, and per arm
+    ``<arm>.state``, ``<arm>.desired_wrench``, ``<arm>.measured_wrench``,
+    ``<arm>.joint_torques``, ``<arm>.torque_saturated``; with dynamic
+    allocation also ``allocator.state`` (w), ``allocator.lyapunov_value``,
+    ``allocator.saturation`` and ``wrench_limits``.
+
+    Loggers (``CooperativeStack.logs``) record the same signals every
+    ``log_period`` seconds.
+    """
+    builder = DiagramBuilder()
+    cooperative = build_cooperative_plant(builder, scenario)
+    plant = cooperative.plant
+    count = len(cooperative.arms)
+    dynamic = scenario.dynamic_allocation is not None
+    if dynamic:
+        _check_euler_step(scenario, cooperative.p_OGs_O)
+
+    carry = scenario.carry
+    trajectory = builder.AddNamedSystem(
+        "trajectory",
+        ObjectTrajectorySource(
+            cooperative.X_WO,
+            cooperative.X_OGs,
+            carry.displacement if carry else np.zeros(3),
+            start=carry.start if carry else 0.0,
+            duration=carry.duration if carry else 1.0,
+        ),
+    )
+    inverse_dynamics = builder.AddNamedSystem(
+        "object_inverse_dynamics",
+        ObjectInverseDynamics(cooperative.object_mass, cooperative.I_OO_O),
+    )
+    builder.Connect(
+        trajectory.get_output_port_object_pose(),
+        inverse_dynamics.get_input_port_desired_pose(),
+    )
+    builder.Connect(
+        trajectory.get_output_port_object_spatial_velocity(),
+        inverse_dynamics.get_input_port_desired_spatial_velocity(),
+    )
+    builder.Connect(
+        trajectory.get_output_port_object_spatial_acceleration(),
+        inverse_dynamics.get_input_port_desired_spatial_acceleration(),
+    )
+
+    config = scenario.dynamic_allocation
+    allocator = builder.AddNamedSystem(
+        "allocator",
+        build_allocator_diagram(
+            cooperative.p_OGs_O,
+            scenario.beta,
+            lam=scenario.compensation_weights,
+            K=config.K if dynamic else 100.0,
+            epsilon=config.epsilon if dynamic else 0.05,
+            dynamic=dynamic,
+        ),
+    )
+    builder.Connect(
+        inverse_dynamics.get_output_port_desired_object_wrench(),
+        allocator.GetInputPort("desired_object_wrench"),
+    )
+    split = builder.AddNamedSystem("arm_wrench_split", Demultiplexer(6 * count, 6))
+    builder.Connect(allocator.GetOutputPort("arm_wrenches"), split.get_input_port(0))
+
+    wrench = inverse_dynamics.get_output_port_desired_object_wrench()
+    outputs = {
+        "desired_object_wrench": wrench,
+        "arm_wrenches": allocator.GetOutputPort("arm_wrenches"),
+        "static_arm_wrenches": allocator.GetOutputPort("static_arm_wrenches"),
+        "object.state": plant.get_state_output_port(
+            cooperative.object_body.model_instance()
+        ),
+    }
+    if dynamic:
+        limits = _add_wrench_limits(builder, scenario, cooperative)
+        builder.Connect(limits, allocator.GetInputPort("wrench_limits"))
+        outputs["wrench_limits"] = limits
+        for name in ("state", "lyapunov_value", "saturation"):
+            source = "allocator_state" if name == "state" else name
+            outputs[f"allocator.{name}"] = allocator.GetOutputPort(source)
+
+    impedance = scenario.impedance
+    for index, arm in enumerate(cooperative.arms):
+        controller = builder.AddNamedSystem(
+            f"{arm.name}.impedance",
+            CartesianImpedanceController(
+                arm.controller_plant,
+                arm.controller_tool_frame,
+                stiffness=impedance.stiffness,
+                damping=impedance.damping,
+                nullspace_stiffness=impedance.nullspace_stiffness,
+                nullspace_damping=impedance.nullspace_damping,
+                q_nominal=arm.q0,
+                R_OT=RotationMatrix(cooperative.X_OGs[index].rotation()),
+            ),
+        )
+        state = cooperative.get_output_port_arm_state(index)
+        builder.Connect(state, controller.get_input_port_arm_state())
+        builder.Connect(
+            trajectory.get_output_port_grasp_pose(index),
+            controller.get_input_port_desired_tool_pose(),
+        )
+        builder.Connect(
+            trajectory.get_output_port_grasp_spatial_velocity(index),
+            controller.get_input_port_desired_tool_spatial_velocity(),
+        )
+        builder.Connect(
+            split.get_output_port(index), controller.get_input_port_desired_wrench()
+        )
+        builder.Connect(
+            controller.get_output_port_joint_torques(),
+            cooperative.get_input_port_arm_actuation(index),
+        )
+        outputs[f"{arm.name}.state"] = state
+        outputs[f"{arm.name}.desired_wrench"] = split.get_output_port(index)
+        outputs[f"{arm.name}.measured_wrench"] = (
+            cooperative.get_output_port_measured_wrench(index)
+        )
+        outputs[f"{arm.name}.joint_torques"] = (
+            controller.get_output_port_joint_torques()
+        )
+        outputs[f"{arm.name}.torque_saturated"] = (
+            controller.get_output_port_torque_saturated()
+        )
+
+    logs = {}
+    for name, port in outputs.items():
+        builder.ExportOutput(port, name)
+        logs[name] = LogVectorOutput(port, builder, log_period)
+    visualizer = None
+    if meshcat is not None:
+        visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
+    diagram = builder.Build()
+    diagram.set_name("cooperative_stack")
+    return CooperativeStack(diagram, cooperative, allocator, visualizer, logs)
+
+
+def _add_wrench_limits(builder, scenario: Scenario, cooperative):
+    """The 6N wrench limits: scripted, or each arm's PayloadLimits."""
+    if scenario.dynamic_allocation.limits == "scripted":
+        initial, changes = scripted_limit_profile_args(scenario)
+        source = builder.AddNamedSystem(
+            "wrench_limits", scripted_wrench_limits(initial, changes)
+        )
+        return source.get_output_port()
+    if scenario.dynamic_allocation.limits != "configuration":
+        raise ValueError(
+            "dynamic_allocation.limits must be 'configuration' or 'scripted', got"
+            f" {scenario.dynamic_allocation.limits!r}"
+        )
+    count = len(cooperative.arms)
+    mux = builder.AddNamedSystem("wrench_limits", Multiplexer([6] * count))
+    for index, arm in enumerate(cooperative.arms):
+        limits = builder.AddNamedSystem(
+            f"{arm.name}.payload_limits",
+            PayloadLimits(
+                arm.controller_plant,
+                arm.controller_tool_frame,
+                RotationMatrix(cooperative.X_OGs[index].rotation()),
+            ),
+        )
+        builder.Connect(
+            cooperative.get_output_port_arm_state(index),
+            limits.get_input_port_arm_state(),
+        )
+        builder.Connect(
+            limits.get_output_port_wrench_limits(), mux.get_input_port(index)
+        )
+    return mux.get_output_port(0)

@@ -1,0 +1,89 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+from diagrams.experiments import (
+    capacity_drop_scenario,
+    carry_beam_scenario,
+    simulate_case,
+)
+from diagrams.scenario import CarryConfig, Scenario
+
+SEC_V_DESIRED = {  # (beta, lam): f_z and t_x of arm 1 / arm 2, N and N·m
+    ((0.5, 0.5), (0.5, 0.5)): ((16.702, 16.702), (0.0, 0.0)),
+    ((0.7, 0.3), (0.7, 0.3)): ((22.591, 10.812), (3.298, 1.413)),
+    ((0.7, 0.3), (1.0, 0.0)): ((23.382, 10.021), (5.344, 0.0)),
+}
+
+
+@pytest.mark.parametrize("weights", sorted(SEC_V_DESIRED))
+def test_hold_beam_sec_v_cases(weights):
+    (beta, lam), (f_z, t_x) = weights, SEC_V_DESIRED[weights]
+    scenario = Scenario(beta=list(beta), lam=list(lam), duration=1.5)
+    _, result = simulate_case(scenario, name="hold")
+    summary = result.summary
+    desired = np.array([arm["desired"] for arm in summary["arms"]])
+    measured = np.array([arm["measured"] for arm in summary["arms"]])
+    np.testing.assert_allclose(desired[:, 2], f_z, atol=5e-4)
+    np.testing.assert_allclose(desired[:, 3], t_x, atol=5e-4)
+    assert np.abs(measured[:, :3] - desired[:, :3]).max() < 1.0
+    assert np.abs(measured[:, 3:] - desired[:, 3:]).max() < 0.1
+    assert summary["beam_position_error_m"] < 2e-3
+    assert summary["max_grasp_residual"] < 1e-6
+    assert summary["finite"] and not summary["torque_saturated"]
+
+
+def test_the_stack_exports_namespaced_ports_and_named_subsystems():
+    stack, _ = simulate_case(Scenario(duration=0.02), name="ports")
+    names = {
+        stack.diagram.get_output_port(i).get_name()
+        for i in range(stack.diagram.num_output_ports())
+    }
+    assert {"arm1.measured_wrench", "arm2.desired_wrench", "object.state"} <= names
+    for name in ("arm1.impedance", "arm2.impedance", "allocator", "trajectory"):
+        assert stack.diagram.HasSubsystemNamed(name)
+
+
+def test_carry_beam_tracks_within_a_centimeter():
+    carry = CarryConfig(displacement=[0.0, 0.2, 0.2], start=0.2, duration=1.5)
+    scenario = dataclasses.replace(
+        carry_beam_scenario(Scenario()), carry=carry, duration=3.0
+    )
+    _, result = simulate_case(scenario, name="carry")
+    summary, log = result.summary, result.log
+    assert summary["beam_position_error_m"] < 0.01
+    np.testing.assert_allclose(
+        log["object.state"][-1, 4:7], [0.45, 0.2, 0.6], atol=2e-3
+    )
+    after = log["time"] >= 2.5  # after the motion and a settling second
+    for arm in ("arm1", "arm2"):
+        error = (
+            log[f"{arm}.measured_wrench"][after] - log[f"{arm}.desired_wrench"][after]
+        )
+        assert np.abs(error[:, :3]).max() < 1.0
+        assert np.abs(error[:, 3:]).max() < 0.1
+
+
+def test_capacity_drop_shifts_load_to_arm_1_within_the_limits():
+    scenario = dataclasses.replace(capacity_drop_scenario(Scenario()), duration=2.5)
+    _, result = simulate_case(scenario, name="drop")
+    summary = result.summary
+    assert summary["finite"]
+    assert summary["max_allocated_limit_ratio"] <= 1.0
+    assert summary["max_measured_limit_ratio"] <= 1.0
+    assert summary["max_joint_torque_ratio"] <= 1.0
+    assert summary["lyapunov_max_rise"] <= 1e-9
+    assert summary["max_grasp_residual"] < 1e-6
+    arm1, arm2 = (arm["measured"] for arm in summary["arms"])
+    assert arm2[2] == pytest.approx(7.40, abs=0.05)
+    assert arm1[2] == pytest.approx(26.01, abs=0.05)
+    assert arm1[3] == pytest.approx(3.72, abs=0.05)
+    assert arm2[3] == pytest.approx(3.72, abs=0.05)
+
+
+def test_explicit_euler_with_limits_it_cannot_resolve_is_refused():
+    scenario = capacity_drop_scenario(Scenario())
+    scenario.dynamic_allocation.limit_changes[0].value = 0.01  # N
+    with pytest.raises(ValueError, match="explicit_euler at 0.001 s is unstable"):
+        simulate_case(scenario, name="stiff")

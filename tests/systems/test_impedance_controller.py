@@ -1,0 +1,141 @@
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from diagrams.cooperative_plant import make_controller_plant
+from diagrams.scenario import Scenario
+from systems.impedance_controller import CartesianImpedanceController
+
+STIFFNESS = [1500.0, 1500.0, 1500.0, 60.0, 60.0, 60.0]
+DAMPING = [80.0, 80.0, 80.0, 4.0, 4.0, 4.0]
+
+
+@pytest.fixture(scope="module")
+def arm():
+    scenario = Scenario()
+    plant = make_controller_plant(scenario, 1)  # the light arm: 12 N·m wrist
+    q = np.array(scenario.arms[1].q_nominal)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    tool = plant.GetFrameByName("tool")
+    J = plant.CalcJacobianSpatialVelocity(
+        context,
+        JacobianWrtVariable.kV,
+        tool,
+        np.zeros(3),
+        plant.world_frame(),
+        plant.world_frame(),
+    )
+    return (
+        plant,
+        q,
+        tool.CalcPoseInWorld(context),
+        J,
+        plant.CalcGravityGeneralizedForces(context),
+    )
+
+
+def make(plant, q, nullspace=(0.0, 0.0), **kwargs):
+    return CartesianImpedanceController(
+        plant,
+        plant.GetFrameByName("tool"),
+        stiffness=kwargs.get("stiffness", STIFFNESS),
+        damping=DAMPING,
+        nullspace_stiffness=nullspace[0],
+        nullspace_damping=nullspace[1],
+        q_nominal=kwargs.get("q_nominal", q),
+    )
+
+
+def evaluate(dut, state, X_WT_desired, wrench):
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_arm_state().FixValue(context, state)
+    dut.get_input_port_desired_tool_pose().FixValue(context, X_WT_desired)
+    dut.get_input_port_desired_tool_spatial_velocity().FixValue(context, np.zeros(6))
+    dut.get_input_port_desired_wrench().FixValue(context, wrench)
+    return (
+        dut.get_output_port_joint_torques().Eval(context).copy(),
+        dut.get_output_port_torque_saturated().Eval(context).copy(),
+    )
+
+
+def test_at_the_target_the_torque_is_gravity_plus_j_transpose_f(arm):
+    plant, q, X_WT, J, tau_g = arm
+    dut = make(plant, q)
+    h_O = np.array([0.5, -0.3, 10.0, 0.4, 0.1, -0.2])  # (f; t), O aligned with T
+    R_WT = X_WT.rotation().matrix()
+    f_W, t_W = R_WT @ h_O[:3], R_WT @ h_O[3:]
+    tau, saturated = evaluate(dut, np.r_[q, np.zeros(7)], X_WT, h_O)
+    np.testing.assert_allclose(tau, -tau_g + J[:3].T @ t_W + J[3:].T @ f_W, atol=1e-9)
+    np.testing.assert_array_equal(saturated, 0.0)
+
+
+def test_a_displaced_target_adds_the_stiffness_wrench(arm):
+    plant, q, X_WT, J, tau_g = arm
+    dut = make(plant, q)
+    offset = RigidTransform(RollPitchYaw(0.0, 0.0, 0.01), [0.002, -0.001, 0.003])
+    X_desired = RigidTransform(
+        offset.rotation() @ X_WT.rotation(), X_WT.translation() + offset.translation()
+    )
+    tau, _ = evaluate(dut, np.r_[q, np.zeros(7)], X_desired, np.zeros(6))
+    force = np.array(STIFFNESS[:3]) * offset.translation()
+    torque = np.array(STIFFNESS[3:]) * np.array([0.0, 0.0, 0.01])
+    np.testing.assert_allclose(
+        tau, -tau_g + J[:3].T @ torque + J[3:].T @ force, atol=1e-6
+    )
+
+
+def test_the_posture_term_stays_in_the_null_space(arm):
+    plant, q, X_WT, J, _ = arm
+    q_nominal = q + np.array([0.1, -0.1, 0.2, 0.0, 0.1, 0.0, -0.2])
+    with_posture = make(plant, q, nullspace=(10.0, 2.0), q_nominal=q_nominal)
+    without = make(plant, q, q_nominal=q_nominal)
+    state = np.r_[q, np.zeros(7)]
+    tau_with, _ = evaluate(with_posture, state, X_WT, np.zeros(6))
+    tau_without, _ = evaluate(without, state, X_WT, np.zeros(6))
+    difference = tau_with - tau_without
+    assert np.linalg.norm(difference) > 0.1
+    # No task-space wrench: the difference is orthogonal to range(J^T).
+    np.testing.assert_allclose(J @ difference, 0.0, atol=1e-9)
+
+
+def test_torques_are_clipped_to_the_effort_limits(arm):
+    plant, q, X_WT, _, _ = arm
+    dut = make(plant, q)
+    tau, saturated = evaluate(dut, np.r_[q, np.zeros(7)], X_WT, [0, 0, 0, 0, 0, 500.0])
+    limits = plant.GetEffortUpperLimits()
+    assert np.all(np.abs(tau) <= limits)
+    assert saturated.max() == 1.0
+    np.testing.assert_array_equal(saturated, (np.abs(tau) == limits) * 1.0)
+
+
+def test_two_contexts_evaluate_independently(arm):
+    plant, q, X_WT, _, _ = arm
+    dut = make(plant, q)
+    first, second = dut.CreateDefaultContext(), dut.CreateDefaultContext()
+    for context, angles in ((first, q), (second, q + 0.05)):
+        dut.get_input_port_arm_state().FixValue(context, np.r_[angles, np.zeros(7)])
+        dut.get_input_port_desired_tool_pose().FixValue(context, X_WT)
+        dut.get_input_port_desired_tool_spatial_velocity().FixValue(
+            context, np.zeros(6)
+        )
+        dut.get_input_port_desired_wrench().FixValue(context, np.zeros(6))
+    port = dut.get_output_port_joint_torques()
+    before = port.Eval(first).copy()
+    port.Eval(second)
+    np.testing.assert_array_equal(port.Eval(first), before)
+    assert not np.allclose(before, port.Eval(second))
+
+
+@pytest.mark.parametrize(
+    "stiffness, message",
+    [
+        ([1.0] * 5, r"stiffness must have shape \(6,\) or \(6, 6\)"),
+        ([-1.0] * 6, "stiffness must be symmetric positive semidefinite"),
+    ],
+)
+def test_bad_gains_are_named(arm, stiffness, message):
+    plant, q, *_ = arm
+    with pytest.raises(ValueError, match=message):
+        make(plant, q, stiffness=stiffness)
