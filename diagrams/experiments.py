@@ -222,6 +222,8 @@ def plot_case(result: CaseResult, path: Path, arm_names) -> None:
     from matplotlib import pyplot as plt
 
     log = result.log
+    # Reaction forces exist only after the plant's first step.
+    stepped = log["time"] > 0.0
     figure, axes = plt.subplots(
         2, len(arm_names), figsize=(5 * len(arm_names), 6), sharex=True, squeeze=False
     )
@@ -229,7 +231,9 @@ def plot_case(result: CaseResult, path: Path, arm_names) -> None:
         for row, (axis, label) in enumerate(((2, "f_z (N)"), (3, "t_x (N·m)"))):
             ax = axes[row, column]
             ax.plot(
-                log["time"], log[f"{arm}.measured_wrench"][:, axis], label="measured"
+                log["time"][stepped],
+                log[f"{arm}.measured_wrench"][stepped, axis],
+                label="measured",
             )
             ax.plot(
                 log["time"],
@@ -245,6 +249,10 @@ def plot_case(result: CaseResult, path: Path, arm_names) -> None:
                     color="gray",
                     label="limit",
                 )
+            low, high = ax.get_ylim()
+            if high - low < 1.0:  # keep round-off from filling the axis
+                middle = 0.5 * (low + high)
+                ax.set_ylim(middle - 0.5, middle + 0.5)
             ax.set_title(f"{arm}: {label.split()[0]}")
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)

@@ -13,6 +13,7 @@ Notation:
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.grasp import skew
 from systems.wrench_convention import wrench_from_spatial_force
 
 
@@ -39,7 +40,9 @@ class GraspWrenchSensor(LeafSystem):
     flange's force on it (the reaction), its weight and the object's force,
     so h_i = reaction + m_C g, both shifted to T. C's inertial force under
     acceleration is not compensated (0.3 kg in our models: at 1 m/s^2 it is
-    0.3 N); the measurement is exact at rest.
+    0.3 N); the measurement is exact at rest. A discrete plant reports zero
+    reaction forces before its first step, so at t = 0 the output is only
+    -m_C g.
 
     Args:
         plant: the finalized simulation MultibodyPlant.
@@ -108,8 +111,8 @@ class GraspWrenchSensor(LeafSystem):
         p_TCcm_W = R_WC @ (self._p_CCcm - self._p_CT)
         t_W = (
             R_WJc @ reaction_Jc[3:]
-            + np.cross(p_TJc_W, R_WJc @ reaction_Jc[:3])
-            + np.cross(p_TCcm_W, self._weight_W)
+            + skew(p_TJc_W) @ (R_WJc @ reaction_Jc[:3])
+            + skew(p_TCcm_W) @ self._weight_W
         )
         R_OW = poses[self._object_index].rotation().matrix().T
         output.set_value(np.concatenate((R_OW @ f_W, R_OW @ t_W)))

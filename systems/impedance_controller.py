@@ -135,7 +135,9 @@ class CartesianImpedanceController(LeafSystem):
         if not (self._K_null >= 0.0 and self._D_null >= 0.0):
             raise ValueError("nullspace_stiffness and nullspace_damping must be >= 0")
         self._q_nominal = as_vector(q_nominal, joints, "q_nominal")
-        self._R_TO = (R_OT or RotationMatrix()).inverse().matrix()
+        # None when T is aligned with O (skips a product per step).
+        R_TO = (R_OT or RotationMatrix()).inverse().matrix()
+        self._R_TO = None if np.array_equal(R_TO, np.eye(3)) else R_TO
         self._effort_limit = controller_plant.GetEffortUpperLimits()
         if not np.isfinite(self._effort_limit).all():
             raise ValueError(
@@ -227,11 +229,12 @@ class CartesianImpedanceController(LeafSystem):
         error[3:] = X_WT_desired[:3, 3] - X_WT[:3, 3]
         error_rate = self._desired_velocity.Eval(context) - J @ v
         # Rows (f; t) of the desired wrench, rotated from O into W, then swapped.
-        f_t_W = self._desired_wrench.Eval(context).reshape(2, 3) @ (R_WT @ self._R_TO).T
-        task = f_t_W[::-1].ravel()
+        R_WO = R_WT if self._R_TO is None else R_WT @ self._R_TO
+        task = (self._desired_wrench.Eval(context).reshape(2, 3) @ R_WO.T)[::-1].ravel()
         task += self._gain(self._K_drake, error) + self._gain(self._D_drake, error_rate)
         posture = self._K_null * (self._q_nominal - q) - self._D_null * v
-        posture -= J.T @ _solve_spd(J @ J.T, J @ posture)
+        # J^T task + N^T posture = J^T (task - (J J^T)^-1 J posture) + posture.
+        task -= _solve_spd(J @ J.T, J @ posture)
         tau = J.T @ task + posture - plant.CalcGravityGeneralizedForces(plant_context)
         output.set_value(
             np.minimum(np.maximum(tau, -self._effort_limit), self._effort_limit)
