@@ -60,18 +60,6 @@ def _inverse_spd_3x3(A: list) -> list:
     ]
 
 
-def _matvec(A: list, x: list) -> list:
-    return [row[0] * x[0] + row[1] * x[1] + row[2] * x[2] for row in A]
-
-
-def _cross(u: list, v: list) -> list:
-    return [
-        u[1] * v[2] - u[2] * v[1],
-        u[2] * v[0] - u[0] * v[2],
-        u[0] * v[1] - u[1] * v[0],
-    ]
-
-
 class _Moments:
     """Virtual center of mass and coupling matrix of one weight vector w.
 
@@ -229,32 +217,107 @@ def compensation_matrix(p_OGs_O, beta, lam) -> np.ndarray:
     return blocks.reshape(-1, 6)
 
 
-def allocation_matrix(p_OGs_O, beta, lam=None) -> np.ndarray:
-    """Returns A = G_0^+(beta) + C(lam) H_Delta, shape (6N, 6) (eq. 12 as a map).
+#: S(e_x), S(e_y), S(e_z): S(r) X = sum_k r_k S(e_k) X.
+_UNIT_SKEWS = skew(np.eye(3))
+_I3 = np.eye(3)
 
-    allocate_wrench(F_O, ...) = A F_O, and A is a right inverse of the grasp
-    matrix (G A = I_6); with lam = None (lam = beta) it equals eq. (6).
-    Systems precompute A once, so allocating a wrench at run time is one
-    matrix-vector product.
+
+def _skew_of(u: list) -> np.ndarray:
+    """S(u) of a checked 3-list; skew() without its input checks."""
+    x, y, z = u
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+#: Allocation maps kept for repeated parameters (a control loop's case).
+ALLOCATION_CACHE_SIZE = 64
+_allocation_cache: dict = {}
+
+
+def _weighted_blocks(moments_beta: _Moments, moments_lam: _Moments) -> np.ndarray:
+    """The (N, 6, 6) blocks A_i of eq. (12), linear in the weighted points.
+
+    With beta-weighted rows u_i = beta_i (r_i, 1) and lam-weighted rows
+    v_i = lam_i (r_i, 1), block i of G_0^+ + C H_Delta is
+    sum_k u_ik N_k + u_i3 N_c - (sum_k v_ik M_k + v_i3 M_c), where
+    N_c = [I, S(Delta) K; 0, K], N_k = [0, -S(e_k) K; 0, 0],
+    M_c = [S(Delta_lam) K_lam S(Delta), 0; K_lam S(Delta), 0] and
+    M_k = [-S(e_k) K_lam S(Delta), 0; 0, 0]: two (N, 4) x (4, 36) products.
+    """
+    K = np.array(moments_beta.K)
+    S_Delta = _skew_of(moments_beta.Delta)
+    K_lam_S_Delta = np.array(moments_lam.K) @ S_Delta
+    nominal = np.zeros((4, 6, 6))
+    nominal[:3, :3, 3:] = -(_UNIT_SKEWS @ K)
+    nominal[3, :3, :3] = _I3
+    nominal[3, :3, 3:] = S_Delta @ K
+    nominal[3, 3:, 3:] = K
+    compensation = np.zeros((4, 6, 6))
+    compensation[:3, :3, :3] = -(_UNIT_SKEWS @ K_lam_S_Delta)
+    compensation[3, :3, :3] = _skew_of(moments_lam.Delta) @ K_lam_S_Delta
+    compensation[3, 3:, :3] = K_lam_S_Delta
+    if moments_lam is moments_beta:
+        blocks = moments_beta.weighted_points @ (nominal - compensation).reshape(4, 36)
+    else:
+        blocks = moments_beta.weighted_points @ nominal.reshape(
+            4, 36
+        ) - moments_lam.weighted_points @ compensation.reshape(4, 36)
+    return blocks.reshape(-1, 6, 6)
+
+
+def allocation_matrix(p_OGs_O, beta, lam=None) -> np.ndarray:
+    """Returns A, shape (6N, 6), the map of eq. (12): h = A F_O.
+
+    A = G_0^+(beta) + C(lam) H_Delta with the corrections of ERRATA item 2
+    (H_Delta: F_O -> h_Delta of eq. 11), built in closed form from the
+    weighted grasp points (see ``_weighted_blocks``): linear in N, a 3x3
+    inverse at most. A is a right inverse of the grasp matrix (G A = I_6);
+    with lam = None (lam = beta) it equals G^+(beta) of eq. (6).
+
+    Args:
+        p_OGs_O: grasp points from O, expressed in O, shape (N, 3), m.
+        beta: load shares, shape (N,), each in (0, 1), sum 1 (eq. 4).
+        lam: compensation weights, shape (N,), each in [0, 1], sum 1; None
+            means lam = beta, i.e. the optimum of problem (5).
     """
     p_OGs_O, beta, points, moments = _moments_of(p_OGs_O, beta)
-    lam = beta if lam is None else lam
-    return nominal_inverse(p_OGs_O, beta) + compensation_matrix(
-        p_OGs_O, beta, lam
-    ) @ _compensation_operator(moments)
+    moments_lam = moments
+    if lam is not None:
+        lam = as_compensation_weights(lam, p_OGs_O.shape[0], "lam")
+        moments_lam = _Moments(points, lam)
+    return _weighted_blocks(moments, moments_lam).reshape(-1, 6)
+
+
+def _cached_allocation_matrix(p_OGs_O, beta, lam) -> np.ndarray:
+    """allocation_matrix, remembered for the last ALLOCATION_CACHE_SIZE
+    parameter sets (keyed by their exact bytes; read-only)."""
+    p_OGs_O = as_float_array(p_OGs_O, "p_OGs_O")
+    beta = as_float_array(beta, "beta")
+    lam = None if lam is None else as_float_array(lam, "lam")
+    key = (
+        p_OGs_O.shape,
+        p_OGs_O.tobytes(),
+        beta.tobytes(),
+        None if lam is None else lam.tobytes(),
+    )
+    A = _allocation_cache.get(key)
+    if A is None:
+        A = allocation_matrix(p_OGs_O, beta, lam)
+        A.setflags(write=False)
+        if len(_allocation_cache) >= ALLOCATION_CACHE_SIZE:
+            _allocation_cache.pop(next(iter(_allocation_cache)))
+        _allocation_cache[key] = A
+    return A
 
 
 def allocate_wrench(F_O, p_OGs_O, beta, lam=None) -> np.ndarray:
     """Allocates the object wrench F_O to N rigid grasps (eq. 12, corrected).
 
-    Computes h = G_0^+(beta) F_O + C(lam) h_Delta with the corrections of
-    ERRATA item 2, in the equivalent closed form
-        a = K_beta t_o,   b = K_lam (Delta_beta x f_o),
-        f_i = beta_i (f_o + (Delta_beta - r_i) x a) - lam_i (Delta_lam - r_i) x b,
-        t_i = beta_i a - lam_i b,
-    which satisfies G h = F_O (eq. 1) for every valid lam and equals eq. (6)
-    when lam = beta. The 3x3 algebra is done once; the per-grasp part is one
-    (N, 4) x (4, 6) product per weight vector.
+    h = A F_O with A = ``allocation_matrix(p_OGs_O, beta, lam)``, i.e.
+    h = G_0^+(beta) F_O + C(lam) h_Delta with the corrections of ERRATA
+    item 2: G h = F_O (eq. 1) for every valid lam, and h is the optimum of
+    problem (5), eq. (6), when lam = beta. A depends only on the grasp
+    parameters and is remembered for repeated ones, so a loop over wrenches
+    with fixed grasps costs one matrix product per call.
 
     Args:
         F_O: desired object wrench (f_o; t_o) at O, expressed in O, shape (6,)
@@ -262,7 +325,7 @@ def allocate_wrench(F_O, p_OGs_O, beta, lam=None) -> np.ndarray:
         p_OGs_O: grasp points from O, expressed in O, shape (N, 3), m.
         beta: load shares, shape (N,), each in (0, 1), sum 1 (eq. 4).
         lam: compensation weights, shape (N,), each in [0, 1], sum 1; None
-            means lam = beta, i.e. the optimum of problem (5).
+            means lam = beta.
 
     Returns:
         The arm wrenches (f_1, t_1, ..., f_N, t_N) each arm applies to the
@@ -270,44 +333,10 @@ def allocate_wrench(F_O, p_OGs_O, beta, lam=None) -> np.ndarray:
         for a batch.
     """
     F_O = as_float_array(F_O, "F_O")
-    if F_O.shape != (6,):
+    if F_O.ndim != 1 or F_O.shape != (6,) or not math.isfinite(F_O.sum()):
         F_O = as_wrenches(F_O, "F_O")
-        return F_O @ allocation_matrix(p_OGs_O, beta, lam).T
-    f_o, t_o = F_O[:3].tolist(), F_O[3:].tolist()
-    if not math.isfinite(sum(f_o) + sum(t_o)):
-        as_wrenches(F_O, "F_O")
-    p_OGs_O, beta, points, moments = _moments_of(p_OGs_O, beta)
-    Delta_x_f_o = _cross(moments.Delta, f_o)
-    if lam is None:
-        # lam = beta: a - b = K (t_o - Delta x f_o) carries both terms.
-        a = _matvec(moments.K, [t - c for t, c in zip(t_o, Delta_x_f_o, strict=True)])
-        force = [f + c for f, c in zip(f_o, _cross(moments.Delta, a), strict=True)]
-        return (moments.weighted_points @ _rows_of(a, force, a)).ravel()
-    lam = as_compensation_weights(lam, p_OGs_O.shape[0], "lam")
-    moments_lam = _Moments(points, lam)
-    a = _matvec(moments.K, t_o)
-    b = _matvec(moments_lam.K, Delta_x_f_o)
-    force = [f + c for f, c in zip(f_o, _cross(moments.Delta, a), strict=True)]
-    nominal = moments.weighted_points @ _rows_of(a, force, a)
-    compensation = moments_lam.weighted_points @ _rows_of(
-        b, _cross(moments_lam.Delta, b), b
-    )
-    return (nominal - compensation).ravel()
-
-
-def _rows_of(u: list, force: list, torque: list) -> np.ndarray:
-    """The 4x6 matrix B with w_i (r_i, 1) B = w_i (force - r_i x u; torque).
-
-    For a row vector r, r S(u) = r x u, so the top three rows are -S(u).
-    """
-    return np.array(
-        [
-            [0.0, u[2], -u[1], 0.0, 0.0, 0.0],
-            [-u[2], 0.0, u[0], 0.0, 0.0, 0.0],
-            [u[1], -u[0], 0.0, 0.0, 0.0, 0.0],
-            [*force, *torque],
-        ]
-    )
+    A = _cached_allocation_matrix(p_OGs_O, beta, lam)
+    return A @ F_O if F_O.ndim == 1 else F_O @ A.T
 
 
 def zero_offset_weights(p_OGs_O) -> np.ndarray:
