@@ -26,7 +26,13 @@ DynamicAllocator and ``max_stable_euler_step``).
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, ContinuousStateIndex, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    ContinuousStateIndex,
+    LeafSystem,
+    ValueProducer,
+)
 
 from systems.grasp import grasp_matrix
 from systems.static_allocation import allocation_matrix
@@ -227,6 +233,17 @@ class DynamicAllocator(LeafSystem):
         self._wrench_limits = self.DeclareVectorInputPort("wrench_limits", size)
         reads_h_tilde = {self.xc_ticket(), self._static_arm_wrenches.ticket()}
         reads_limits = reads_h_tilde | {self._wrench_limits.ticket()}
+        # Checked and floored limits, recomputed only when the input changes.
+        self._floored_limits = self.DeclareCacheEntry(
+            "floored_wrench_limits",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros(size)).Clone,
+                calc=lambda context, value: value.set_value(
+                    check_limits(self._wrench_limits.Eval(context), size)
+                ),
+            ),
+            {self._wrench_limits.ticket()},
+        )
         # Output ports are cached: the other outputs and the derivatives read
         # h_tilde through this one.
         self._arm_wrenches = self.DeclareVectorOutputPort(
@@ -291,11 +308,7 @@ class DynamicAllocator(LeafSystem):
         return self._state
 
     def _h_tilde_and_limits(self, context):
-        h_tilde = self._arm_wrenches.Eval(context)
-        hbar = check_limits(
-            self._wrench_limits.Eval(context), h_tilde.size, "wrench_limits"
-        )
-        return h_tilde, hbar
+        return self._arm_wrenches.Eval(context), self._floored_limits.Eval(context)
 
     def _calc_arm_wrenches(self, context, output: BasicVector):
         w = context.get_continuous_state_vector().CopyToVector()

@@ -1,0 +1,434 @@
+"""Benchmarks: allocation against solvers, scaling in N, the full stack's speed.
+
+    python -m benchmarks.run [--quick] [--json FILE] [--update-readme] [--profile]
+
+Every number comes from this one run, side by side, because these machines
+are noisy; times are medians of repeated batches, in µs per call unless
+named otherwise. Timings are never asserted in tests; this command checks
+the targets of issue 7 and prints which hold.
+"""
+
+import argparse
+import cProfile
+import json
+import os
+import platform
+import pstats
+import re
+import sys
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.systems.analysis import Simulator
+
+from diagrams.cooperative_stack import build_cooperative_stack
+from diagrams.joint_hold import build_joint_hold_diagram
+from diagrams.scenario import Scenario
+from systems.contact_forces import (
+    hold_force_along_direction,
+    hold_force_directions,
+    optimal_hold_force,
+)
+from systems.dynamic_allocator import DynamicAllocator
+from systems.grasp import grasp_matrix
+from systems.static_allocation import allocate_wrench, allocation_matrix
+from systems.static_allocator import StaticAllocator
+
+SIZES = (2, 4, 8, 16, 32, 64)
+ROOT = Path(__file__).resolve().parents[1]
+README_BEGIN = "<!-- benchmarks:begin -->"
+README_END = "<!-- benchmarks:end -->"
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import pydrake
+
+    version = getattr(pydrake, "__version__", None) or _drake_version()
+    return (
+        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()},"
+        f" drake {version}, numpy {np.__version__}"
+    )
+
+
+def _drake_version() -> str:
+    from importlib.metadata import version
+
+    return version("drake")
+
+
+def median_us(function, *, calls: int, repeats: int) -> float:
+    """Median over ``repeats`` batches of the time per call, µs."""
+    times = timeit.repeat(function, number=calls, repeat=repeats)
+    return float(np.median(times) / calls * 1e6)
+
+
+def random_grasp(count: int, seed: int):
+    rng = np.random.default_rng(seed)
+    p_OGs_O = rng.uniform(-1.0, 1.0, (count, 3))
+    beta = rng.uniform(0.1, 1.0, count)
+    return p_OGs_O, beta / beta.sum(), rng.normal(scale=10.0, size=6)
+
+
+def lstsq_allocation(F_O, p_OGs_O, beta):
+    """Weighted least norm of problem (5), G built per call (numpy)."""
+    scale = np.repeat(np.sqrt(beta), 6)
+    return scale * np.linalg.lstsq(grasp_matrix(p_OGs_O) * scale, F_O, rcond=None)[0]
+
+
+_OSQP = OsqpSolver()
+_OSQP_OPTIONS = SolverOptions()
+for _name, _value in (
+    ("eps_abs", 1e-10),
+    ("eps_rel", 1e-10),
+    ("polishing", 1),
+    ("max_iter", 20000),
+):
+    _OSQP_OPTIONS.SetOption(OsqpSolver.id(), _name, _value)
+
+
+def qp_allocation(F_O, p_OGs_O, beta):
+    """Problem (5) through MathematicalProgram, OSQP named explicitly."""
+    count = len(beta)
+    prog = MathematicalProgram()
+    h = prog.NewContinuousVariables(6 * count, "h")
+    prog.AddQuadraticCost(
+        np.diag(np.repeat(2.0 / beta, 6)), np.zeros(6 * count), h, True
+    )
+    prog.AddLinearEqualityConstraint(grasp_matrix(p_OGs_O), F_O, h)
+    result = _OSQP.Solve(prog, None, _OSQP_OPTIONS)
+    if not result.is_success():
+        raise RuntimeError(f"OSQP failed: {result.get_solution_result()}")
+    return result.GetSolution(h)
+
+
+def allocation_row(count: int, scale: int) -> dict:
+    """One N: every method on the same random grasp and wrench."""
+    p_OGs_O, beta, F_O = random_grasp(count, seed=count)
+    closed = allocate_wrench(F_O, p_OGs_O, beta)
+    A = allocation_matrix(p_OGs_O, beta)
+    difference = max(
+        np.abs(lstsq_allocation(F_O, p_OGs_O, beta) - closed).max(),
+        np.abs(qp_allocation(F_O, p_OGs_O, beta) - closed).max(),
+    )
+    return {
+        "N": count,
+        # allocate_wrench in a loop over wrenches with fixed grasps: its
+        # parameter cache is warm, as in a control loop.
+        "closed_form_us": median_us(
+            lambda: allocate_wrench(F_O, p_OGs_O, beta), calls=400 * scale, repeats=5
+        ),
+        # The closed-form map built anew for every call (new grasps each time).
+        "closed_form_cold_us": median_us(
+            lambda: allocation_matrix(p_OGs_O, beta) @ F_O, calls=100 * scale, repeats=5
+        ),
+        "precomputed_us": median_us(lambda: A @ F_O, calls=2000 * scale, repeats=5),
+        "lstsq_us": median_us(
+            lambda: lstsq_allocation(F_O, p_OGs_O, beta), calls=100 * scale, repeats=5
+        ),
+        "qp_us": median_us(
+            lambda: qp_allocation(F_O, p_OGs_O, beta),
+            calls=max(2, 20 * scale // max(1, count // 16)),
+            repeats=3,
+        ),
+        "max_abs_diff": float(difference),
+    }
+
+
+def static_allocation(quick: bool) -> list[dict]:
+    scale = 1 if quick else 5
+    return [allocation_row(count, scale) for count in SIZES]
+
+
+def growth_exponents(rows: list[dict]) -> dict:
+    """Slope of log(time) against log(N), per method."""
+    sizes = np.log([row["N"] for row in rows])
+    return {
+        key: float(np.polyfit(sizes, np.log([row[key] for row in rows]), 1)[0])
+        for key in ("closed_form_us", "closed_form_cold_us", "lstsq_us", "qp_us")
+    }
+
+
+def batched(quick: bool) -> dict:
+    p_OGs_O, beta, _ = random_grasp(2, seed=7)
+    wrenches = np.random.default_rng(8).normal(size=(10_000, 6))
+    batch = allocate_wrench(wrenches, p_OGs_O, beta)
+    one_by_one = np.array([allocate_wrench(F, p_OGs_O, beta) for F in wrenches[:50]])
+    seconds = (
+        median_us(lambda: allocate_wrench(wrenches, p_OGs_O, beta), calls=5, repeats=5)
+        / 1e6
+    )
+    return {
+        "wrenches": len(wrenches),
+        "N": 2,
+        "us_per_wrench": seconds / len(wrenches) * 1e6,
+        "max_abs_diff": float(np.abs(batch[:50] - one_by_one).max()),
+    }
+
+
+def dynamic_allocator_context():
+    """The Sec. V beam's DynamicAllocator with arm 2's f_z limit at 12 N."""
+    p_OGs_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
+    allocator = DynamicAllocator(p_OGs_O, [0.5, 0.5], 100.0, 0.05)
+    context = allocator.CreateDefaultContext()
+    static = allocate_wrench([0.0, 0.0, 33.4, 0.0, 0.0, 0.0], p_OGs_O, [0.5, 0.5])
+    limits = np.tile([50.0, 50.0, 50.0, 10.0, 10.0, 10.0], 2)
+    limits[8] = 12.0
+    allocator.get_input_port_static_arm_wrenches().FixValue(context, static)
+    allocator.get_input_port_wrench_limits().FixValue(context, limits)
+    return allocator, context
+
+
+def system_step(quick: bool) -> dict:
+    """µs per evaluation after a change of input or state (the per-step case)."""
+    calls = 500 if quick else 3000
+    p_OGs_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
+    allocator = StaticAllocator(p_OGs_O, [0.7, 0.3])
+    context = allocator.CreateDefaultContext()
+    port = allocator.get_input_port_desired_object_wrench()
+    output = allocator.get_output_port_desired_arm_wrenches()
+    wrench = np.array([0.0, 0.0, 33.4, 0.0, 0.0, 0.0])
+
+    def fix_only():
+        wrench[0] += 1e-9
+        port.FixValue(context, wrench)
+
+    def static_step():
+        fix_only()
+        output.Eval(context)
+
+    dynamic, dynamic_context = dynamic_allocator_context()
+    derivatives = dynamic.AllocateTimeDerivatives()
+    state = np.zeros(12)
+
+    def set_only():
+        state[0] += 1e-9
+        dynamic_context.SetContinuousState(state)
+
+    def dynamic_step():
+        set_only()
+        dynamic.CalcTimeDerivatives(dynamic_context, derivatives)
+
+    fix = median_us(fix_only, calls=calls, repeats=5)
+    set_state = median_us(set_only, calls=calls, repeats=5)
+    return {
+        "static_allocator_us": median_us(static_step, calls=calls, repeats=5) - fix,
+        "dynamic_allocator_derivative_us": median_us(
+            dynamic_step, calls=calls, repeats=5
+        )
+        - set_state,
+        "input_change_overhead_us": fix,
+        "state_change_overhead_us": set_state,
+    }
+
+
+def full_stack(quick: bool, *, profile: bool = False) -> dict:
+    """Case 2 of hold-beam against the C++ PidController hold, same plant."""
+    seconds = 2.0 if quick else 5.0
+    scenario = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
+    stack = build_cooperative_stack(scenario)
+    simulator = Simulator(stack.diagram)
+    simulator.Initialize()
+    profiler = cProfile.Profile() if profile else None
+    start = time.perf_counter()
+    if profiler:
+        profiler.enable()
+    simulator.AdvanceTo(seconds)
+    if profiler:
+        profiler.disable()
+    wall = time.perf_counter() - start
+    baseline = build_joint_hold_diagram(scenario)
+    baseline_simulator = Simulator(baseline.diagram)
+    baseline_simulator.Initialize()
+    start = time.perf_counter()
+    baseline_simulator.AdvanceTo(seconds)
+    baseline_wall = time.perf_counter() - start
+    if profiler:
+        pstats.Stats(profiler, stream=sys.stdout).sort_stats("tottime").print_stats(12)
+    return {
+        "sim_seconds": seconds,
+        "wall_seconds": wall,
+        "real_time_factor": seconds / wall,
+        "baseline_wall_seconds": baseline_wall,
+        "baseline_real_time_factor": seconds / baseline_wall,
+        "wall_ratio": wall / baseline_wall,
+    }
+
+
+def hold_force(quick: bool) -> dict:
+    """The exact SOCP against the paper's closed-form direction method."""
+    calls = 20 if quick else 100
+    p_OCs_O = np.array([[-1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    normals = np.array(
+        [[np.sqrt(2) / 2, -np.sqrt(2) / 2, 0.0], [-np.sqrt(3) / 2, -0.5, 0.0]]
+    )
+    f_moving = np.array([[0.0, 2 / 3, 0.0], [0.0, 1 / 3, 0.0]])
+    angles = np.deg2rad([90.0, 200.0, 340.0])
+    disc = np.column_stack((np.cos(angles), np.sin(angles), np.zeros(3)))
+    cases = {
+        "object_a": (p_OCs_O, normals, 0.5, f_moving),
+        "disc_3": (disc, -disc, 0.6, np.tile([0.0, 0.0, 1 / 3], (3, 1))),
+    }
+    results = {}
+    for name, (points, cone_normals, eta, moving) in cases.items():
+
+        def paper(points=points, cone_normals=cone_normals, eta=eta, moving=moving):
+            return [
+                hold_force_along_direction(cone_normals, eta, moving, direction)
+                for direction in hold_force_directions(points, cone_normals)
+            ]
+
+        def socp(points=points, cone_normals=cone_normals, eta=eta, moving=moving):
+            return optimal_hold_force(points, cone_normals, eta, moving)
+
+        best = min(result.cost for result in paper() if result.feasible)
+        results[name] = {
+            "paper_method_us": median_us(paper, calls=calls, repeats=3),
+            "socp_us": median_us(socp, calls=calls, repeats=3),
+            "paper_cost": best,
+            "socp_cost": socp().cost,
+        }
+    return results
+
+
+TARGETS = (
+    ("closed form >= 10x faster than the QP at N = 2", "qp_speedup_2", 10.0),
+    ("closed form >= 30x faster than the QP at N = 32", "qp_speedup_32", 30.0),
+    ("closed form >= 5x faster than lstsq at N = 32", "lstsq_speedup_32", 5.0),
+    ("closed form growth in N at most linear (exponent <= 1)", "growth", None),
+    ("batched <= 2 µs per wrench", "batched", 2.0),
+    ("full stack wall_ratio <= 3", "wall_ratio", 3.0),
+    ("full stack real-time factor >= 1", "real_time_factor", 1.0),
+)
+
+
+def check_targets(results: dict) -> list[dict]:
+    rows = {row["N"]: row for row in results["static_allocation"]}
+    values = {
+        "qp_speedup_2": rows[2]["qp_us"] / rows[2]["closed_form_us"],
+        "qp_speedup_32": rows[32]["qp_us"] / rows[32]["closed_form_us"],
+        "lstsq_speedup_32": rows[32]["lstsq_us"] / rows[32]["closed_form_us"],
+        "growth": results["growth_exponents"]["closed_form_us"],
+        "batched": results["batched"]["us_per_wrench"],
+        "wall_ratio": results["full_stack"]["wall_ratio"],
+        "real_time_factor": results["full_stack"]["real_time_factor"],
+    }
+    checks = []
+    for text, key, bound in TARGETS:
+        value = values[key]
+        if key == "growth":
+            met = value <= 1.0
+        elif key in ("batched", "wall_ratio"):
+            met = value <= bound
+        else:
+            met = value >= bound
+        checks.append({"target": text, "value": value, "met": bool(met)})
+    return checks
+
+
+def format_table(results: dict) -> str:
+    lines = [
+        f"Machine: {results['machine']}; {results['mode']} run.",
+        "",
+        "| N | closed form (µs) | closed form, cold (µs) | precomputed A F (µs) |"
+        " lstsq, G per call (µs) | QP, OSQP (µs) | max diff |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in results["static_allocation"]:
+        lines.append(
+            f"| {row['N']} | {row['closed_form_us']:.1f}"
+            f" | {row['closed_form_cold_us']:.1f}"
+            f" | {row['precomputed_us']:.2f} | {row['lstsq_us']:.1f} |"
+            f" {row['qp_us']:.0f} | {row['max_abs_diff']:.1e} |"
+        )
+    growth = results["growth_exponents"]
+    stack = results["full_stack"]
+    step = results["system_step"]
+    lines += [
+        "",
+        "Growth exponents in N: closed form {closed_form_us:.2f}, cold"
+        " {closed_form_cold_us:.2f}, lstsq {lstsq_us:.2f}, QP {qp_us:.2f}.".format(
+            **growth
+        ),
+        f"Batched: {results['batched']['us_per_wrench']:.3f} µs per wrench"
+        f" (10^4 wrenches, N = 2).",
+        f"System steps: StaticAllocator {step['static_allocator_us']:.1f} µs,"
+        f" DynamicAllocator derivative {step['dynamic_allocator_derivative_us']:.1f}"
+        " µs (N = 2, net of the input/state change).",
+        f"Full stack, hold-beam case 2, {stack['sim_seconds']:g} s: wall"
+        f" {stack['wall_seconds']:.2f} s (real-time factor"
+        f" {stack['real_time_factor']:.2f}); C++ PidController baseline"
+        f" {stack['baseline_wall_seconds']:.2f} s (factor"
+        f" {stack['baseline_real_time_factor']:.2f}); wall ratio"
+        f" {stack['wall_ratio']:.2f}.",
+    ]
+    for name, row in results["hold_force"].items():
+        lines.append(
+            f"Hold force, {name}: paper method {row['paper_method_us']:.0f} µs (cost"
+            f" {row['paper_cost']:.4f} N^2), SOCP {row['socp_us']:.0f} µs (cost"
+            f" {row['socp_cost']:.4f} N^2)."
+        )
+    lines += ["", "| target | value | met |", "|---|---|---|"]
+    for check in results["targets"]:
+        lines.append(
+            f"| {check['target']} | {check['value']:.3g} |"
+            f" {'yes' if check['met'] else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
+def update_readme(table: str) -> None:
+    path = ROOT / "README.md"
+    text = path.read_text()
+    block = f"{README_BEGIN}\n{table}\n{README_END}"
+    pattern = re.compile(re.escape(README_BEGIN) + ".*?" + re.escape(README_END), re.S)
+    if pattern.search(text) is None:
+        raise ValueError(f"README.md has no {README_BEGIN} ... {README_END} section")
+    path.write_text(pattern.sub(lambda _: block, text))
+
+
+def run(quick: bool, *, profile: bool = False) -> dict:
+    results = {"machine": machine(), "mode": "quick" if quick else "full"}
+    results["static_allocation"] = static_allocation(quick)
+    results["growth_exponents"] = growth_exponents(results["static_allocation"])
+    results["batched"] = batched(quick)
+    results["system_step"] = system_step(quick)
+    results["full_stack"] = full_stack(quick, profile=profile)
+    results["hold_force"] = hold_force(quick)
+    results["targets"] = check_targets(results)
+    return results
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.run")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument("--json", type=Path, help="write the results here")
+    parser.add_argument(
+        "--update-readme", action="store_true", help="rewrite README's table"
+    )
+    parser.add_argument(
+        "--profile", action="store_true", help="cProfile the full-stack run"
+    )
+    arguments = parser.parse_args(argv)
+    results = run(arguments.quick, profile=arguments.profile)
+    table = format_table(results)
+    print(table)
+    if arguments.json:
+        arguments.json.write_text(json.dumps(results, indent=2) + "\n")
+    if arguments.update_readme:
+        update_readme(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
