@@ -18,12 +18,16 @@ clipped to the model's effort limits.
 """
 
 import numpy as np
-from pydrake.common.value import AbstractValue, Value
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 from scipy.linalg.lapack import dposv
 
+from systems.controller_plant import (
+    check_controller_plant,
+    declare_plant_context_cache,
+)
 from systems.object_inverse_dynamics import rotation_vector
 from systems.validation import as_float_array, as_vector, require_finite
 from systems.wrench_convention import wrench_to_drake_order
@@ -123,8 +127,7 @@ class CartesianImpedanceController(LeafSystem):
         R_OT: RotationMatrix | None = None,
     ):
         super().__init__()
-        if not controller_plant.is_finalized():
-            raise ValueError("controller_plant must be finalized")
+        effort_limits = check_controller_plant(controller_plant)
         self._plant = controller_plant
         self._tool_frame = tool_frame
         joints = controller_plant.num_velocities()
@@ -138,11 +141,7 @@ class CartesianImpedanceController(LeafSystem):
         # None when T is aligned with O (skips a product per step).
         R_TO = (R_OT or RotationMatrix()).inverse().matrix()
         self._R_TO = None if np.array_equal(R_TO, np.eye(3)) else R_TO
-        self._effort_limit = controller_plant.GetEffortUpperLimits()
-        if not np.isfinite(self._effort_limit).all():
-            raise ValueError(
-                "controller_plant: every joint needs a finite effort limit"
-            )
+        self._effort_limit = effort_limits
         self._K_drake = _in_drake_order(self._K)
         self._D_drake = _in_drake_order(self._D)
         self._joints = joints
@@ -157,13 +156,8 @@ class CartesianImpedanceController(LeafSystem):
             "desired_tool_spatial_velocity", 6
         )
         self._desired_wrench = self.DeclareVectorInputPort("desired_wrench", 6)
-        self._plant_context = self.DeclareCacheEntry(
-            "plant_context",
-            ValueProducer(
-                allocate=Value(controller_plant.CreateDefaultContext()).Clone,
-                calc=self._calc_plant_context,
-            ),
-            {self._arm_state.ticket()},
+        self._plant_context = declare_plant_context_cache(
+            self, controller_plant, self._arm_state
         )
         reads = {
             self._plant_context.ticket(),
@@ -201,11 +195,6 @@ class CartesianImpedanceController(LeafSystem):
 
     def get_output_port_torque_saturated(self):
         return self._torque_saturated
-
-    def _calc_plant_context(self, context, plant_context_value):
-        self._plant.SetPositionsAndVelocities(
-            plant_context_value.get_mutable_value(), self._arm_state.Eval(context)
-        )
 
     def _calc_joint_torques(self, context, output: BasicVector):
         plant = self._plant

@@ -21,13 +21,16 @@ the printed formula for comparison.
 """
 
 import numpy as np
-from pydrake.common.value import Value
 from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from systems.controller_plant import (
+    check_controller_plant,
+    declare_plant_context_cache,
+)
 from systems.validation import as_float_array, require_finite
 
 #: Axis names of a wrench in (force; torque) order.
@@ -108,26 +111,16 @@ class PayloadLimits(LeafSystem):
         max_limit: float = 1e4,
     ):
         super().__init__()
-        if not controller_plant.is_finalized():
-            raise ValueError("controller_plant must be finalized")
+        effort_limits = check_controller_plant(controller_plant)
         self._plant = controller_plant
         self._tool_frame = tool_frame
         self._R_OT = (R_OT or RotationMatrix()).matrix()
         self._max_limit = float(max_limit)
-        self._tau_max = controller_plant.GetEffortUpperLimits()
-        if not np.isfinite(self._tau_max).all():
-            raise ValueError(
-                "controller_plant: every joint needs a finite effort limit"
-            )
+        self._tau_max = effort_limits
         state_size = controller_plant.num_multibody_states()
         self._arm_state = self.DeclareVectorInputPort("arm_state", state_size)
-        self._plant_context = self.DeclareCacheEntry(
-            "plant_context",
-            ValueProducer(
-                allocate=Value(controller_plant.CreateDefaultContext()).Clone,
-                calc=self._calc_plant_context,
-            ),
-            {self._arm_state.ticket()},
+        self._plant_context = declare_plant_context_cache(
+            self, controller_plant, self._arm_state
         )
         self._wrench_limits = self.DeclareVectorOutputPort(
             "wrench_limits",
@@ -141,11 +134,6 @@ class PayloadLimits(LeafSystem):
 
     def get_output_port_wrench_limits(self):
         return self._wrench_limits
-
-    def _calc_plant_context(self, context, plant_context_value):
-        self._plant.SetPositionsAndVelocities(
-            plant_context_value.get_mutable_value(), self._arm_state.Eval(context)
-        )
 
     def _calc_wrench_limits(self, context, output: BasicVector):
         plant_context = self._plant_context.Eval(context)

@@ -71,8 +71,9 @@ class _Moments:
 
     ``weighted_points`` (N, 4) holds the rows w_i (r_i, 1): one product of it
     with the homogeneous points gives every moment at once, and one product
-    with a 4x6 matrix gives the arm wrenches (see allocate_wrench). Delta and
-    K are Python lists: the 3x3 algebra is cheapest in floats.
+    with a 4x36 matrix gives the blocks of the allocation (see
+    ``_weighted_blocks``). Delta and K are Python lists: the 3x3 algebra is
+    cheapest in floats.
     """
 
     __slots__ = ("Delta", "K", "weighted_points", "spread")

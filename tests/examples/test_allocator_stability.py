@@ -1,16 +1,7 @@
-import subprocess
-import sys
-from pathlib import Path
-
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+from tests.examples import run_example
 
 
 def test_allocator_stability_example_reports_both_cases_stable():
-    output = subprocess.run(
-        [sys.executable, str(EXAMPLES / "allocator_stability.py")],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
+    output = run_example("allocator_stability.py").stdout
     assert output.count("stable: True") == 2
     assert "26.007" in output and "7.396" in output

@@ -1,18 +1,10 @@
 import json
-import subprocess
-import sys
-from pathlib import Path
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+from tests.examples import run_example
 
 
 def test_show_plant_writes_the_replay_graph_and_check(tmp_path):
-    subprocess.run(
-        [sys.executable, str(EXAMPLES / "show_plant.py"), "--out", str(tmp_path)],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
+    run_example("show_plant.py", "--out", str(tmp_path))
     check = json.loads((tmp_path / "plant_check.json").read_text())
     assert check["grasp_error_m"] < 1e-6 and check["grasp_error_rad"] < 1e-6
     assert check["beam_drift_m"] < 1e-3
@@ -26,10 +18,6 @@ def test_show_plant_writes_the_replay_graph_and_check(tmp_path):
 def test_show_plant_reports_an_unwritable_folder_in_one_line(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    result = subprocess.run(
-        [sys.executable, str(EXAMPLES / "show_plant.py"), "--out", str(blocker / "x")],
-        capture_output=True,
-        text=True,
-    )
+    result = run_example("show_plant.py", "--out", str(blocker / "x"), check=False)
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "Traceback" not in result.stderr

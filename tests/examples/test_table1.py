@@ -1,17 +1,8 @@
-import subprocess
-import sys
-from pathlib import Path
-
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+from tests.examples import run_example
 
 
 def test_table1_prints_the_computed_rows():
-    output = subprocess.run(
-        [sys.executable, str(EXAMPLES / "table1.py")],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
+    output = run_example("table1.py").stdout
     assert "A h_1 computed            0.000    6.087" in output
     assert (
         "C h_1 computed            0.000    7.000    0.000    0.000    0.000    4.000"

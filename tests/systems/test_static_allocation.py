@@ -109,7 +109,7 @@ def test_eq_6_is_the_optimum_of_problem_5(data):
 
 @given(st.data())
 def test_eq_6_equals_a_drake_qp_of_problem_5(data):
-    p_OGs_O = data.draw(grasps(max_count=5))
+    p_OGs_O = data.draw(grasps(max_count=8))
     beta = data.draw(shares(len(p_OGs_O)))
     F_O = data.draw(wrenches())
     h = allocate_wrench(F_O, p_OGs_O, beta)

@@ -1,0 +1,38 @@
+"""Shared plumbing of the systems that compute an arm's kinematics.
+
+Such systems take a finalized *controller plant* of that arm alone (never the
+simulation plant) and keep its Context in a cache entry that depends on the
+arm-state input, so that two Contexts of one diagram evaluate independently.
+"""
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import ValueProducer
+
+
+def check_controller_plant(plant, name: str = "controller_plant") -> np.ndarray:
+    """Raises unless ``plant`` is finalized with finite effort limits;
+    returns those limits (N·m, one per joint)."""
+    if not plant.is_finalized():
+        raise ValueError(f"{name} must be finalized")
+    effort_limits = plant.GetEffortUpperLimits()
+    if not np.isfinite(effort_limits).all():
+        raise ValueError(f"{name}: every joint needs a finite effort limit")
+    return effort_limits
+
+
+def declare_plant_context_cache(system, plant, arm_state_port):
+    """A cache entry holding a Context of ``plant`` at the arm state (q; v)."""
+
+    def set_state(context, plant_context_value):
+        plant.SetPositionsAndVelocities(
+            plant_context_value.get_mutable_value(), arm_state_port.Eval(context)
+        )
+
+    return system.DeclareCacheEntry(
+        "plant_context",
+        ValueProducer(
+            allocate=Value(plant.CreateDefaultContext()).Clone, calc=set_state
+        ),
+        {arm_state_port.ticket()},
+    )
