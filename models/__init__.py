@@ -1,7 +1,7 @@
 """coopdrake's robot and object models, one Drake package: coopdrake_models.
 
 Every model is local (``package://coopdrake_models/...``); nothing is fetched
-at run time, unlike ``package://drake_models``.
+at run time (Drake's own drake_models package downloads and fails offline).
 """
 
 from pathlib import Path
