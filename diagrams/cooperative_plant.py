@@ -33,7 +33,7 @@ from pydrake.solvers import SnoptSolver, SolverOptions
 from diagrams.scenario import Scenario
 from models import configure_parser
 from systems.grasp_wrench_sensor import GraspWrenchSensor
-from systems.wrench_convention import wrench_to_drake_order
+from systems.wrench_convention import rotated_to_drake_order
 
 #: Names shared by the arm models.
 BASE_LINK = "link0"
@@ -359,8 +359,6 @@ def holding_torques(arm: ArmHandles, q, h_O, R_WO) -> np.ndarray:
         world,
         world,
     )
-    R_WO = np.asarray(R_WO, dtype=float)
-    h_W = np.concatenate((R_WO @ h_O[:3], R_WO @ h_O[3:]))
     return -plant.CalcGravityGeneralizedForces(context) + J_V_WT_W.T @ (
-        wrench_to_drake_order(h_W)
+        rotated_to_drake_order(R_WO, h_O)
     )

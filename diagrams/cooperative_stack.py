@@ -19,7 +19,7 @@ from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplex
 
 from diagrams.allocator import build_allocator_diagram
 from diagrams.cooperative_plant import CooperativePlant, build_cooperative_plant
-from diagrams.scenario import WRENCH_AXES, Scenario
+from diagrams.scenario import Scenario
 from diagrams.visualization import add_recording_visualizer
 from systems.dynamic_allocator import max_stable_euler_step, null_space_projector
 from systems.impedance_controller import CartesianImpedanceController
@@ -30,6 +30,7 @@ from systems.payload_limits import (
     scripted_wrench_limits,
     wrench_limit_profile,
 )
+from systems.wrench_convention import WRENCH_AXES
 
 #: Sampling period (s) of the loggers.
 LOG_PERIOD = 0.01

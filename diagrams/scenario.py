@@ -11,7 +11,6 @@ Units: m, rad, s, N, N·m; poses are ``pydrake.common.schema.Transform``
 (``translation: [x, y, z]``, ``rotation: !Rpy {deg: [r, p, y]}``).
 """
 
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,9 +18,6 @@ from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
 
 from models import model_url
-
-#: Wrench axis names, (force; torque) order, for limit changes.
-WRENCH_AXES = ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z")
 
 
 def _transform(x: float, y: float, z: float) -> Transform:
@@ -165,8 +161,3 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
         return yaml_load_typed(schema=Scenario, data=data or "{}")
     except (RuntimeError, ValueError, TypeError) as error:
         raise ValueError(f"{source}: {error}") from error
-
-
-def with_weights(scenario: Scenario, beta, lam=None) -> Scenario:
-    """A copy of ``scenario`` with other load shares and compensation weights."""
-    return dataclasses.replace(scenario, beta=list(beta), lam=list(lam or []))

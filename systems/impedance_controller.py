@@ -30,7 +30,7 @@ from systems.controller_plant import (
 )
 from systems.object_inverse_dynamics import rotation_vector
 from systems.validation import as_float_array, as_vector, require_finite
-from systems.wrench_convention import wrench_to_drake_order
+from systems.wrench_convention import rotated_to_drake_order
 
 
 def _gain_matrix(gain, name: str) -> np.ndarray:
@@ -64,20 +64,26 @@ def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x if info == 0 else np.linalg.lstsq(A, b, rcond=None)[0]
 
 
+def _apply_gain(gain: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    return gain * vector if gain.ndim == 1 else gain @ vector
+
+
 def impedance_torques(
     J, tau_g, q, v, q_nominal, F_W, error, error_rate, K, D, K_null, D_null
 ) -> np.ndarray:
     """The unsaturated control law of this module (see its docstring).
 
-    J: (6, n) Drake-order Jacobian; tau_g: gravity generalized forces (n,);
-    F_W, error, error_rate: (force; torque) / (translation; rotation), in W;
-    K, D: (6, 6) in that order.
+    Everything 6-D is in Drake's order, rotational first: J (6, n) is
+    J_V_WT_W; F_W = (t; f), error = (angle-axis; position) and error_rate =
+    (w; v) errors, all in W; K and D are (6,) diagonals or (6, 6) in that
+    order. tau_g (n,) are the gravity generalized forces; q, v, q_nominal
+    (n,). The null-space term uses J^T (task - (J J^T)^-1 J posture) +
+    posture = J^T task + N^T posture, one linear solve.
     """
-    task = wrench_to_drake_order(F_W + K @ error + D @ error_rate)
+    task = F_W + _apply_gain(K, error) + _apply_gain(D, error_rate)
     posture = K_null * (q_nominal - q) - D_null * v
-    # N^T posture = posture - J^T (J J^T)^-1 J posture.
-    projected = posture - J.T @ _solve_spd(J @ J.T, J @ posture)
-    return -tau_g + J.T @ task + projected
+    task -= _solve_spd(J @ J.T, J @ posture)
+    return J.T @ task + posture - tau_g
 
 
 class CartesianImpedanceController(LeafSystem):
@@ -217,21 +223,26 @@ class CartesianImpedanceController(LeafSystem):
         error[:3] = rotation_vector(X_WT_desired[:3, :3] @ R_WT.T)
         error[3:] = X_WT_desired[:3, 3] - X_WT[:3, 3]
         error_rate = self._desired_velocity.Eval(context) - J @ v
-        # Rows (f; t) of the desired wrench, rotated from O into W, then swapped.
+        # The desired wrench from O into W, in Drake's (t; f) order.
         R_WO = R_WT if self._R_TO is None else R_WT @ self._R_TO
-        task = (self._desired_wrench.Eval(context).reshape(2, 3) @ R_WO.T)[::-1].ravel()
-        task += self._gain(self._K_drake, error) + self._gain(self._D_drake, error_rate)
-        posture = self._K_null * (self._q_nominal - q) - self._D_null * v
-        # J^T task + N^T posture = J^T (task - (J J^T)^-1 J posture) + posture.
-        task -= _solve_spd(J @ J.T, J @ posture)
-        tau = J.T @ task + posture - plant.CalcGravityGeneralizedForces(plant_context)
+        F_W = rotated_to_drake_order(R_WO, self._desired_wrench.Eval(context))
+        tau = impedance_torques(
+            J,
+            plant.CalcGravityGeneralizedForces(plant_context),
+            q,
+            v,
+            self._q_nominal,
+            F_W,
+            error,
+            error_rate,
+            self._K_drake,
+            self._D_drake,
+            self._K_null,
+            self._D_null,
+        )
         output.set_value(
             np.minimum(np.maximum(tau, -self._effort_limit), self._effort_limit)
         )
-
-    @staticmethod
-    def _gain(gain, vector):
-        return gain * vector if gain.ndim == 1 else gain @ vector
 
     def _calc_torque_saturated(self, context, output: BasicVector):
         # A clipped torque sits exactly at its limit.

@@ -33,9 +33,6 @@ from systems.controller_plant import (
 )
 from systems.validation import as_float_array, require_finite
 
-#: Axis names of a wrench in (force; torque) order.
-WRENCH_AXES = ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z")
-
 
 def _checked(J, tau_max) -> tuple[np.ndarray, np.ndarray]:
     J = as_float_array(J, "J")

@@ -123,14 +123,3 @@ def as_compensation_weights(value, count: int, name: str = "lam") -> np.ndarray:
             f"{name} must sum to 1 (else G h != h_o, eq. 1), got {total:.12g}"
         )
     return lam
-
-
-def require_positive(value, name: str) -> float:
-    """Returns ``value`` as a float when it is a finite scalar > 0."""
-    array = as_float_array(value, name)
-    if array.ndim != 0:
-        raise ValueError(f"{name} must be a scalar, got shape {array.shape}")
-    number = float(array)
-    if not (math.isfinite(number) and number > 0.0):
-        raise ValueError(f"{name} must be finite and > 0, got {number}")
-    return number

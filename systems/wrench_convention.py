@@ -11,17 +11,15 @@ Units: N and N·m.
 import numpy as np
 from pydrake.multibody.math import SpatialForce
 
-
-def wrench_from_drake_order(F_drake) -> np.ndarray:
-    """(torque; force) -> (force; torque); works on (..., 6) arrays."""
-    F_drake = np.asarray(F_drake, dtype=float)
-    return np.concatenate((F_drake[..., 3:], F_drake[..., :3]), axis=-1)
+#: Axis names of a wrench in coopdrake's (force; torque) order.
+WRENCH_AXES = ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z")
 
 
-def wrench_to_drake_order(wrench) -> np.ndarray:
-    """(force; torque) -> (torque; force); works on (..., 6) arrays."""
-    wrench = np.asarray(wrench, dtype=float)
-    return np.concatenate((wrench[..., 3:], wrench[..., :3]), axis=-1)
+def rotated_to_drake_order(R_WO, wrench_O) -> np.ndarray:
+    """(t_W; f_W): the wrench (f_O; t_O) rotated by R_WO, in Drake's order."""
+    return (np.asarray(wrench_O, dtype=float).reshape(2, 3) @ np.asarray(R_WO).T)[
+        ::-1
+    ].ravel()
 
 
 def wrench_from_spatial_force(F: SpatialForce) -> np.ndarray:
