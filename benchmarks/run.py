@@ -24,18 +24,18 @@ import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 from pydrake.systems.analysis import Simulator
 
-from diagrams.cooperative_stack import build_cooperative_stack
-from diagrams.joint_hold import build_joint_hold_diagram
-from diagrams.scenario import Scenario
-from systems.contact_forces import (
+from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
+from coopdrake.diagrams.joint_hold import build_joint_hold_diagram
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.systems.contact_forces import (
     hold_force_along_direction,
     hold_force_directions,
     optimal_hold_force,
 )
-from systems.dynamic_allocator import DynamicAllocator
-from systems.grasp import grasp_matrix
-from systems.static_allocation import allocate_wrench, allocation_matrix
-from systems.static_allocator import StaticAllocator
+from coopdrake.systems.dynamic_allocator import DynamicAllocator
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.static_allocation import allocate_wrench, allocation_matrix
+from coopdrake.systems.static_allocator import StaticAllocator
 
 SIZES = (2, 4, 8, 16, 32, 64)
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,8 +7,8 @@ grasp points.
 
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.dynamic_allocator import DynamicAllocator
-from systems.static_allocator import StaticAllocator
+from coopdrake.systems.dynamic_allocator import DynamicAllocator
+from coopdrake.systems.static_allocator import StaticAllocator
 
 
 def build_allocator_diagram(

@@ -16,7 +16,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from diagrams.experiments import (
+import coopdrake
+from coopdrake.diagrams.experiments import (
     SECTION_V_CASES,
     capacity_drop_scenario,
     carry_beam_scenario,
@@ -27,9 +28,9 @@ from diagrams.experiments import (
     write_case_files,
     write_summary,
 )
-from diagrams.scenario import Scenario, load_scenario
-from diagrams.visualization import start_meshcat, write_replay
-from systems.validation import as_compensation_weights, as_load_shares
+from coopdrake.diagrams.scenario import Scenario, load_scenario
+from coopdrake.diagrams.visualization import start_meshcat, write_replay
+from coopdrake.systems.validation import as_compensation_weights, as_load_shares
 
 DEFAULT_OUT = Path("coopdrake-out")
 
@@ -43,6 +44,9 @@ class _Parser(argparse.ArgumentParser):
 
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="coopdrake", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--version", action="version", version=f"coopdrake {coopdrake.__version__}"
+    )
     commands = parser.add_subparsers(
         dest="command", required=True, parser_class=_Parser
     )

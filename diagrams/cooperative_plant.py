@@ -30,10 +30,10 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import SnoptSolver, SolverOptions
 
-from diagrams.scenario import Scenario
-from models import configure_parser
-from systems.grasp_wrench_sensor import GraspWrenchSensor
-from systems.wrench_convention import rotated_to_drake_order
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.models import configure_parser
+from coopdrake.systems.grasp_wrench_sensor import GraspWrenchSensor
+from coopdrake.systems.wrench_convention import rotated_to_drake_order
 
 #: Names shared by the arm models.
 BASE_LINK = "link0"

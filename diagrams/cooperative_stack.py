@@ -17,20 +17,26 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
 
-from diagrams.allocator import build_allocator_diagram
-from diagrams.cooperative_plant import CooperativePlant, build_cooperative_plant
-from diagrams.scenario import Scenario
-from diagrams.visualization import add_recording_visualizer
-from systems.dynamic_allocator import max_stable_euler_step, null_space_projector
-from systems.impedance_controller import CartesianImpedanceController
-from systems.object_inverse_dynamics import ObjectInverseDynamics
-from systems.object_trajectory_source import ObjectTrajectorySource
-from systems.payload_limits import (
+from coopdrake.diagrams.allocator import build_allocator_diagram
+from coopdrake.diagrams.cooperative_plant import (
+    CooperativePlant,
+    build_cooperative_plant,
+)
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.visualization import add_recording_visualizer
+from coopdrake.systems.dynamic_allocator import (
+    max_stable_euler_step,
+    null_space_projector,
+)
+from coopdrake.systems.impedance_controller import CartesianImpedanceController
+from coopdrake.systems.object_inverse_dynamics import ObjectInverseDynamics
+from coopdrake.systems.object_trajectory_source import ObjectTrajectorySource
+from coopdrake.systems.payload_limits import (
     PayloadLimits,
     scripted_wrench_limits,
     wrench_limit_profile,
 )
-from systems.wrench_convention import WRENCH_AXES
+from coopdrake.systems.wrench_convention import WRENCH_AXES
 
 #: Sampling period (s) of the loggers.
 LOG_PERIOD = 0.01

@@ -23,16 +23,19 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 
-from diagrams.cooperative_stack import CooperativeStack, build_cooperative_stack
-from diagrams.graphviz import export_graph
-from diagrams.scenario import (
+from coopdrake.diagrams.cooperative_stack import (
+    CooperativeStack,
+    build_cooperative_stack,
+)
+from coopdrake.diagrams.graphviz import export_graph
+from coopdrake.diagrams.scenario import (
     CarryConfig,
     DynamicAllocationConfig,
     LimitChange,
     Scenario,
 )
-from systems.grasp import grasp_matrix
-from systems.object_trajectory_source import minimum_jerk
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.object_trajectory_source import minimum_jerk
 
 #: The three load distributions of Sec. V (Figs. 5-7): (beta, lambda).
 SECTION_V_CASES = (
@@ -175,7 +178,7 @@ def limit_checks(scenario, log, arm_names) -> dict:
     """Largest |h| / ((1 + eps) hbar) once every limit change has settled.
 
     For the allocated wrenches (sent to the controllers) and the measured
-    ones; also whether phi (ERRATA 5b) never rose.
+    ones; also whether phi (errata item 5b) never rose.
     """
     config = scenario.dynamic_allocation
     changes_end = max(

@@ -16,14 +16,14 @@ from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource
 
-from diagrams.cooperative_plant import (
+from coopdrake.diagrams.cooperative_plant import (
     CooperativePlant,
     build_cooperative_plant,
     holding_torques,
 )
-from diagrams.scenario import Scenario
-from diagrams.visualization import add_recording_visualizer
-from systems.static_allocation import allocate_wrench
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.visualization import add_recording_visualizer
+from coopdrake.systems.static_allocation import allocate_wrench
 
 #: Standard gravity (m/s^2) for the object's weight, as in the paper.
 GRAVITY = 9.81

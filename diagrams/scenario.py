@@ -17,7 +17,7 @@ from pathlib import Path
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
 
-from models import model_url
+from coopdrake.models import model_url
 
 
 def _transform(x: float, y: float, z: float) -> Transform:

@@ -2,11 +2,11 @@
 
 For a desired object wrench F_O and wrench limits hbar:
 (a) the equilibrium w* of the flow (20a) reached from w = 0, by Newton's
-    method on phi (ERRATA 5b), cross-checked by simulation;
+    method on phi (errata item 5b), cross-checked by simulation;
 (b) the analytic Jacobian of w_dot at w* (checked against central finite
     differences), restricted to range(K G_perp^T): the 6N - 6 directions
     that change h_tilde and that the flow from w = 0 never leaves
-    (ERRATA 5); its eigenvalues and the solution P of A^T P + P A + I = 0
+    (errata item 5); its eigenvalues and the solution P of A^T P + P A + I = 0
     (Drake's RealContinuousLyapunovEquation);
 (c) a simulated trajectory from w = 0 with constant inputs: phi is
     non-increasing and G h_tilde = F_O at every logged sample;
@@ -29,16 +29,16 @@ from pydrake.systems.primitives import (
     TrajectorySource,
 )
 
-from diagrams.allocator import build_allocator_diagram
-from systems.dynamic_allocator import (
+from coopdrake.diagrams.allocator import build_allocator_diagram
+from coopdrake.systems.dynamic_allocator import (
     allocator_flow,
     check_limits,
     lyapunov_hessian,
     lyapunov_value,
 )
-from systems.grasp import grasp_matrix
-from systems.payload_limits import wrench_limit_profile
-from systems.static_allocation import allocate_wrench
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.payload_limits import wrench_limit_profile
+from coopdrake.systems.static_allocation import allocate_wrench
 
 #: Newton stops when the gradient of phi along the free directions is below
 #: this (N-equivalent units).

@@ -2,7 +2,7 @@
 
 1. The Sec. V beam (IROS'15): 3.405 kg held at rest at (0, -+0.4, 0) m,
    beta = (0.5, 0.5), limits 50 N / 10 N·m per axis and arm 2's f_z limit at
-   12 N (ERRATA 5b: settles at f_z = 26.01 / 7.40 N, t_x = 3.72 N·m).
+   12 N (errata item 5b: settles at f_z = 26.01 / 7.40 N, t_x = 3.72 N·m).
 2. A 3-arm triangular plate, 6 kg, grasped 0.3 m from its center at 120°
    spacing, zero-offset shares (Proposition 1), arm 3 limited to 15 N in f_z.
 
@@ -11,8 +11,8 @@ Run: python examples/allocator_stability.py
 
 import numpy as np
 
-from diagrams.stability import check_stability
-from systems.static_allocation import zero_offset_weights
+from coopdrake.diagrams.stability import check_stability
+from coopdrake.systems.static_allocation import zero_offset_weights
 
 GRAVITY = 9.81  # m/s^2
 

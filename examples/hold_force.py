@@ -1,6 +1,6 @@
 """Chen & Papavassilopoulos object A: optimal hold force and moving-force shares.
 
-Object A (ERRATA, Chen item 1): contacts r_1 = (-1, 0, 0), r_2 = (2, 0, 0),
+Object A (errata item C1): contacts r_1 = (-1, 0, 0), r_2 = (2, 0, 0),
 inner normals N_1 = (sqrt2/2, -sqrt2/2, 0), N_2 = (-sqrt3/2, -1/2, 0),
 eta_1 = eta_2 = 0.5, resultant (0, 1, 0) N. Sec. 5.1 uses the minimum-norm
 moving forces (0, 2/3, 0) and (0, 1/3, 0) N, Sec. 5.2 the equal shares of
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from systems.contact_forces import (
+from coopdrake.systems.contact_forces import (
     contact_wrenches,
     hold_force_along_direction,
     hold_force_directions,
@@ -98,7 +98,7 @@ def main() -> None:
         NORMALS,
         ETA,
         alpha[:, None] * F_T[:3],
-        "beta_1 >= 1.86, beta_2 >= 0.62 (eq. 9 gives 0.866, ERRATA Chen 3),"
+        "beta_1 >= 1.86, beta_2 >= 0.62 (eq. 9 gives 0.866, errata item C3),"
         " f_h = +-(1.86, 0, 0)",
     )
     print()

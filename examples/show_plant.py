@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from diagrams.graphviz import export_graph
-from diagrams.joint_hold import build_joint_hold_diagram
-from diagrams.scenario import Scenario
-from diagrams.visualization import start_meshcat, write_replay
+from coopdrake.diagrams.graphviz import export_graph
+from coopdrake.diagrams.joint_hold import build_joint_hold_diagram
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.visualization import start_meshcat, write_replay
 
 HOLD_SECONDS = 1.0
 AVERAGE_SECONDS = 0.2

@@ -2,7 +2,7 @@
 
 Two grasps at r_1 = -r_2 = (-1, 0, 0) m, f_o = (0, 10, 0) N, t_o = 0,
 beta = (0.7, 0.3), and three compensation strategies (eq. 12, corrected as in
-ERRATA item 2): A lambda = beta, B lambda = (0.5, 0.5), C lambda = (1, 0).
+errata item 2): A lambda = beta, B lambda = (0.5, 0.5), C lambda = (1, 0).
 Also prints the Sec. V desired wrenches of the beam experiment.
 
 Run: python examples/table1.py
@@ -10,8 +10,8 @@ Run: python examples/table1.py
 
 import numpy as np
 
-from systems.grasp import grasp_matrix
-from systems.static_allocation import (
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.static_allocation import (
     allocate_wrench,
     compensation_wrench,
     virtual_center_of_mass,
@@ -60,7 +60,7 @@ def print_section_iii_c() -> None:
     print(f"t_1z, t_2z (N·m)         {h[0, 5]:>6.3f} {h[1, 5]:>6.3f}     1.52, 0.65")
     print(
         f"t_Delta_z = (Delta x f_o)_z (N·m) {t_Delta[2]:>6.3f}     -2.2 in the text;"
-        " eq. (8) gives -4 (ERRATA item 3)"
+        " eq. (8) gives -4 (errata item 3)"
     )
 
 

@@ -9,9 +9,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from systems.contact_forces import check_contacts, optimal_hold_force
-from systems.grasp import point_contact_grasp_matrix
-from systems.validation import as_points
+from coopdrake.systems.contact_forces import check_contacts, optimal_hold_force
+from coopdrake.systems.grasp import point_contact_grasp_matrix
+from coopdrake.systems.validation import as_points
 
 #: |W f_m - F_O| (N, N·m) above which the moving part cannot realise F_O.
 WRENCH_RESIDUAL_TOLERANCE = 1e-6

@@ -2,7 +2,7 @@
 
 Implements Secs. 2-4 of Chen & Papavassilopoulos, "Optimal hold and moving
 force/torque for dual-arm and multi-arm manipulators holding rigid object",
-with ``../shared/papers/ERRATA.md`` (Chen items 1-5), and the exact problem
+with errata items C1-C5 (``docs/errata.md``), and the exact problem
 (7) as a second-order-cone program.
 
 Notation:
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from systems.grasp import grasp_null_space, point_contact_grasp_matrix
-from systems.validation import as_float_array, as_points, require_finite
+from coopdrake.systems.grasp import grasp_null_space, point_contact_grasp_matrix
+from coopdrake.systems.validation import as_float_array, as_points, require_finite
 
 #: Tolerance on |N_i| = 1.
 UNIT_NORMAL_TOLERANCE = 1e-9
@@ -283,7 +283,7 @@ def optimal_hold_force(p_OCs_O, normals, eta, f_moving, R_WO=None) -> OptimalHol
     """Solves problem (7) exactly: min |f_h|^2, W f_h = 0, every force in its cone.
 
     Each cone N_i.x >= eta_i |x| is the Lorentz cone (N_i.x / eta_i, x) >= 0;
-    the program is a second-order-cone program (ERRATA item 5), solved with
+    the program is a second-order-cone program (errata item C5), solved with
     Clarabel through Drake's MathematicalProgram. The paper's direction method
     restricts f_h to one null-space direction, so its cost can only be
     higher or equal.
@@ -330,7 +330,7 @@ def moving_force_shares(F_t, F_h, Q) -> np.ndarray:
 
     Minimizes C(alpha) = 1/2 sum_i (alpha_i F_t + F_i^h)^T Q_i (alpha_i F_t +
     F_i^h) over the simplex by the sorted closed form: with c_i = F_t^T Q_i
-    F_t and d_i = F_t^T Q_i F_i^h (ERRATA item 4 reading), the contacts sorted
+    F_t and d_i = F_t^T Q_i F_i^h (errata item C4), the contacts sorted
     by -d_i (25) take alpha_i = (-d_i - lambda_n) / c_i (26), lambda_n of (27)
     with n the largest j whose alpha_j stays positive; the rest take 0.
 

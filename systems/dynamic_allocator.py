@@ -1,9 +1,9 @@
 """DynamicAllocator: load allocation in the null space of the grasp matrix.
 
 The pure numpy functions implement Sec. IV-B of Zambelli Bais et al. (IROS
-2015) with ERRATA items 5 and 5b: the allocated wrench h_tilde = h + G_perp w
+2015) with errata items 5 and 5b: the allocated wrench h_tilde = h + G_perp w
 (eq. 16), the saturation (19), the weight U (18), the cost V (17), the flow
-of w (20a), and the Lyapunov function phi of that flow (ERRATA 5b; V itself
+of w (20a), and the Lyapunov function phi of that flow (errata item 5b; V itself
 is not one).
 
 Notation:
@@ -13,7 +13,7 @@ Notation:
     hbar     per-component wrench limits, shape (6N,), N and N·m, >= 0.
     w        allocator state, shape (6N,), N and N·m.
     G_perp   I - G^+ G, the (oblique) projector onto ker G along range G^+,
-             with G^+ the right inverse of the static allocation (ERRATA 5).
+             with G^+ the right inverse of the static allocation (errata item 5).
     epsilon  margin in (0, 1): U grows toward 1 / (epsilon hbar) at the limit.
 
 Zero limits: a limit of 0 means "this axis cannot carry load". It is raised
@@ -34,9 +34,9 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from systems.grasp import grasp_matrix
-from systems.static_allocation import allocation_matrix
-from systems.validation import as_float_array, as_square_matrix
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.static_allocation import allocation_matrix
+from coopdrake.systems.validation import as_float_array, as_square_matrix
 
 #: Floor (N or N·m) for limits, so a zero limit never divides by zero.
 MIN_WRENCH_LIMIT = 1e-6
@@ -46,7 +46,7 @@ def null_space_projector(p_OGs_O, beta, lam=None) -> np.ndarray:
     """Returns G_perp = I - A G, shape (6N, 6N), used in eq. (16).
 
     A = allocation_matrix(p_OGs_O, beta, lam) is the static allocation's right
-    inverse (ERRATA 5), so G G_perp = 0 and G_perp has rank 6N - 6.
+    inverse (errata item 5), so G G_perp = 0 and G_perp has rank 6N - 6.
     """
     A = allocation_matrix(p_OGs_O, beta, lam)
     return np.eye(A.shape[0]) - A @ grasp_matrix(p_OGs_O)
@@ -114,7 +114,7 @@ def allocation_cost(h_tilde, hbar, epsilon: float) -> float:
 
 
 def lyapunov_value(h_tilde, hbar, epsilon: float) -> float:
-    """phi(h_tilde), the Lyapunov function of the flow (20) (ERRATA 5b).
+    """phi(h_tilde), the Lyapunov function of the flow (20) (errata item 5b).
 
     phi = sum_k integral_0^{h_tilde_k} s / ((1 + eps) hbar_k - |sat(s)|) ds, in
     closed form with a = (1 + eps) hbar, x = |h_tilde_k|, m = min(x, hbar):
@@ -195,7 +195,7 @@ class DynamicAllocator(LeafSystem):
     - ``arm_wrenches`` (6N): h_tilde = h + G_perp w (eqs. 16, 20b); G h_tilde
       = G h exactly. Depends on the state and ``static_arm_wrenches`` only.
     - ``allocation_cost`` (1): V of eq. (17).
-    - ``lyapunov_value`` (1): phi of ERRATA 5b, non-increasing along (20).
+    - ``lyapunov_value`` (1): phi of errata item 5b, non-increasing along (20).
     - ``saturation`` (6N): |h_tilde_k| / hbar_k, 1 at the limit.
     - ``state`` (6N): w, N and N·m.
 
@@ -214,7 +214,7 @@ class DynamicAllocator(LeafSystem):
         K: positive scalar or (6N, 6N) symmetric positive definite gain.
         epsilon: margin in (0, 1) of eq. (18).
         lam: compensation weights of the static allocation whose right inverse
-            builds G_perp (ERRATA 5); None means lam = beta.
+            builds G_perp (errata item 5); None means lam = beta.
     """
 
     def __init__(self, p_OGs_O, beta, K, epsilon, lam=None):

@@ -13,8 +13,8 @@ Notation:
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.grasp import skew
-from systems.wrench_convention import wrench_from_spatial_force
+from coopdrake.systems.grasp import skew
+from coopdrake.systems.wrench_convention import wrench_from_spatial_force
 
 
 class GraspWrenchSensor(LeafSystem):

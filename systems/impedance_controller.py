@@ -24,13 +24,13 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 from scipy.linalg.lapack import dposv
 
-from systems.controller_plant import (
+from coopdrake.systems.controller_plant import (
     check_controller_plant,
     declare_plant_context_cache,
 )
-from systems.object_inverse_dynamics import rotation_vector
-from systems.validation import as_float_array, as_vector, require_finite
-from systems.wrench_convention import rotated_to_drake_order
+from coopdrake.systems.object_inverse_dynamics import rotation_vector
+from coopdrake.systems.validation import as_float_array, as_vector, require_finite
+from coopdrake.systems.wrench_convention import rotated_to_drake_order
 
 
 def _gain_matrix(gain, name: str) -> np.ndarray:

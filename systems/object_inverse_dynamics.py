@@ -17,7 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.validation import as_float_array, as_square_matrix, as_vector
+from coopdrake.systems.validation import as_float_array, as_square_matrix, as_vector
 
 #: The paper's gravity (m/s^2), along -z of W.
 STANDARD_GRAVITY_W = np.array([0.0, 0.0, -9.81])

@@ -17,7 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.validation import as_vector
+from coopdrake.systems.validation import as_vector
 
 
 def minimum_jerk(time: float, start: float, duration: float) -> tuple:

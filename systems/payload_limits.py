@@ -14,7 +14,7 @@ Eq. (14) of the IROS'15 paper, hbar = J^-T tau_max, assumes a 6-joint arm and
 is not a per-axis capacity even then: J^-T tau_max is the one wrench that
 drives every joint exactly to its limit, and its components can be near zero
 on an axis the arm carries easily. This module uses the per-axis rule of
-ERRATA item 4 for every J: hbar_k = min_j tau_max_j / |(J^T)_{j,k}|, the
+errata item 4 for every J: hbar_k = min_j tau_max_j / |(J^T)_{j,k}|, the
 largest magnitude of wrench component k alone that keeps every joint within
 its limit (infinite where no joint resists the axis). ``eq14_capacity`` keeps
 the printed formula for comparison.
@@ -27,11 +27,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from systems.controller_plant import (
+from coopdrake.systems.controller_plant import (
     check_controller_plant,
     declare_plant_context_cache,
 )
-from systems.validation import as_float_array, require_finite
+from coopdrake.systems.validation import as_float_array, require_finite
 
 
 def _checked(J, tau_max) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +51,7 @@ def _checked(J, tau_max) -> tuple[np.ndarray, np.ndarray]:
 
 
 def payload_capacity(J, tau_max) -> np.ndarray:
-    """Per-axis wrench capacity hbar (6,): ERRATA item 4's rule.
+    """Per-axis wrench capacity hbar (6,): errata item 4's rule.
 
     hbar_k = min_j tau_max_j / |J_{k,j}|, the largest |h_k| of a wrench along
     axis k alone with |J^T h| <= tau_max; +inf where column k of J^T is zero.
@@ -75,7 +75,7 @@ def eq14_capacity(J, tau_max) -> np.ndarray:
 
 
 class PayloadLimits(LeafSystem):
-    """Wrench limits of one arm from its configuration (ERRATA item 4's rule).
+    """Wrench limits of one arm from its configuration (errata item 4's rule).
 
     .. pydrake_system::
 

@@ -2,7 +2,7 @@
 
 Implements Sec. III of Zambelli Bais et al., "Dynamic load distribution in
 cooperative manipulation tasks" (IROS 2015), with the corrections of
-``../shared/papers/ERRATA.md`` items 1-3b: the weighted generalized inverse of
+errata items 1, 2, 3 and 3b (``docs/errata.md``): the weighted generalized inverse of
 the grasp matrix (eq. 6), its split into a nominal part and a compensation
 part with separate weights (eqs. 10-13), and the weights that put the
 virtual center of mass on the real one (Proposition 1).
@@ -26,8 +26,8 @@ import math
 import numpy as np
 from scipy.optimize import linprog
 
-from systems.grasp import skew
-from systems.validation import (
+from coopdrake.systems.grasp import skew
+from coopdrake.systems.validation import (
     as_compensation_weights,
     as_float_array,
     as_load_shares,
@@ -167,7 +167,7 @@ def nominal_inverse(p_OGs_O, beta) -> np.ndarray:
     Block row i is beta_i [I, -S(r_i) K_Delta; 0, K_Delta] (eq. 10) with the
     general K_Delta = (I + T)^-1 defined under eq. (6), not the
     (I + I^t)^-1 printed under eq. (10), which holds only for Delta = 0
-    (ERRATA item 2).
+    (errata item 2).
     """
     p_OGs_O, beta, points, moments = _moments_of(p_OGs_O, beta)
     K = np.array(moments.K)
@@ -202,7 +202,7 @@ def compensation_matrix(p_OGs_O, beta, lam) -> np.ndarray:
     """Returns C(lambda), shape (6N, 6), of eq. (13) with the corrected sign.
 
     Block row i is [beta_i I, -lam_i S_bar_lam_i K_lam; 0, -lam_i K_lam]: the
-    torque rows carry a minus sign missing from the printed eq. (13) (ERRATA
+    torque rows carry a minus sign missing from the printed eq. (13) (errata
     item 2). S_bar_lam_i = S(Delta_lam) - S(r_i) and K_lam = (I + T_lam)^-1
     are S_bar and K_Delta with beta replaced by lam.
     """
@@ -268,7 +268,7 @@ def _weighted_blocks(moments_beta: _Moments, moments_lam: _Moments) -> np.ndarra
 def allocation_matrix(p_OGs_O, beta, lam=None) -> np.ndarray:
     """Returns A, shape (6N, 6), the map of eq. (12): h = A F_O.
 
-    A = G_0^+(beta) + C(lam) H_Delta with the corrections of ERRATA item 2
+    A = G_0^+(beta) + C(lam) H_Delta with the corrections of errata item 2
     (H_Delta: F_O -> h_Delta of eq. 11), built in closed form from the
     weighted grasp points (see ``_weighted_blocks``): linear in N, a 3x3
     inverse at most. A is a right inverse of the grasp matrix (G A = I_6);
@@ -314,7 +314,7 @@ def allocate_wrench(F_O, p_OGs_O, beta, lam=None) -> np.ndarray:
     """Allocates the object wrench F_O to N rigid grasps (eq. 12, corrected).
 
     h = A F_O with A = ``allocation_matrix(p_OGs_O, beta, lam)``, i.e.
-    h = G_0^+(beta) F_O + C(lam) h_Delta with the corrections of ERRATA
+    h = G_0^+(beta) F_O + C(lam) h_Delta with the corrections of errata
     item 2: G h = F_O (eq. 1) for every valid lam, and h is the optimum of
     problem (5), eq. (6), when lam = beta. A depends only on the grasp
     parameters and is remembered for repeated ones, so a loop over wrenches
@@ -345,7 +345,7 @@ def zero_offset_weights(p_OGs_O) -> np.ndarray:
 
     Delta = R beta = 0 with beta > 0 and sum 1 (eq. 9) has a solution exactly
     when O lies in the relative interior of the convex hull of the grasp
-    points (ERRATA item 3b). When the solution is not unique (four or more
+    points (errata item 3b). When the solution is not unique (four or more
     points around O, or collinear points), the rule is: the analytic center
     of the solution polytope, the beta maximizing sum_i ln beta_i. It is
     unique and strictly positive, and it is the uniform split whenever
@@ -374,7 +374,7 @@ def zero_offset_weights(p_OGs_O) -> np.ndarray:
         raise ValueError(
             "p_OGs_O: no load shares beta > 0 with sum 1 give Delta = 0: the"
             " object's center of mass O is not in the relative interior of the"
-            f" convex hull of the {count} grasp points (Proposition 1, ERRATA 3b)"
+            f" convex hull of the {count} grasp points (Proposition 1, errata item 3b)"
         )
     beta = _analytic_center(A_eq, result.x[:count])
     residual = np.abs(p_OGs_O.T @ beta).max()

@@ -11,7 +11,7 @@ Notation:
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.static_allocation import allocation_matrix
+from coopdrake.systems.static_allocation import allocation_matrix
 
 
 class StaticAllocator(LeafSystem):

@@ -4,10 +4,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from diagrams.allocator import build_allocator_diagram
-from diagrams.graphviz import export_graph
-from systems.grasp import grasp_matrix
-from systems.payload_limits import scripted_wrench_limits
+from coopdrake.diagrams.allocator import build_allocator_diagram
+from coopdrake.diagrams.graphviz import export_graph
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.payload_limits import scripted_wrench_limits
 
 BEAM_P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
 BEAM_H_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
@@ -55,7 +55,7 @@ def test_graph_export_writes_dot_and_svg(tmp_path, monkeypatch):
 
 
 def test_capacity_drop_moves_load_to_arm_1():
-    """Sec. V beam, arm 2's f_z limit 40 -> 12 N at t = 1 s (ERRATA 5b)."""
+    """Sec. V beam, arm 2's f_z limit 40 -> 12 N at t = 1 s (errata item 5b)."""
     initial = np.tile([50.0, 50.0, 50.0, 10.0, 10.0, 10.0], 2)
     initial[8] = 40.0
     builder = DiagramBuilder()

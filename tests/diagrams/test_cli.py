@@ -9,7 +9,7 @@ import pytest
 
 def coopdrake(*arguments, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "diagrams.cli", *arguments],
+        [sys.executable, "-m", "coopdrake.diagrams.cli", *arguments],
         capture_output=True,
         text=True,
         cwd=cwd,

@@ -10,13 +10,16 @@ from pydrake.multibody.tree import JacobianWrtVariable, JointIndex
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams.cooperative_plant import build_cooperative_plant, make_controller_plant
-from diagrams.joint_hold import GRAVITY, build_joint_hold_diagram
-from diagrams.scenario import Scenario, load_scenario
-from models import configure_parser, model_url
-from systems.grasp import grasp_matrix
-from systems.payload_limits import PayloadLimits, payload_capacity
-from systems.wrench_convention import spatial_force_from_wrench
+from coopdrake.diagrams.cooperative_plant import (
+    build_cooperative_plant,
+    make_controller_plant,
+)
+from coopdrake.diagrams.joint_hold import GRAVITY, build_joint_hold_diagram
+from coopdrake.diagrams.scenario import Scenario, load_scenario
+from coopdrake.models import configure_parser, model_url
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.payload_limits import PayloadLimits, payload_capacity
+from coopdrake.systems.wrench_convention import spatial_force_from_wrench
 
 
 @pytest.fixture(scope="module")

@@ -3,12 +3,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from diagrams.experiments import (
+from coopdrake.diagrams.experiments import (
     capacity_drop_scenario,
     carry_beam_scenario,
     simulate_case,
 )
-from diagrams.scenario import CarryConfig, Scenario
+from coopdrake.diagrams.scenario import CarryConfig, Scenario
 
 SEC_V_DESIRED = {  # (beta, lam): f_z and t_x of arm 1 / arm 2, N and N·m
     ((0.5, 0.5), (0.5, 0.5)): ((16.702, 16.702), (0.0, 0.0)),

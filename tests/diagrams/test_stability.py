@@ -1,9 +1,13 @@
 import numpy as np
 import pytest
 
-from diagrams.stability import check_stability, find_equilibrium, flow_jacobian
-from systems.dynamic_allocator import allocator_flow, null_space_projector
-from systems.static_allocation import allocate_wrench
+from coopdrake.diagrams.stability import (
+    check_stability,
+    find_equilibrium,
+    flow_jacobian,
+)
+from coopdrake.systems.dynamic_allocator import allocator_flow, null_space_projector
+from coopdrake.systems.static_allocation import allocate_wrench
 
 BEAM_P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
 BEAM_H_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])

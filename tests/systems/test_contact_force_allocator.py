@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from systems.contact_force_allocator import ContactForceAllocator
-from systems.contact_forces import friction_cone_margin
-from systems.grasp import point_contact_grasp_matrix
+from coopdrake.systems.contact_force_allocator import ContactForceAllocator
+from coopdrake.systems.contact_forces import friction_cone_margin
+from coopdrake.systems.grasp import point_contact_grasp_matrix
 
 P_OCS_O = np.array([[-1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
 NORMALS = np.array(

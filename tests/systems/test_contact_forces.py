@@ -4,7 +4,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 
-from systems.contact_forces import (
+from coopdrake.systems.contact_forces import (
     contact_wrenches,
     eta_from_mu,
     friction_cone_margin,
@@ -13,9 +13,9 @@ from systems.contact_forces import (
     moving_force_shares,
     optimal_hold_force,
 )
-from systems.grasp import point_contact_grasp_matrix
+from coopdrake.systems.grasp import point_contact_grasp_matrix
 
-# Object A (ERRATA, Chen item 1).
+# Object A (errata item C1).
 P_OCS_O = np.array([[-1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
 NORMALS = np.array(
     [[np.sqrt(2) / 2, -np.sqrt(2) / 2, 0.0], [-np.sqrt(3) / 2, -0.5, 0.0]]
@@ -47,7 +47,7 @@ def test_object_a_hold_direction_is_the_squeeze():
 def test_object_a_section_5_1():
     result = hold_force_along_direction(NORMALS, 0.5, SEC_5_1_MOVING, SQUEEZE, P_OCS_O)
     (lo_1, hi_1), (lo_2, hi_2) = result.intervals
-    # beta^2 - 8/3 beta + 4/9 = 0 and beta = 1/sqrt(3) (ERRATA, Chen item 2).
+    # beta^2 - 8/3 beta + 4/9 = 0 and beta = 1/sqrt(3) (errata item C2).
     assert lo_1 == pytest.approx(4 / 3 + 2 * np.sqrt(3) / 3, abs=1e-12)
     assert lo_1 == pytest.approx(2.488, abs=5e-4)
     assert lo_2 == pytest.approx(0.577, abs=5e-4)

@@ -4,7 +4,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 
-from systems.dynamic_allocator import (
+from coopdrake.systems.dynamic_allocator import (
     MIN_WRENCH_LIMIT,
     DynamicAllocator,
     allocation_cost,
@@ -16,14 +16,14 @@ from systems.dynamic_allocator import (
     null_space_projector,
     saturate,
 )
-from systems.grasp import grasp_matrix
-from systems.static_allocation import allocate_wrench
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.static_allocation import allocate_wrench
 from tests.strategies import grasps, shares, wrenches
 
 BEAM_P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
 BEAM_H_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
 BEAM_LIMITS = np.tile([50.0, 50.0, 50.0, 10.0, 10.0, 10.0], 2)
-# A 4-arm case on which the cost (17) rises along the flow (ERRATA 5b).
+# A 4-arm case on which the cost (17) rises along the flow (errata item 5b).
 FOUR_ARM_P_OGS_O = np.array(
     [
         [0.19, -0.33, 0.33],

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 
-from systems.grasp import (
+from coopdrake.systems.grasp import (
     grasp_matrix,
     grasp_null_space,
     point_contact_grasp_matrix,

@@ -3,9 +3,9 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from diagrams.cooperative_plant import make_controller_plant
-from diagrams.scenario import Scenario
-from systems.impedance_controller import CartesianImpedanceController
+from coopdrake.diagrams.cooperative_plant import make_controller_plant
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.systems.impedance_controller import CartesianImpedanceController
 
 STIFFNESS = [1500.0, 1500.0, 1500.0, 60.0, 60.0, 60.0]
 DAMPING = [80.0, 80.0, 80.0, 4.0, 4.0, 4.0]

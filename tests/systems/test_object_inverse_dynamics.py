@@ -4,7 +4,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import MultibodyForces, RotationalInertia, SpatialInertia
 
-from systems.object_inverse_dynamics import (
+from coopdrake.systems.object_inverse_dynamics import (
     ObjectInverseDynamics,
     object_wrench,
     pose_error,

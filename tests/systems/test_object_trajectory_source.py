@@ -2,7 +2,10 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from systems.object_trajectory_source import ObjectTrajectorySource, minimum_jerk
+from coopdrake.systems.object_trajectory_source import (
+    ObjectTrajectorySource,
+    minimum_jerk,
+)
 
 X_WO = RigidTransform([0.45, 0.0, 0.4])
 X_OGS = [RigidTransform([0, -0.4, 0]), RigidTransform([0, 0.4, 0])]

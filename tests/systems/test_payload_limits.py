@@ -4,7 +4,7 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from systems.payload_limits import (
+from coopdrake.systems.payload_limits import (
     PayloadLimits,
     eq14_capacity,
     payload_capacity,

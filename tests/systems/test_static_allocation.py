@@ -4,8 +4,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from systems.grasp import grasp_matrix, skew
-from systems.static_allocation import (
+from coopdrake.systems.grasp import grasp_matrix, skew
+from coopdrake.systems.static_allocation import (
     allocate_wrench,
     allocation_matrix,
     compensation_matrix,
@@ -49,7 +49,7 @@ def weighted_least_norm_qp(F_O, p_OGs_O, beta):
     return result.GetSolution(h)
 
 
-# Table I (ERRATA items 1-2 give row A unrounded): (h_1, h_2) per row.
+# Table I (errata items 1 and 2 give row A unrounded): (h_1, h_2) per row.
 TABLE_I = {
     "A": (None, [0, 6.087, 0, 0, 0, 1.522], [0, 3.913, 0, 0, 0, 0.652]),
     "B": ([0.5, 0.5], [0, 6, 0, 0, 0, 1], [0, 4, 0, 0, 0, 1]),
@@ -75,7 +75,7 @@ def test_table_i_row_a_matches_its_printed_rounding():
 def test_section_iii_c_offset_and_disturbance_torque():
     Delta = virtual_center_of_mass(TABLE_P_OGS_O, TABLE_BETA)
     np.testing.assert_allclose(Delta, [-0.4, 0, 0], atol=1e-15)
-    # eq. (8): t_Delta = Delta x f_o = (0, 0, -4) N·m (ERRATA item 3).
+    # eq. (8): t_Delta = Delta x f_o = (0, 0, -4) N·m (errata item 3).
     h_Delta = compensation_wrench(TABLE_F_O, TABLE_P_OGS_O, TABLE_BETA)
     np.testing.assert_allclose(h_Delta, [0, 0, 0, 0, 0, -4.0], atol=1e-12)
 
@@ -194,7 +194,7 @@ def test_batched_allocation_equals_one_by_one():
         )
 
 
-# Proposition 1 (ERRATA 3b).
+# Proposition 1 (errata item 3b).
 def test_zero_offset_weights_of_an_opposite_pair():
     c = 2.5
     beta = zero_offset_weights([[-c, 0.0, 0.0], [1.0, 0.0, 0.0]])

@@ -3,8 +3,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from systems.static_allocation import allocate_wrench
-from systems.static_allocator import StaticAllocator
+from coopdrake.systems.static_allocation import allocate_wrench
+from coopdrake.systems.static_allocator import StaticAllocator
 from tests.strategies import grasps, shares, wrenches
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from systems.wrench_convention import (
+from coopdrake.systems.wrench_convention import (
     rotated_to_drake_order,
     spatial_force_from_wrench,
     wrench_from_spatial_force,
