@@ -1,14 +1,14 @@
-"""The ``coopdrake`` command: the Sec. V experiments and two scenarios.
+"""The ``coopdrake`` command: parse, pick an experiment, run it, exit.
 
-    coopdrake hold-beam [--beta B1 B2] [--lam L1 L2] [--duration S]
-                        [--out DIR] [--scenario FILE.yaml]
-    coopdrake carry-beam [--duration S] [--out DIR] [--scenario FILE.yaml]
-    coopdrake capacity-drop [--duration S] [--out DIR] [--scenario FILE.yaml]
+    coopdrake hold [--scenario FILE.yaml] [--beta B1 ... BN] [--lam L1 ... LN]
+    coopdrake carry | hold-beam | carry-beam | capacity-drop [same options]
 
-hold-beam without --beta runs the three load distributions of Sec. V (5 s
-each) into ./coopdrake-out; carry-beam and capacity-drop write into
-./coopdrake-out/<command>. Bad input ends with one line on stderr and exit
-code 2.
+Every command also takes --duration S, --out DIR, --log-period S and
+--no-html (``coopdrake <command> --help`` lists them with their defaults).
+
+Exit codes: 0 every check passed; 1 a check failed (one stderr line per
+failed check); 2 bad input (one stderr line, nothing simulated); 130 Ctrl-C
+(the finished cases are written and summary.json says "interrupted": true).
 """
 
 import argparse
@@ -16,21 +16,19 @@ import dataclasses
 import sys
 from pathlib import Path
 
+import yaml
+
 import coopdrake
-from coopdrake.diagrams.experiments import (
-    SECTION_V_CASES,
-    capacity_drop_scenario,
-    carry_beam_scenario,
-    case_name,
-    export_diagrams,
-    format_table,
-    simulate_case,
-    write_case_files,
-    write_summary,
+from coopdrake.diagrams.cooperative_stack import resolve_scenario
+from coopdrake.diagrams.experiments import EXPERIMENTS, Weights
+from coopdrake.diagrams.runner import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    exit_code,
+    failed_checks,
+    run_cases,
 )
-from coopdrake.diagrams.scenario import Scenario, load_scenario
-from coopdrake.diagrams.visualization import start_meshcat, write_replay
-from coopdrake.systems.validation import as_compensation_weights, as_load_shares
+from coopdrake.diagrams.scenario import Scenario, load_scenario, validate_scenario
 
 DEFAULT_OUT = Path("coopdrake-out")
 
@@ -39,7 +37,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2), as for every other bad input."""
 
     def error(self, message):
-        self.exit(2, f"coopdrake: error: {message}\n")
+        self.exit(EXIT_BAD_INPUT, f"coopdrake: error: {message}\n")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -50,59 +48,87 @@ def make_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(
         dest="command", required=True, parser_class=_Parser
     )
-    for name, text in (
-        ("hold-beam", "hold the beam at rest (Sec. V, Figs. 5-7)"),
-        ("carry-beam", "lift the beam 0.2 m and move it 0.2 m sideways in 3 s"),
-        ("capacity-drop", "arm 2's payload limit falls; dynamic allocation"),
-    ):
-        command = commands.add_parser(name, help=text, description=text)
-        command.add_argument(
-            "--duration", type=float, help="simulated seconds per case"
+    for experiment in EXPERIMENTS.values():
+        out = DEFAULT_OUT / experiment.out_subfolder
+        command = commands.add_parser(
+            experiment.name,
+            help=experiment.description,
+            description=experiment.description,
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         )
-        command.add_argument("--out", type=Path, help="output folder")
-        command.add_argument("--scenario", type=Path, help="scenario YAML file")
-        if name == "hold-beam":
-            command.add_argument("--beta", type=float, nargs=2, metavar=("B1", "B2"))
-            command.add_argument("--lam", type=float, nargs=2, metavar=("L1", "L2"))
+        command.add_argument(
+            "--scenario",
+            type=Path,
+            metavar="FILE",
+            help="scenario YAML file (default: the Sec. V beam of"
+            " examples/scenarios/sec_v_beam.yaml)",
+        )
+        command.add_argument(
+            "--duration",
+            type=float,
+            metavar="S",
+            help="simulated seconds per case (default: the scenario's, 5 s)",
+        )
+        command.add_argument(
+            "--beta",
+            type=float,
+            nargs="+",
+            metavar="B",
+            help="load shares, one per arm, summing to 1 (default: the"
+            " scenario's; empty there: zero-offset weights)",
+        )
+        command.add_argument(
+            "--lam",
+            type=float,
+            nargs="+",
+            metavar="L",
+            help="compensation weights, one per arm, summing to 1; needs --beta"
+            " (default: lambda = beta)",
+        )
+        command.add_argument(
+            "--out", type=Path, default=out, metavar="DIR", help="output folder"
+        )
+        command.add_argument(
+            "--log-period",
+            type=float,
+            metavar="S",
+            help="logger sampling period (default: the scenario's, 0.01 s)",
+        )
+        command.add_argument(
+            "--no-html",
+            action="store_true",
+            help="write no Meshcat replay (.html)",
+        )
     return parser
 
 
-def plan_cases(arguments) -> tuple[Path, list[tuple[str, Scenario]]]:
-    """The output folder and the (name, scenario) cases of a command."""
-    base = (
-        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
+def plan_cases(arguments) -> list[tuple[str, Scenario]]:
+    """The (name, resolved scenario) cases of a command; ValueError if bad."""
+    if arguments.scenario is None:
+        base, file_sets_beta = Scenario(), False
+    else:
+        base = load_scenario(arguments.scenario)
+        keys = yaml.safe_load(arguments.scenario.read_text()) or {}
+        file_sets_beta = isinstance(keys, dict) and "beta" in keys
+    overrides = {"duration": arguments.duration, "log_period": arguments.log_period}
+    for key, value in overrides.items():
+        if value is not None and not value > 0.0:
+            raise ValueError(f"--{key.replace('_', '-')} must be > 0 s, got {value}")
+    base = dataclasses.replace(
+        base, **{key: value for key, value in overrides.items() if value is not None}
     )
-    if arguments.duration is not None:
-        if not arguments.duration > 0.0:
-            raise ValueError(f"--duration must be > 0 s, got {arguments.duration}")
-        base = dataclasses.replace(base, duration=arguments.duration)
-    if arguments.command == "hold-beam":
-        out = arguments.out or DEFAULT_OUT
-        if arguments.lam is not None and arguments.beta is None:
-            raise ValueError("--lam needs --beta")
-        weights = (
-            [(arguments.beta, arguments.lam or arguments.beta)]
-            if arguments.beta is not None
-            else SECTION_V_CASES
-        )
-        cases = []
-        for beta, lam in weights:
-            as_load_shares(beta, len(base.arms), "--beta")
-            as_compensation_weights(lam, len(base.arms), "--lam")
-            cases.append(
-                (
-                    case_name(beta, lam),
-                    dataclasses.replace(base, beta=list(beta), lam=list(lam)),
-                )
-            )
-        return out, cases
-    out = arguments.out or DEFAULT_OUT / arguments.command
-    make = (
-        carry_beam_scenario
-        if arguments.command == "carry-beam"
-        else capacity_drop_scenario
-    )
-    return out, [(arguments.command, make(base))]
+    validate_scenario(base)
+    weights = Weights(beta=arguments.beta, lam=arguments.lam)
+    experiment = EXPERIMENTS[arguments.command]
+    # Weights given on the command line are named after their flags.
+    names = {
+        "beta_name": "beta" if weights.beta is None else "--beta",
+        "lam_name": "lam" if weights.lam is None else "--lam",
+    }
+    return [
+        (name, resolve_scenario(scenario, **names))
+        for name, scenario in experiment.cases(base, weights, file_sets_beta)
+    ]
 
 
 def _check_writable(folder: Path) -> None:
@@ -140,39 +166,59 @@ class _Progress:
             self._next = simulated + max(1.0, duration / 4)
 
 
-def run(arguments) -> dict:
-    out, cases = plan_cases(arguments)
-    _check_writable(out)
-    meshcat = start_meshcat()
-    summaries, notes = [], []
-    for index, (name, scenario) in enumerate(cases, start=1):
-        meshcat.Delete()
-        progress = _Progress(f"{arguments.command} case {index}/{len(cases)} {name}")
-        stack, result = simulate_case(
-            scenario, name=name, meshcat=meshcat, progress=progress
-        )
-        write_case_files(result, out, [arm.name for arm in stack.cooperative.arms])
-        write_replay(stack.visualizer, meshcat, out / f"{name}.html")
-        if index == 1:
-            notes = export_diagrams(stack, out)
-        summaries.append(result.summary)
-    summary = {"command": arguments.command, "cases": summaries}
-    write_summary(out / "summary.json", summary)
-    print(format_table(summaries))
-    for note in notes:
-        print(note)
-    print(f"wrote {out}/summary.json")
-    return summary
+def format_table(cases: list[dict]) -> str:
+    """A plain-text table of the case summaries."""
+    lines = [
+        "case                          arm   f_z des  f_z meas  t_x des  t_x meas"
+        "  |Gh-h_o|   pos err (m)  RTF   passed"
+    ]
+    for case in cases:
+        for index, arm in enumerate(case["arms"]):
+            first = index == 0
+            lines.append(
+                f"{case['name'] if first else '':<29} {arm['name']:<5}"
+                f" {arm['desired'][2]:>8.3f} {arm['measured'][2]:>9.3f}"
+                f" {arm['desired'][3]:>8.3f} {arm['measured'][3]:>9.3f}"
+                + (
+                    f"  {case['max_grasp_residual']:>8.1e}"
+                    f"   {case['object_position_error_m']:>10.2e}"
+                    f"  {case['real_time_factor']:>4.2f}"
+                    f"  {'yes' if case['passed'] else 'NO'}"
+                    if first
+                    else ""
+                )
+            )
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     arguments = make_parser().parse_args(argv)
     try:
-        run(arguments)
+        cases = plan_cases(arguments)
+        _check_writable(arguments.out)
+        summary = run_cases(
+            arguments.command,
+            cases,
+            arguments.out,
+            html=not arguments.no_html,
+            progress=_Progress,
+        )
     except (OSError, ValueError) as error:
-        print(f"coopdrake: error: {error}", file=sys.stderr)
-        return 2
-    return 0
+        print(f"coopdrake: error: {' '.join(str(error).split())}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("coopdrake: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if summary["cases"]:
+        print(format_table(summary["cases"]))
+    for note in summary["notes"]:
+        print(note)
+    print(f"wrote {arguments.out}/summary.json")
+    for line in failed_checks(summary):
+        print(f"coopdrake: {line}", file=sys.stderr)
+    if summary["interrupted"]:
+        print("coopdrake: interrupted; the finished cases are written", file=sys.stderr)
+    return exit_code(summary)
 
 
 if __name__ == "__main__":

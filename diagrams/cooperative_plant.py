@@ -15,6 +15,7 @@ SAP enforces to within micrometers rather than exactly, is measured in the
 tests.
 """
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +28,7 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
     MultibodyPlantConfig,
 )
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.solvers import SnoptSolver, SolverOptions
 
 from coopdrake.diagrams.scenario import Scenario
@@ -43,6 +44,8 @@ SENSOR_JOINT = "ft_sensor"
 DISTAL_LINKS = ("link6", "link7", "ft_tool")
 #: An initial configuration must meet each grasp to this (m and rad).
 GRASP_TOLERANCE = 1e-6
+#: Two grasp frames closer than this (m) would put two tools in one place.
+MIN_GRASP_SEPARATION = 0.02
 
 
 @dataclass
@@ -80,6 +83,18 @@ class CooperativePlant:
     p_OGs_O: np.ndarray
     object_mass: float
     I_OO_O: np.ndarray
+
+    def set_object_inertia(self, plant_context) -> None:
+        """Writes object_mass and I_OO_O into ``plant_context``.
+
+        Needed only when the scenario overrides the model's mass (the plant's
+        defaults come from the model file).
+        """
+        # The same unit inertia scales the rotational inertia with the mass.
+        unit_inertia = self.object_body.default_spatial_inertia().get_unit_inertia()
+        self.object_body.SetSpatialInertiaInBodyFrame(
+            plant_context, SpatialInertia(self.object_mass, np.zeros(3), unit_inertia)
+        )
 
     def get_output_port_arm_state(self, arm: int):
         return self.plant.get_state_output_port(self.arms[arm].model_instance)
@@ -121,17 +136,26 @@ def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: st
     """Joint angles that put the tool frame at X_WT_target, within joint limits.
 
     Inverse kinematics (SNOPT) with the grasp as an exact constraint and a
-    posture cost toward q_nominal.
+    posture cost toward q_nominal, then Newton steps projected onto the joint
+    limits. The grasp counts as reached when that configuration meets it to
+    GRASP_TOLERANCE.
 
     Returns:
         (q, position error in m, orientation error in rad).
 
     Raises:
-        ValueError: when the grasp is unreachable, naming the arm and by how
-            much it misses.
+        ValueError: when the grasp is unreachable: names the arm, whether the
+            solver failed, by how much the best configuration misses, and
+            the joints it pins at their limits.
     """
     tool = controller_plant.GetFrameByName(TOOL_FRAME)
     world = controller_plant.world_frame()
+    q_nominal = np.asarray(q_nominal, dtype=float)
+    if q_nominal.shape != (controller_plant.num_positions(),):
+        raise ValueError(
+            f"{name}.q_nominal must have {controller_plant.num_positions()} entries,"
+            f" got {q_nominal.size}"
+        )
     ik = InverseKinematics(controller_plant, with_joint_limits=True)
     q = ik.q()
     p_target = X_WT_target.translation()
@@ -140,12 +164,6 @@ def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: st
         tool, RigidTransform().rotation(), world, X_WT_target.rotation(), 0.0
     )
     prog = ik.get_mutable_prog()
-    q_nominal = np.asarray(q_nominal, dtype=float)
-    if q_nominal.shape != (controller_plant.num_positions(),):
-        raise ValueError(
-            f"{name}.q_nominal must have {controller_plant.num_positions()} entries,"
-            f" got {q_nominal.size}"
-        )
     prog.AddQuadraticErrorCost(np.eye(q_nominal.size), q_nominal, q)
     prog.SetInitialGuess(q, q_nominal)
     solver = SnoptSolver()
@@ -153,8 +171,10 @@ def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: st
     options.SetOption(solver.solver_id(), "Major feasibility tolerance", 1e-12)
     options.SetOption(solver.solver_id(), "Major optimality tolerance", 1e-9)
     result = solver.Solve(prog, None, options)
+    lower = controller_plant.GetPositionLowerLimits()
+    upper = controller_plant.GetPositionUpperLimits()
     q_solution = _polish_grasp(
-        controller_plant, tool, X_WT_target, result.GetSolution(q)
+        controller_plant, tool, X_WT_target, result.GetSolution(q), lower, upper
     )
     context = controller_plant.CreateDefaultContext()
     controller_plant.SetPositions(context, q_solution)
@@ -163,33 +183,46 @@ def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: st
     angle_error = float(
         X_WT.rotation().InvertAndCompose(X_WT_target.rotation()).ToAngleAxis().angle()
     )
-    lower = controller_plant.GetPositionLowerLimits()
-    upper = controller_plant.GetPositionUpperLimits()
-    within_limits = np.all(q_solution >= lower - 1e-9) and np.all(
-        q_solution <= upper + 1e-9
+    # The polished configuration is what counts: within the limits by
+    # construction, it either meets the grasp or not. SNOPT's status only
+    # explains a miss (it may also stop short of certifying a good answer).
+    if position_error <= GRASP_TOLERANCE and angle_error <= GRASP_TOLERANCE:
+        return q_solution, position_error, angle_error
+    solver_note = (
+        "" if result.is_success() else f" (SNOPT: {result.get_solution_result()})"
     )
-    if not (
-        position_error <= GRASP_TOLERANCE
-        and angle_error <= GRASP_TOLERANCE
-        and within_limits
-    ):
-        raise ValueError(
-            f"{name} cannot reach its grasp within its joint limits: the best"
-            f" configuration misses it by {position_error:.4g} m and"
-            f" {angle_error:.4g} rad"
-        )
-    return q_solution, position_error, angle_error
+    raise ValueError(
+        f"{name} cannot reach its grasp within its joint limits{solver_note}: the"
+        f" best configuration misses it by {position_error:.3g} m and"
+        f" {angle_error:.3g} rad{_joints_at_limits(q_solution, lower, upper)}"
+    )
 
 
-def _polish_grasp(controller_plant, tool, X_WT_target, q, iterations: int = 20):
-    """Newton steps on the 6-D pose error from SNOPT's answer.
+def _joints_at_limits(q, lower, upper, tolerance: float = 1e-6) -> str:
+    """ ", with joint 7 at its upper limit 3.054 rad" (1-based), or ""."""
+    pinned = [
+        f"joint {index + 1} at its {side} limit {limit:.4g} rad"
+        for index, (value, low, high) in enumerate(zip(q, lower, upper, strict=True))
+        for side, limit in (("lower", low), ("upper", high))
+        if abs(value - limit) <= tolerance
+    ]
+    return f", with {', '.join(pinned)}" if pinned else ""
+
+
+def _polish_grasp(
+    controller_plant, tool, X_WT_target, q, lower, upper, iterations: int = 20
+):
+    """Newton steps on the 6-D pose error from SNOPT's answer, kept in limits.
 
     The orientation constraint leaves errors near 1e-6 rad (it bounds
     1 - cos(angle)); a few minimum-norm Newton steps bring both errors to
-    round-off without moving far from the posture SNOPT chose.
+    round-off without moving far from the posture SNOPT chose. Each step is
+    projected onto the joint limits, so a grasp reachable only past a limit
+    stays unreached (and is reported) instead of being met illegally.
     """
     context = controller_plant.CreateDefaultContext()
     world = controller_plant.world_frame()
+    q = np.clip(q, lower, upper)
     for _ in range(iterations):
         controller_plant.SetPositions(context, q)
         X_WT = tool.CalcPoseInWorld(context)
@@ -206,8 +239,52 @@ def _polish_grasp(controller_plant, tool, X_WT_target, q, iterations: int = 20):
         J_V_WT_W = controller_plant.CalcJacobianSpatialVelocity(
             context, JacobianWrtVariable.kQDot, tool, np.zeros(3), world, world
         )
-        q = q + np.linalg.lstsq(J_V_WT_W, error, rcond=None)[0]
+        q = np.clip(q + np.linalg.lstsq(J_V_WT_W, error, rcond=None)[0], lower, upper)
     return q
+
+
+def grasp_frames(plant, object_instance, scenario: Scenario) -> list[RigidTransform]:
+    """X_OG of each arm's grasp frame on the object (in scenario order).
+
+    Raises:
+        ValueError: for a frame the object does not have, or two grasp
+            frames closer than MIN_GRASP_SEPARATION.
+    """
+    X_OGs = []
+    for arm in scenario.arms:
+        if not plant.HasFrameNamed(arm.grasp_frame, object_instance):
+            raise ValueError(
+                f"{arm.name}.grasp_frame: the object has no frame {arm.grasp_frame!r}"
+            )
+        frame = plant.GetFrameByName(arm.grasp_frame, object_instance)
+        X_OGs.append(frame.GetFixedPoseInBodyFrame())
+    for i, j in itertools.combinations(range(len(X_OGs)), 2):
+        distance = np.linalg.norm(X_OGs[i].translation() - X_OGs[j].translation())
+        if distance < MIN_GRASP_SEPARATION:
+            first, second = scenario.arms[i], scenario.arms[j]
+            raise ValueError(
+                f"{first.name} and {second.name} grasp frames"
+                f" {first.grasp_frame!r} and {second.grasp_frame!r} are"
+                f" {distance * 100:.3g} cm apart; grasps must be at least"
+                f" {MIN_GRASP_SEPARATION * 100:g} cm apart"
+            )
+    return X_OGs
+
+
+def object_grasp_points(scenario: Scenario) -> np.ndarray:
+    """p_OGs_O (N, 3), m, read from the object model alone (no arms, no IK).
+
+    Checks the object model and the grasp frames as ``build_cooperative_plant``
+    does, so a scenario can be planned (e.g. its zero-offset beta found) and
+    rejected before anything is built.
+    """
+    plant = MultibodyPlant(0.0)
+    instance = _add_model(
+        configure_parser(Parser(plant)), scenario.object_model, "object_model"
+    )
+    return np.array(
+        [X_OG.translation() for X_OG in grasp_frames(plant, instance, scenario)]
+    )
 
 
 def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
@@ -216,7 +293,10 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
     The plant is discrete (``scenario.time_step``, SAP with the lagged contact
     approximation, which weld constraints need). Each arm's default positions
     are an exact grasp configuration from inverse kinematics; the object's
-    default pose is ``scenario.X_WO``, at rest.
+    default pose is ``scenario.X_WO``, at rest. With ``scenario.object_mass``
+    the plant's defaults keep the model's mass: call
+    ``CooperativePlant.set_object_inertia`` on each plant context
+    (``CooperativeStack.create_context`` does).
     """
     config = MultibodyPlantConfig(
         time_step=scenario.time_step, discrete_contact_approximation="lagged"
@@ -245,24 +325,22 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
         instances.append(instance)
 
     X_WO = scenario.X_WO.GetDeterministicValue()
-    X_OGs = []
-    for config_arm, instance in zip(scenario.arms, instances, strict=True):
-        if not plant.HasFrameNamed(config_arm.grasp_frame, object_instance):
-            raise ValueError(
-                f"{config_arm.name}.grasp_frame: the object has no frame"
-                f" {config_arm.grasp_frame!r}"
-            )
-        grasp = plant.GetFrameByName(config_arm.grasp_frame, object_instance)
+    X_OGs = grasp_frames(plant, object_instance, scenario)
+    for instance, X_OG in zip(instances, X_OGs, strict=True):
         tool = plant.GetFrameByName(TOOL_FRAME, instance)
-        X_OG = grasp.GetFixedPoseInBodyFrame()
         plant.AddWeldConstraint(
             tool.body(), tool.GetFixedPoseInBodyFrame(), object_body, X_OG
         )
-        X_OGs.append(X_OG)
     plant.Finalize()
     _filter_collisions(plant, scene_graph, instances, object_body)
 
     inertia = object_body.default_spatial_inertia()
+    # scenario.object_mass scales the mass and the inertia alike.
+    mass_scale = (
+        1.0
+        if scenario.object_mass is None
+        else scenario.object_mass / inertia.get_mass()
+    )
     if np.linalg.norm(inertia.get_com()) > 1e-9:
         raise ValueError(
             f"object_model: the body frame must be at the center of mass, it is"
@@ -315,8 +393,8 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
         X_WO=X_WO,
         X_OGs=X_OGs,
         p_OGs_O=np.array([X_OG.translation() for X_OG in X_OGs]),
-        object_mass=inertia.get_mass(),
-        I_OO_O=inertia.CalcRotationalInertia().CopyToFullMatrix3(),
+        object_mass=inertia.get_mass() * mass_scale,
+        I_OO_O=inertia.CalcRotationalInertia().CopyToFullMatrix3() * mass_scale,
     )
 
 

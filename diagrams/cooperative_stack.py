@@ -10,6 +10,7 @@ wrenches (force; torque) in N and N·m at the grasp points, expressed in O;
 stacks (f_1, t_1, ..., f_N, t_N).
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,8 +22,9 @@ from coopdrake.diagrams.allocator import build_allocator_diagram
 from coopdrake.diagrams.cooperative_plant import (
     CooperativePlant,
     build_cooperative_plant,
+    object_grasp_points,
 )
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.scenario import Scenario, validate_scenario
 from coopdrake.diagrams.visualization import add_recording_visualizer
 from coopdrake.systems.dynamic_allocator import (
     max_stable_euler_step,
@@ -36,10 +38,9 @@ from coopdrake.systems.payload_limits import (
     scripted_wrench_limits,
     wrench_limit_profile,
 )
+from coopdrake.systems.static_allocation import zero_offset_weights
+from coopdrake.systems.validation import as_compensation_weights, as_load_shares
 from coopdrake.systems.wrench_convention import WRENCH_AXES
-
-#: Sampling period (s) of the loggers.
-LOG_PERIOD = 0.01
 
 
 @dataclass
@@ -50,11 +51,48 @@ class CooperativeStack:
     cooperative: CooperativePlant
     allocator: object
     visualizer: object | None
+    scenario: Scenario
     logs: dict = field(default_factory=dict)
 
     @property
     def dynamic(self) -> bool:
-        return "lyapunov_value" in self.logs
+        return "allocator.lyapunov_value" in self.logs
+
+    def create_context(self):
+        """A default context of the diagram with the scenario's object mass."""
+        context = self.diagram.CreateDefaultContext()
+        if self.scenario.object_mass is not None:
+            plant = self.cooperative.plant
+            self.cooperative.set_object_inertia(
+                plant.GetMyMutableContextFromRoot(context)
+            )
+        return context
+
+
+def resolve_scenario(
+    scenario: Scenario, *, beta_name: str = "beta", lam_name: str = "lam"
+) -> Scenario:
+    """The scenario validated against its object model, with beta filled in.
+
+    An empty beta becomes the zero-offset weights of Proposition 1 for the
+    object's grasp points (``zero_offset_weights``); beta and lam are checked
+    as load shares and compensation weights, named beta_name and lam_name in
+    the messages.
+
+    Raises:
+        ValueError: naming the problem (a model that does not resolve, a
+            missing or too close grasp frame, bad weights, no zero-offset
+            weights for these grasps).
+    """
+    count = len(scenario.arms)
+    if scenario.beta:
+        as_load_shares(scenario.beta, count, beta_name)
+    if scenario.lam:
+        as_compensation_weights(scenario.lam, count, lam_name)
+    validate_scenario(scenario)
+    p_OGs_O = object_grasp_points(scenario)
+    beta = scenario.beta or zero_offset_weights(p_OGs_O).tolist()
+    return dataclasses.replace(scenario, beta=list(beta))
 
 
 def scripted_limit_profile_args(scenario: Scenario):
@@ -97,10 +135,8 @@ def _check_euler_step(scenario: Scenario, p_OGs_O) -> None:
         )
 
 
-def build_cooperative_stack(
-    scenario: Scenario, *, meshcat=None, log_period: float = LOG_PERIOD
-) -> CooperativeStack:
-    """Builds the whole stack for ``scenario``.
+def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeStack:
+    """Builds the whole stack for ``resolve_scenario(scenario)``.
 
     Named subsystems: ``trajectory``, ``object_inverse_dynamics``,
     ``allocator`` (a diagram: ``static_allocator`` [, ``dynamic_allocator``]),
@@ -109,15 +145,18 @@ def build_cooperative_stack(
     ``<arm>.wrist_sensor`` systems.
 
     Exported outputs: ``desired_object_wrench``, ``arm_wrenches`` (sent to the
-    controllers), ``static_arm_wrenches``, ``object.state``, and per arm
+    controllers), ``static_arm_wrenches``, ``object.state``,
+    ``object.desired_pose`` (quaternion w, x, y, z; position, m), and per arm
     ``<arm>.state``, ``<arm>.desired_wrench``, ``<arm>.measured_wrench``,
     ``<arm>.joint_torques``, ``<arm>.torque_saturated``; with dynamic
     allocation also ``allocator.state`` (w), ``allocator.lyapunov_value``,
     ``allocator.saturation`` and ``wrench_limits``.
 
-    Loggers (``CooperativeStack.logs``) record the same signals every
-    ``log_period`` seconds.
+    Loggers (``CooperativeStack.logs``, named ``log.<signal>``) record the
+    same signals every ``scenario.log_period`` seconds. Simulate from
+    ``CooperativeStack.create_context()`` (it applies ``object_mass``).
     """
+    scenario = resolve_scenario(scenario)
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
     plant = cooperative.plant
@@ -181,6 +220,7 @@ def build_cooperative_stack(
         "object.state": plant.get_state_output_port(
             cooperative.object_body.model_instance()
         ),
+        "object.desired_pose": trajectory.get_output_port_object_pose_vector(),
     }
     if dynamic:
         limits = _add_wrench_limits(builder, scenario, cooperative)
@@ -237,13 +277,14 @@ def build_cooperative_stack(
     logs = {}
     for name, port in outputs.items():
         builder.ExportOutput(port, name)
-        logs[name] = LogVectorOutput(port, builder, log_period)
+        logs[name] = LogVectorOutput(port, builder, scenario.log_period)
+        logs[name].set_name(f"log.{name}")
     visualizer = None
     if meshcat is not None:
         visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name("cooperative_stack")
-    return CooperativeStack(diagram, cooperative, allocator, visualizer, logs)
+    return CooperativeStack(diagram, cooperative, allocator, visualizer, scenario, logs)
 
 
 def _add_wrench_limits(builder, scenario: Scenario, cooperative):

@@ -5,6 +5,7 @@ graphviz``); without it the .dot file is still written, with a note on how to
 render it.
 """
 
+import html
 import shutil
 import subprocess
 from pathlib import Path
@@ -24,12 +25,15 @@ def export_graph(system, path_stem, *, max_depth: int | None = None) -> dict:
         {"dot": Path, "svg": Path or None, "note": str or None}; the note
         says how to render the graph when no SVG could be made.
     """
-    stem = Path(path_stem)
+    options = {} if max_depth is None else {"max_depth": max_depth}
+    return _write_graph(system.GetGraphvizString(**options), Path(path_stem))
+
+
+def _write_graph(dot_text: str, stem: Path) -> dict:
     stem.parent.mkdir(parents=True, exist_ok=True)
     dot_path = stem.with_suffix(".dot")
     svg_path = stem.with_suffix(".svg")
-    options = {} if max_depth is None else {"max_depth": max_depth}
-    dot_path.write_text(system.GetGraphvizString(**options))
+    dot_path.write_text(dot_text)
     renderer = shutil.which("dot")
     if renderer is not None:
         result = subprocess.run(
@@ -43,3 +47,84 @@ def export_graph(system, path_stem, *, max_depth: int | None = None) -> dict:
     if renderer is None:
         note = f"Graphviz's dot is not installed; {note}"
     return {"dot": dot_path, "svg": None, "note": note}
+
+
+#: System types left out of the control graph: signal logging, visualization
+#: and the geometry engine, none of which is part of the control loop.
+NOT_CONTROL = ("VectorLogSink", "MeshcatVisualizer", "SceneGraph")
+
+
+def _is_control(system) -> bool:
+    kind = type(system).__name__
+    return not any(hidden in kind for hidden in NOT_CONTROL)
+
+
+def _node_label(name: str, inputs: list, outputs: list) -> str:
+    """An HTML-like table: the name on top, inputs left, outputs right."""
+    rows = [f'<TR><TD COLSPAN="2"><B>{html.escape(name)}</B></TD></TR>']
+    for row in range(max(len(inputs), len(outputs))):
+        cells = []
+        for ports, side, align in ((inputs, "i", "LEFT"), (outputs, "o", "RIGHT")):
+            if row < len(ports):
+                index, port = ports[row]
+                cells.append(
+                    f'<TD PORT="{side}{index}" ALIGN="{align}">{html.escape(port)}</TD>'
+                )
+            else:
+                cells.append("<TD></TD>")
+        rows.append(f"<TR>{''.join(cells)}</TR>")
+    return (
+        '<<TABLE BORDER="0" CELLBORDER="1" CELLSPACING="0" CELLPADDING="3">'
+        + "".join(rows)
+        + "</TABLE>>"
+    )
+
+
+def control_graph_dot(diagram) -> str:
+    """DOT text of ``diagram``'s control architecture, one level deep.
+
+    Every subsystem but loggers, visualizers and the scene graph, and of each
+    only the ports connected to another shown subsystem: the control loop as
+    a block diagram (object trajectory -> inverse dynamics -> allocator ->
+    impedance controllers -> plant -> sensors).
+    """
+    edges, used_inputs, used_outputs = [], {}, {}
+    for (sink, input_index), (source, output_index) in diagram.connection_map().items():
+        if not (_is_control(sink) and _is_control(source)):
+            continue
+        used_inputs.setdefault(sink.get_name(), set()).add(int(input_index))
+        used_outputs.setdefault(source.get_name(), set()).add(int(output_index))
+        edges.append(
+            (source.get_name(), int(output_index), sink.get_name(), int(input_index))
+        )
+    lines = [
+        f'digraph "{diagram.get_name()}_control" {{',
+        "  rankdir=LR; node [shape=plain, fontsize=10];",
+    ]
+    for system in diagram.GetSystems():
+        name = system.get_name()
+        if not _is_control(system) or (
+            name not in used_inputs and name not in used_outputs
+        ):
+            continue
+        inputs = [
+            (index, system.get_input_port(index).get_name())
+            for index in sorted(used_inputs.get(name, ()))
+        ]
+        outputs = [
+            (index, system.get_output_port(index).get_name())
+            for index in sorted(used_outputs.get(name, ()))
+        ]
+        lines.append(f'  "{name}" [label={_node_label(name, inputs, outputs)}];')
+    for source, output_index, sink, input_index in edges:
+        lines.append(f'  "{source}":o{output_index}:e -> "{sink}":i{input_index}:w;')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def export_control_graph(diagram, path_stem) -> dict:
+    """Writes ``control_graph_dot(diagram)`` as .dot and, with Graphviz, .svg.
+
+    Returns the same dict as ``export_graph``.
+    """
+    return _write_graph(control_graph_dot(diagram), Path(path_stem))

@@ -21,6 +21,7 @@ from coopdrake.diagrams.cooperative_plant import (
     build_cooperative_plant,
     holding_torques,
 )
+from coopdrake.diagrams.cooperative_stack import resolve_scenario
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.visualization import add_recording_visualizer
 from coopdrake.systems.static_allocation import allocate_wrench
@@ -51,10 +52,12 @@ def build_joint_hold_diagram(
     ``applied_spatial_force`` input (for external wrenches on the object).
 
     Args:
-        scenario: the set-up; beta and lam give the feedforward shares.
+        scenario: the set-up; beta and lam give the feedforward shares (an
+            empty beta: the zero-offset weights, as ``resolve_scenario``).
         kp, kd: joint PD gains about q0.
         meshcat: when given, a recording MeshcatVisualizer is added.
     """
+    scenario = resolve_scenario(scenario)
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
     h = allocate_wrench(

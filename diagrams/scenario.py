@@ -11,11 +11,14 @@ Units: m, rad, s, N, N·m; poses are ``pydrake.common.schema.Transform``
 (``translation: [x, y, z]``, ``rotation: !Rpy {deg: [r, p, y]}``).
 """
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.systems.analysis import GetIntegrationSchemes
 
 from coopdrake.models import model_url
 
@@ -117,8 +120,34 @@ class CarryConfig:
 
 
 @dataclass
+class ChecksConfig:
+    """Limits of the checks every case evaluates (``diagrams/checks.py``)."""
+
+    # Joint torques may be clipped only during this first stretch (s).
+    torque_clip_grace_s: float = 0.2
+    # Largest object position error (m) against the desired path.
+    position_error_m: float = 5e-3
+    # At rest, |mean measured - mean desired| per arm and component over the
+    # last averaging_window_s: forces (N) and torques (N·m).
+    force_error_N: float = 0.5
+    torque_error_Nm: float = 0.05
+    averaging_window_s: float = 1.0
+    # Largest |G h - h_o| (N and N·m) of the allocated wrenches.
+    grasp_residual: float = 1e-9
+    # Dynamic allocation: limits are checked this long after the last limit
+    # change (s); phi may rise by this much (round-off) between samples
+    # while the limits and the object wrench are constant.
+    limit_settle_s: float = 0.5
+    lyapunov_rise: float = 1e-9
+
+
+@dataclass(eq=False)
 class Scenario:
-    """The whole cooperative set-up; defaults: Sec. V (IROS'15)."""
+    """The whole cooperative set-up; defaults: Sec. V (IROS'15).
+
+    Two scenarios are equal when their YAML texts are (``Transform`` has no
+    value equality of its own).
+    """
 
     arms: list[ArmConfig] = field(default_factory=_default_arms)
     object_model: str = model_url("beam.sdf")
@@ -126,8 +155,13 @@ class Scenario:
     X_WO: Transform = field(default_factory=lambda: _transform(0.45, 0.0, 0.4))
     # Load shares beta (sum 1, each in (0, 1)) and compensation weights
     # lambda (sum 1, each in [0, 1]; empty: lambda = beta).
-    beta: list[float] = field(default_factory=lambda: [0.5, 0.5])
+    # An empty beta means the zero-offset weights of Proposition 1 (for the
+    # Sec. V beam: 0.5, 0.5).
+    beta: list[float] = field(default_factory=list)
     lam: list[float] = field(default_factory=list)
+    # The object's true mass (kg), its inertia scaled with it; None: the
+    # model's.
+    object_mass: float | None = None
     impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
     dynamic_allocation: DynamicAllocationConfig | None = None
     carry: CarryConfig | None = None
@@ -137,6 +171,14 @@ class Scenario:
     # Integrator for continuous states (the dynamic allocator) and its step.
     integrator: str = "explicit_euler"
     integrator_step: float = 1e-3
+    # Sampling period of the loggers (s).
+    log_period: float = 0.01
+    checks: ChecksConfig = field(default_factory=ChecksConfig)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return scenario_to_yaml(self) == scenario_to_yaml(other)
 
     @property
     def compensation_weights(self) -> list[float] | None:
@@ -144,12 +186,21 @@ class Scenario:
         return list(self.lam) if self.lam else None
 
 
+def scenario_to_yaml(scenario: Scenario) -> str:
+    """The scenario as YAML text; ``load_scenario(data=...)`` reads it back."""
+    return yaml_dump_typed(scenario)
+
+
 def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
-    """Loads a Scenario from a YAML file (or string); defaults fill the rest.
+    """Loads and validates a Scenario from a YAML file (or string).
+
+    Defaults fill what the YAML leaves out. A model given as a file path
+    (not a URL) becomes a file:// URL, relative to the file's folder.
 
     Raises:
-        ValueError: naming the file, for a missing file, unknown keys, or
-            values of the wrong type.
+        ValueError: one line naming the file and the problem: a missing file,
+            malformed YAML, unknown keys, wrong types, or a value that
+            ``validate_scenario`` rejects.
     """
     source = "scenario data" if filename is None else f"scenario file {filename}"
     try:
@@ -157,7 +208,90 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
             path = Path(filename)
             if not path.is_file():
                 raise ValueError("no such file")
-            return yaml_load_typed(schema=Scenario, filename=str(path))
-        return yaml_load_typed(schema=Scenario, data=data or "{}")
+            scenario = yaml_load_typed(schema=Scenario, filename=str(path))
+            _resolve_model_paths(scenario, path.resolve().parent)
+        else:
+            scenario = yaml_load_typed(schema=Scenario, data=data or "{}")
+        validate_scenario(scenario)
+    except yaml.YAMLError as error:
+        problem = getattr(error, "problem", None) or "malformed YAML"
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ValueError(f"{source}: {problem}{where}") from error
     except (RuntimeError, ValueError, TypeError) as error:
-        raise ValueError(f"{source}: {error}") from error
+        message = " ".join(str(error).split())
+        raise ValueError(f"{source}: {message}") from error
+    return scenario
+
+
+def _resolve_model_paths(scenario: Scenario, folder: Path) -> None:
+    def resolved(model: str) -> str:
+        if "://" in model:
+            return model
+        return (folder / model).resolve().as_uri()
+
+    scenario.object_model = resolved(scenario.object_model)
+    for arm in scenario.arms:
+        arm.model = resolved(arm.model)
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+def _positive_finite(value, name: str, unit: str = "s") -> None:
+    _require(
+        isinstance(value, int | float) and math.isfinite(value) and value > 0.0,
+        f"{name} must be finite and > 0{' ' + unit if unit else ''}, got {value}",
+    )
+
+
+def validate_scenario(scenario: Scenario) -> None:
+    """Checks what can be checked without the models.
+
+    Raises:
+        ValueError: naming the field and the rule, e.g. "duration must be
+            finite and > 0 s, got inf".
+    """
+    _positive_finite(scenario.duration, "duration")
+    _positive_finite(scenario.time_step, "time_step")
+    _require(
+        scenario.duration >= scenario.time_step,
+        f"duration ({scenario.duration:g} s) must be at least one time_step"
+        f" ({scenario.time_step:g} s): the plant never steps otherwise",
+    )
+    _positive_finite(scenario.integrator_step, "integrator_step")
+    _positive_finite(scenario.log_period, "log_period")
+    schemes = GetIntegrationSchemes()
+    _require(
+        scenario.integrator in schemes,
+        f"integrator must be one of {', '.join(schemes)}, got {scenario.integrator!r}",
+    )
+    count = len(scenario.arms)
+    _require(count >= 2, f"arms: a cooperative grasp needs >= 2 arms, got {count}")
+    names = [arm.name for arm in scenario.arms]
+    _require(len(set(names)) == count, f"arms: names must be distinct, got {names}")
+    for key in ("beta", "lam"):
+        values = getattr(scenario, key)
+        _require(
+            len(values) in (0, count),
+            f"{key} must have one entry per arm ({count}) or none, got {len(values)}",
+        )
+    if scenario.object_mass is not None:
+        _positive_finite(scenario.object_mass, "object_mass", "kg")
+    checks = scenario.checks
+    for name in (
+        "averaging_window_s",
+        "position_error_m",
+        "force_error_N",
+        "torque_error_Nm",
+        "grasp_residual",
+    ):
+        _positive_finite(getattr(checks, name), f"checks.{name}", "")
+    for name in ("torque_clip_grace_s", "limit_settle_s", "lyapunov_rise"):
+        value = getattr(checks, name)
+        _require(
+            math.isfinite(value) and value >= 0.0,
+            f"checks.{name} must be finite and >= 0, got {value}",
+        )

@@ -6,6 +6,7 @@ so a recorded run can be replayed without a server or network.
 
 from pathlib import Path
 
+import numpy as np
 from pydrake.geometry import (
     Meshcat,
     MeshcatParams,
@@ -33,3 +34,19 @@ def write_replay(visualizer, meshcat: Meshcat, path) -> Path:
     path = Path(path)
     path.write_text(meshcat.StaticHtml())
     return path
+
+
+#: Direction from the scene toward the camera of the three-quarter view: in
+#: front of the arms (+x), to one side (-y) and above (+z), so that no arm
+#: hides another and the object shows its length.
+THREE_QUARTER_DIRECTION = np.array([1.0, -0.7, 0.6])
+
+
+def set_three_quarter_view(meshcat: Meshcat, p_WPs_W) -> None:
+    """Points the camera at the centre of points p_WPs_W (K, 3), m, from the
+    three-quarter direction, far enough to frame them all."""
+    points = np.asarray(p_WPs_W, dtype=float)
+    target = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    extent = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    direction = THREE_QUARTER_DIRECTION / np.linalg.norm(THREE_QUARTER_DIRECTION)
+    meshcat.SetCameraPose(target + (1.5 * extent + 1.0) * direction, target)

@@ -41,6 +41,7 @@ class ObjectTrajectorySource(LeafSystem):
         name: ObjectTrajectorySource
         output_ports:
         - object_pose
+        - object_pose_vector
         - object_spatial_velocity
         - object_spatial_acceleration
         - grasp1_pose
@@ -48,6 +49,8 @@ class ObjectTrajectorySource(LeafSystem):
         - ...
 
     - ``object_pose``: RigidTransform X_WO (abstract).
+    - ``object_pose_vector`` (7): X_WO as (quaternion w, x, y, z; p_WO m), the
+      layout of a floating body's positions, for logging.
     - ``object_spatial_velocity`` (6): V_WO_W, (w; v).
     - ``object_spatial_acceleration`` (6): A_WO_W, (w_dot; a).
     - ``grasp<i>_pose``: RigidTransform X_WGi = X_WO X_OGi (abstract).
@@ -88,6 +91,12 @@ class ObjectTrajectorySource(LeafSystem):
             self._calc_object_pose,
             prerequisites_of_calc=depends,
         )
+        self._object_pose_vector = self.DeclareVectorOutputPort(
+            "object_pose_vector",
+            7,
+            self._calc_object_pose_vector,
+            prerequisites_of_calc=depends,
+        )
         self._object_spatial_velocity = self.DeclareVectorOutputPort(
             "object_spatial_velocity",
             6,
@@ -125,6 +134,9 @@ class ObjectTrajectorySource(LeafSystem):
     def get_output_port_object_pose(self):
         return self._object_pose
 
+    def get_output_port_object_pose_vector(self):
+        return self._object_pose_vector
+
     def get_output_port_object_spatial_velocity(self):
         return self._object_spatial_velocity
 
@@ -151,6 +163,12 @@ class ObjectTrajectorySource(LeafSystem):
 
     def _calc_object_pose(self, context, value):
         value.set_value(self._X_WO(context.get_time()))
+
+    def _calc_object_pose_vector(self, context, output: BasicVector):
+        X_WO = self._X_WO(context.get_time())
+        output.set_value(
+            np.r_[X_WO.rotation().ToQuaternion().wxyz(), X_WO.translation()]
+        )
 
     def _calc_object_spatial_velocity(self, context, output: BasicVector):
         output.set_value(self._V_WO_W(context.get_time()))

@@ -2,6 +2,7 @@
 its own errata, and nothing that points outside the repository."""
 
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -132,9 +133,14 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
         assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
         return result.stdout
 
+    # The files git would ship, copied: the build leaves nothing in the tree.
+    source = tmp_path / "coopdrake-src"
+    for path in tracked_files():
+        (source / path.relative_to(ROOT)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, source / path.relative_to(ROOT))
     run(sys.executable, "-m", "venv", str(venv))
     run(python, "-m", "pip", "install", "-q", "diagrams")
-    run(python, "-m", "pip", "install", "-q", str(ROOT))
+    run(python, "-m", "pip", "install", "-q", str(source))
     imported = run(
         python,
         "-c",
@@ -146,7 +152,7 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
     assert imported[1].endswith("site-packages/coopdrake/__init__.py")
     assert imported[2] == pyproject_version()
     (wheel_dir := tmp_path / "wheel").mkdir()
-    run(python, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheel_dir), ROOT)
+    run(python, "-m", "pip", "wheel", "-q", "--no-deps", "-w", wheel_dir, source)
     (wheel,) = wheel_dir.glob("coopdrake-*.whl")
     tops = {name.split("/")[0] for name in zipfile.ZipFile(wheel).namelist()}
     assert tops == {"coopdrake", f"coopdrake-{pyproject_version()}.dist-info"}

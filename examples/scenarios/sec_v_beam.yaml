@@ -20,7 +20,8 @@ object_model: package://coopdrake_models/beam.sdf
 X_WO:
   translation: [0.45, 0.0, 0.4]
   rotation: {}
-beta: [0.5, 0.5]
+# Empty beta: the zero-offset weights of Proposition 1 (here 0.5, 0.5).
+beta: []
 lam: []
 impedance:
   stiffness: [1500.0, 1500.0, 1500.0, 60.0, 60.0, 60.0]

@@ -1,93 +1,338 @@
+"""The coopdrake command: exit codes, checks, self-describing outputs."""
+
+import base64
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from coopdrake.diagrams.cli import main, make_parser
+from coopdrake.diagrams.scenario import load_scenario
+from coopdrake.systems.static_allocation import allocate_wrench
+
+BEAM = Path(__file__).resolve().parents[2] / "examples/scenarios/sec_v_beam.yaml"
+
 
 def coopdrake(*arguments, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "coopdrake.diagrams.cli", *arguments],
+        [Path(sys.executable).parent / "coopdrake", *map(str, arguments)],
         capture_output=True,
         text=True,
         cwd=cwd,
     )
 
 
-def test_the_console_script_is_installed():
-    assert (Path(sys.executable).parent / "coopdrake").exists()
+def run_main(capsys, *arguments) -> tuple[int, str, str]:
+    """main() in this process (no start-up cost); (exit code, stdout, stderr)."""
+    try:
+        code = main([str(argument) for argument in arguments])
+    except SystemExit as exit:  # argparse
+        code = exit.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
 
 
-def test_hold_beam_writes_the_case_files_and_summary(tmp_path):
-    result = coopdrake(
-        "hold-beam",
-        "--beta",
-        "0.7",
-        "0.3",
-        "--lam",
-        "1",
-        "0",
-        "--duration",
-        "1.2",
-        "--out",
-        str(tmp_path),
-    )
-    assert result.returncode == 0, result.stderr
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    (case,) = summary["cases"]
-    assert case["beta"] == [0.7, 0.3] and case["lam"] == [1.0, 0.0]
-    desired = np.array([arm["desired"] for arm in case["arms"]])
-    np.testing.assert_allclose(desired[:, 2], [23.382, 10.021], atol=5e-4)
-    for key in ("max_grasp_residual", "beam_position_error_m", "real_time_factor"):
-        assert key in case
-    name = case["name"]
-    for suffix in (".png", ".npz", ".html"):
-        assert (tmp_path / f"{name}{suffix}").stat().st_size > 1000
-    assert (tmp_path / "diagram.dot").exists() and (tmp_path / "allocator.dot").exists()
-    assert (tmp_path / "diagram.svg").exists()
-    assert "arm1" in result.stdout and "23.382" in result.stdout
+def beam_with(tmp_path, name: str, text: str) -> Path:
+    """The Sec. V beam scenario with ``text`` appended (YAML, later keys win)."""
+    lines = [line for line in BEAM.read_text().splitlines() if not line.startswith("#")]
+    keys = {line.split(":")[0] for line in text.splitlines() if ":" in line}
+    kept, skipping = [], False
+    for line in lines:
+        top = line.split(":")[0] if line and not line.startswith((" ", "-")) else None
+        if top is not None:
+            skipping = top in keys
+        if not skipping:
+            kept.append(line)
+    path = tmp_path / name
+    path.write_text("\n".join(kept) + "\n" + text)
+    return path
+
+
+THREE_ARMS = """arms:
+- name: arm1
+  model: package://coopdrake_models/arm7.sdf
+  X_WA: {translation: [0.0, -0.4, 0.0]}
+  q_nominal: [0.0, 0.2, 0.0, -1.8, 0.0, 1.15, 0.0]
+  grasp_frame: grasp1
+- name: arm2
+  model: package://coopdrake_models/arm7_light.sdf
+  X_WA: {translation: [0.0, 0.4, 0.0]}
+  q_nominal: [0.0, -0.33, 0.0, -2.3, 0.0, 1.95, 0.0]
+  grasp_frame: grasp2
+- name: arm3
+  model: package://coopdrake_models/arm7.sdf
+  X_WA: {translation: [0.9, 0.0, 0.0]}
+  q_nominal: [0.0, 0.2, 0.0, -1.8, 0.0, 1.15, 0.0]
+  grasp_frame: grasp3
+"""
 
 
 @pytest.mark.parametrize(
-    "arguments, message",
+    "arguments, file_text, message",
     [
-        (["hold-beam", "--speed", "3"], "unrecognized arguments: --speed"),
-        (["hold-beam", "--beta", "0.7", "0.5"], "--beta must sum to 1, got 1.2"),
-        (["hold-beam", "--beta", "0.7"], "expected 2 arguments"),
+        (["hold-beam", "--duration", "inf"], None, "duration must be finite and > 0"),
+        (["hold-beam", "--duration", "-1"], None, "--duration must be > 0 s, got -1"),
+        (["hold-beam", "--duration", "1e-6"], None, "at least one time_step"),
+        (["hold", "--log-period", "0"], None, "--log-period must be > 0 s"),
+        (["hold"], "duration: [1.0\n", "expected ',' or ']'"),
+        (["hold"], "duration: -1\n", "duration must be finite and > 0 s, got -1.0"),
+        (["hold"], "time_step: 0\n", "time_step must be finite and > 0 s, got 0.0"),
+        (["hold"], "time_step: -0.001\n", "time_step must be finite and > 0 s"),
+        (["capacity-drop"], "integrator: bogus\n", "integrator must be one of"),
+        (["hold"], "unknown_key: 1\n", "unknown_key"),
+        (["hold", "--beta", "0.2", "0.3", "0.5"], None, "--beta must have shape (2,)"),
+        (["hold-beam", "--beta", "0.7", "0.5"], None, "--beta must sum to 1, got 1.2"),
+        (["hold", "--beta", "0.5", "0.5", "--lam", "2", "-1"], None, "--lam must lie"),
+        (["hold-beam", "--lam", "1", "0"], None, "--lam needs --beta"),
+        (["hold-beam", "--speed", "3"], None, "unrecognized arguments: --speed"),
+        (["dance"], None, "invalid choice: 'dance'"),
+        (["carry-beam", "--scenario", "missing.yaml"], None, "no such file"),
         (
-            ["hold-beam", "--beta", "0.5", "0.5", "--lam", "2", "-1"],
-            "--lam must lie in",
+            ["hold"],
+            "arms:\n- {name: arm1, grasp_frame: grasp1}\n"
+            "- {name: arm2, grasp_frame: grasp1}\n",
+            "arm1 and arm2 grasp frames 'grasp1' and 'grasp1' are 0 cm apart",
         ),
-        (["hold-beam", "--lam", "1", "0"], "--lam needs --beta"),
-        (["hold-beam", "--duration", "-1"], "--duration must be > 0"),
-        (["carry-beam", "--scenario", "missing.yaml"], "missing.yaml: no such file"),
-        (["dance"], "invalid choice: 'dance'"),
+        (
+            ["hold"],
+            THREE_ARMS + "beta: []\n",
+            "arm3.grasp_frame: the object has no frame 'grasp3'",
+        ),
+        (
+            ["hold"],
+            "object_model: package://coopdrake_models/no_such_beam.sdf\n",
+            "object_model: package://coopdrake_models/no_such_beam.sdf does not",
+        ),
+        (
+            ["hold"],
+            THREE_ARMS.replace("grasp3", "grasp2").replace("[0.9, 0.0, 0.0]", "[0,0,0]")
+            + "beta: [0.4, 0.3, 0.3]\n",
+            "grasp frames 'grasp2' and 'grasp2' are 0 cm apart",
+        ),
     ],
 )
-def test_bad_input_ends_in_one_line_and_exit_2(tmp_path, arguments, message):
-    result = coopdrake(*arguments, "--out", str(tmp_path / "out"), cwd=tmp_path)
-    assert result.returncode == 2
-    assert message in result.stderr
-    assert result.stderr.strip().count("\n") == 0, result.stderr
-    assert "Traceback" not in result.stderr
-    assert not (tmp_path / "out" / "summary.json").exists()
+def test_bad_input_ends_in_one_line_and_exit_2(
+    capsys, tmp_path, arguments, file_text, message
+):
+    if file_text is not None:
+        path = beam_with(tmp_path, "bad.yaml", file_text)
+        arguments = [*arguments, "--scenario", path]
+    out = tmp_path / "out"
+    code, _, stderr = run_main(capsys, *arguments, "--out", out)
+    assert code == 2, stderr
+    assert message in stderr
+    assert stderr.strip().count("\n") == 0, stderr
+    assert "Traceback" not in stderr
+    assert not (out / "summary.json").exists()
 
 
-def test_a_malformed_scenario_file_is_named(tmp_path):
-    scenario = tmp_path / "bad.yaml"
-    scenario.write_text("beta: [0.5, 0.5]\nunknown_key: 1\n")
-    result = coopdrake("hold-beam", "--scenario", str(scenario), "--out", str(tmp_path))
-    assert result.returncode == 2
-    assert "bad.yaml" in result.stderr and "unknown_key" in result.stderr
-    assert result.stderr.strip().count("\n") == 0
+def test_hold_beam_on_three_arms_without_beta_says_what_to_do(capsys, tmp_path):
+    path = tmp_path / "three.yaml"
+    path.write_text(THREE_ARMS)  # no beta: hold-beam would run the Sec. V cases
+    code, _, stderr = run_main(capsys, "hold-beam", "--scenario", path)
+    assert code == 2
+    assert "Sec. V cases are for two arms, the scenario has 3" in stderr
 
 
-def test_an_unwritable_output_folder_is_named(tmp_path):
-    blocker = tmp_path / "file"
-    blocker.write_text("")
-    result = coopdrake("hold-beam", "--duration", "0.1", "--out", str(blocker / "out"))
-    assert result.returncode == 2
-    assert "is not writable" in result.stderr
-    assert result.stderr.strip().count("\n") == 0
+def test_an_unreachable_grasp_names_the_arm_the_joint_and_its_limit(capsys, tmp_path):
+    text = "arms:\n" + BEAM.read_text().split("arms:\n")[1].split("object_model")[0]
+    text = text.replace("[0.0, 0.4, 0.0]", "[0.0, 0.4, 0.9]")
+    path = beam_with(tmp_path, "far.yaml", text)
+    code, _, stderr = run_main(capsys, "hold", "--scenario", path, "--out", tmp_path)
+    assert code == 2
+    assert "arm2 cannot reach its grasp within its joint limits" in stderr
+    assert "joint 2 at its upper limit 1.763 rad" in stderr
+    assert stderr.strip().count("\n") == 0
+
+
+def test_help_describes_every_option_with_its_default():
+    commands = make_parser()._subparsers._group_actions[0].choices
+    assert set(commands) == {
+        "hold",
+        "carry",
+        "hold-beam",
+        "carry-beam",
+        "capacity-drop",
+    }
+    for command in commands.values():
+        for action in command._actions:
+            if action.dest == "help":
+                continue
+            assert action.help, action.dest
+            assert "default" in command.format_help(), command.prog
+        text = command.format_help()
+        assert "(default: coopdrake-out" in text and "--no-html" in text
+
+
+@pytest.fixture(scope="module")
+def hold_run(tmp_path_factory):
+    """hold-beam --beta 0.7 0.3 --duration 0.5, as a user runs it."""
+    out = tmp_path_factory.mktemp("hold")
+    result = coopdrake("hold-beam", "--beta", 0.7, 0.3, "--duration", 0.5, "--out", out)
+    return out, result
+
+
+def test_a_short_hold_averages_only_after_the_first_step(hold_run):
+    out, result = hold_run
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    (case,) = summary["cases"]
+    assert case["arms"][0]["measured"][2] == pytest.approx(22.591, abs=0.05)
+    assert case["passed"] and summary["passed"] and not summary["interrupted"]
+    assert set(case["checks"]) >= {"finite", "object_position_error_m"}
+    for check in case["checks"].values():
+        assert set(check) == {"value", "limit", "passed"} and check["passed"]
+    assert "22.591" in result.stdout and "arm1" in result.stdout
+
+
+def test_outputs_record_the_scenario_and_versions(hold_run):
+    out, _ = hold_run
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["versions"]) == {"coopdrake", "drake", "numpy", "python"}
+    (case,) = summary["cases"]
+    scenario = load_scenario(data=case["scenario"])
+    assert scenario.beta == [0.7, 0.3] and scenario.duration == 0.5
+    name = case["name"]
+    for suffix in (".png", ".npz", ".html"):
+        assert (out / f"{name}{suffix}").stat().st_size > 1000
+    for graph in ("diagram", "allocator", "control_diagram"):
+        assert (out / f"{graph}.dot").exists() and (out / f"{graph}.svg").exists()
+    control = (out / "control_diagram.dot").read_text()
+    assert "arm1.impedance" in control and "log." not in control
+    assert "meshcat" not in control.lower()
+    with np.load(out / f"{name}.npz") as data:
+        columns = json.loads(data["columns"].item())
+        for key in data.files:
+            if key != "columns":
+                signal_name = key.replace("__", ".")
+                assert (
+                    len(columns[signal_name])
+                    == data[key].reshape(len(data["time"]), -1).shape[1]
+                ), key
+        desired = data["object__desired_pose"]
+    assert columns["object.state"][0] == "q_WO_w (quaternion)"
+    assert columns["object.state"][4] == "p_WO_x (m, in W)"
+    assert columns["object.state"][10] == "v_WO_x (m/s, in W)"
+    np.testing.assert_allclose(desired[-1], [1, 0, 0, 0, 0.45, 0, 0.4])
+    assert sorted(summary["files"]) == sorted(
+        path.name for path in out.iterdir() if path.name != "summary.json"
+    )
+
+
+def test_the_replay_opens_on_a_three_quarter_view(hold_run):
+    out, _ = hold_run
+    page = (out / "beta_0.7-0.3_lam_0.7-0.3.html").read_text()
+    commands = [
+        base64.b64decode(data)
+        for data in re.findall(r"data:application/octet-binary;base64,([^\"]+)", page)
+    ]
+    camera = [command for command in commands if b"/Cameras/default/rotated" in command]
+    assert any(b"position" in command for command in camera)
+
+
+def test_a_case_s_scenario_reruns_to_the_same_numbers(hold_run, tmp_path):
+    out, _ = hold_run
+    (case,) = json.loads((out / "summary.json").read_text())["cases"]
+    path = tmp_path / "case.yaml"
+    path.write_text(case["scenario"])
+    rerun = coopdrake("hold", "--scenario", path, "--out", tmp_path / "re", "--no-html")
+    assert rerun.returncode == 0, rerun.stderr
+    (again,) = json.loads((tmp_path / "re/summary.json").read_text())["cases"]
+    assert again["arms"] == case["arms"]
+    assert again["checks"] == case["checks"]
+    assert not list((tmp_path / "re").glob("*.html"))
+
+
+def test_hold_runs_the_scenario_file_s_beta_and_a_rerun_cleans_up(tmp_path):
+    path = beam_with(tmp_path, "shares.yaml", "beta: [0.6, 0.4]\n")
+    out = tmp_path / "out"
+    (out).mkdir()
+    (out / "summary.json").write_text(json.dumps({"files": ["old_case.npz"]}))
+    (out / "old_case.npz").write_text("stale")
+    (out / "mine.txt").write_text("not coopdrake's")
+    result = coopdrake(
+        "hold-beam", "--scenario", path, "--duration", 0.3, "--out", out, "--no-html"
+    )
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((out / "summary.json").read_text())["cases"]
+    assert case["beta"] == [0.6, 0.4]
+    expected = allocate_wrench(
+        [0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0], [[0, -0.4, 0], [0, 0.4, 0]], [0.6, 0.4]
+    )
+    desired = np.concatenate([arm["desired"] for arm in case["arms"]])
+    np.testing.assert_allclose(desired, expected, atol=1e-9)
+    assert not (out / "old_case.npz").exists()
+    assert (out / "mine.txt").exists()
+
+
+def test_a_carry_too_fast_fails_its_tracking_and_torque_checks(tmp_path):
+    path = beam_with(
+        tmp_path,
+        "fast.yaml",
+        "carry: {displacement: [0.0, 0.0, 1.5], start: 0.2, duration: 1.0}\n",
+    )
+    result = coopdrake(
+        "carry", "--scenario", path, "--duration", 1.5, "--out", tmp_path, "--no-html"
+    )
+    assert result.returncode == 1, result.stderr
+    failed = [line for line in result.stderr.splitlines() if "check failed" in line]
+    assert any("case carry: object_position_error_m = " in line for line in failed)
+    assert any("torque_clipped_fraction" in line for line in failed)
+    assert all("(limit " in line for line in failed)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert not summary["passed"] and not summary["cases"][0]["passed"]
+
+
+@pytest.mark.parametrize(
+    "command, duration", [("carry-beam", 4.0), ("capacity-drop", 2.5)]
+)
+def test_the_sec_v_presets_pass_their_checks(tmp_path, command, duration):
+    result = coopdrake(command, "--duration", duration, "--out", tmp_path, "--no-html")
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
+    if command == "capacity-drop":
+        assert case["checks"]["allocated_limit_ratio"]["passed"]
+        assert case["arms"][1]["measured"][2] == pytest.approx(7.40, abs=0.05)
+
+
+def finished_cases(out: Path) -> int:
+    try:
+        return len(json.loads((out / "summary.json").read_text())["cases"])
+    except (OSError, ValueError):
+        return 0
+
+
+def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):
+    process = subprocess.Popen(
+        [
+            Path(sys.executable).parent / "coopdrake",
+            "hold-beam",
+            "--duration",
+            "3",
+            "--out",
+            tmp_path,
+            "--no-html",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not finished_cases(tmp_path) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    os.kill(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] and not summary["passed"]
+    assert 1 <= len(summary["cases"]) < 3
+    assert "Traceback" not in stderr
+    for name in summary["files"]:
+        assert (tmp_path / name).exists(), name

@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -193,11 +195,29 @@ def test_payload_limits_of_the_arm_model_match_its_plant_jacobian():
     assert limits[3:].max() <= 12.0 / np.abs(J_T[3:]).max(axis=1).min() + 1e-9
 
 
-def test_an_unreachable_grasp_names_the_arm_and_the_miss():
+def test_an_unreachable_grasp_names_the_arm_the_miss_and_the_pinned_joint():
     scenario = Scenario()
-    scenario.arms[1].X_WA.translation = [0.0, 1.9, 0.0]  # 1.5 m from its grasp
-    with pytest.raises(ValueError, match=r"arm2 cannot reach its grasp.*misses it by"):
+    scenario.arms[1].X_WA.translation = [0.0, 0.4, 0.9]  # grasp 0.5 m below base
+    with pytest.raises(ValueError) as raised:
         build_cooperative_plant(DiagramBuilder(), scenario)
+    message = str(raised.value)
+    assert message.startswith("arm2 cannot reach its grasp within its joint limits")
+    assert "(SNOPT: SolutionResult.kInfeasibleConstraints)" in message
+    assert re.search(r"misses it by 0\.1\d+ m", message), message
+    assert "joint 2 at its upper limit 1.763 rad" in message
+
+
+def test_a_grasp_met_only_by_the_polish_stays_within_joint_limits():
+    # SNOPT stops without certifying this one; the projected Newton steps
+    # meet the grasp exactly without leaving the joint limits.
+    scenario = Scenario()
+    scenario.arms[1].X_WA.translation = [0.3, 0.2, 0.0]
+    cooperative = build_cooperative_plant(DiagramBuilder(), scenario)
+    arm = cooperative.arms[1]
+    plant = arm.controller_plant
+    assert np.all(arm.q0 >= plant.GetPositionLowerLimits())
+    assert np.all(arm.q0 <= plant.GetPositionUpperLimits())
+    assert arm.grasp_error_m < 1e-9 and arm.grasp_error_rad < 1e-9
 
 
 def test_a_model_that_does_not_resolve_is_named():

@@ -2,12 +2,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder
 
-from coopdrake.diagrams.experiments import (
-    capacity_drop_scenario,
-    carry_beam_scenario,
-    simulate_case,
-)
+from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
+from coopdrake.diagrams.experiments import capacity_drop_scenario, carry_scenario
+from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import CarryConfig, Scenario
 
 SEC_V_DESIRED = {  # (beta, lam): f_z and t_x of arm 1 / arm 2, N and N·m
@@ -29,9 +28,9 @@ def test_hold_beam_sec_v_cases(weights):
     np.testing.assert_allclose(desired[:, 3], t_x, atol=5e-4)
     assert np.abs(measured[:, :3] - desired[:, :3]).max() < 1.0
     assert np.abs(measured[:, 3:] - desired[:, 3:]).max() < 0.1
-    assert summary["beam_position_error_m"] < 2e-3
-    assert summary["max_grasp_residual"] < 1e-6
-    assert summary["finite"] and not summary["torque_saturated"]
+    assert summary["object_position_error_m"] < 2e-3
+    assert summary["max_grasp_residual"] < 1e-9
+    assert summary["passed"], summary["checks"]
 
 
 def test_the_stack_exports_namespaced_ports_and_named_subsystems():
@@ -48,11 +47,12 @@ def test_the_stack_exports_namespaced_ports_and_named_subsystems():
 def test_carry_beam_tracks_within_a_centimeter():
     carry = CarryConfig(displacement=[0.0, 0.2, 0.2], start=0.2, duration=1.5)
     scenario = dataclasses.replace(
-        carry_beam_scenario(Scenario()), carry=carry, duration=3.0
+        carry_scenario(Scenario()), carry=carry, duration=3.0
     )
     _, result = simulate_case(scenario, name="carry")
     summary, log = result.summary, result.log
-    assert summary["beam_position_error_m"] < 0.01
+    assert summary["object_position_error_m"] < 0.01
+    assert summary["passed"], summary["checks"]
     np.testing.assert_allclose(
         log["object.state"][-1, 4:7], [0.45, 0.2, 0.6], atol=2e-3
     )
@@ -69,12 +69,12 @@ def test_capacity_drop_shifts_load_to_arm_1_within_the_limits():
     scenario = dataclasses.replace(capacity_drop_scenario(Scenario()), duration=2.5)
     _, result = simulate_case(scenario, name="drop")
     summary = result.summary
-    assert summary["finite"]
-    assert summary["max_allocated_limit_ratio"] <= 1.0
-    assert summary["max_measured_limit_ratio"] <= 1.0
-    assert summary["max_joint_torque_ratio"] <= 1.0
-    assert summary["lyapunov_max_rise"] <= 1e-9
-    assert summary["max_grasp_residual"] < 1e-6
+    checks = summary["checks"]
+    assert summary["passed"], checks
+    assert 0.3 < checks["allocated_limit_ratio"]["value"] <= 1.0
+    assert checks["measured_limit_ratio"]["value"] <= 1.0
+    assert checks["lyapunov_rise"]["value"] <= 1e-9
+    assert summary["max_grasp_residual"] < 1e-9
     arm1, arm2 = (arm["measured"] for arm in summary["arms"])
     assert arm2[2] == pytest.approx(7.40, abs=0.05)
     assert arm1[2] == pytest.approx(26.01, abs=0.05)
@@ -87,3 +87,21 @@ def test_explicit_euler_with_limits_it_cannot_resolve_is_refused():
     scenario.dynamic_allocation.limit_changes[0].value = 0.01  # N
     with pytest.raises(ValueError, match="explicit_euler at 0.001 s is unstable"):
         simulate_case(scenario, name="stiff")
+
+
+def test_object_mass_changes_the_plant_and_the_model_alike():
+    scenario = Scenario(object_mass=4.0, duration=0.6)
+    stack, result = simulate_case(scenario, name="heavier")
+    assert stack.cooperative.object_mass == pytest.approx(4.0)
+    assert stack.cooperative.I_OO_O[0, 0] == pytest.approx(
+        beam_model_inertia_xx() * 4.0 / 3.405, rel=1e-12
+    )
+    summary = result.summary
+    total = sum(arm["measured"][2] for arm in summary["arms"])
+    assert total == pytest.approx(4.0 * 9.81, abs=0.01)  # the plant's weight
+    assert summary["passed"], summary["checks"]
+
+
+def beam_model_inertia_xx() -> float:
+
+    return build_cooperative_plant(DiagramBuilder(), Scenario()).I_OO_O[0, 0]

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw
 
 from coopdrake.systems.object_trajectory_source import (
     ObjectTrajectorySource,
@@ -63,3 +63,14 @@ def test_carry_velocity_and_acceleration_are_the_derivatives():
 def test_bad_timing_is_named():
     with pytest.raises(ValueError, match="duration > 0"):
         ObjectTrajectorySource(X_WO, X_OGS, [0, 0, 0.1], duration=0.0)
+
+
+def test_pose_vector_is_the_pose_as_quaternion_and_position():
+    X_WO_tilted = RigidTransform(RollPitchYaw(0.3, -0.2, 1.1), [0.45, 0.0, 0.4])
+    dut = ObjectTrajectorySource(X_WO_tilted, X_OGS, [0.0, 0.0, 0.1], duration=1.0)
+    context = dut.CreateDefaultContext()
+    context.SetTime(0.5)
+    vector = dut.get_output_port_object_pose_vector().Eval(context)
+    pose = dut.get_output_port_object_pose().Eval(context)
+    np.testing.assert_allclose(vector[:4], pose.rotation().ToQuaternion().wxyz())
+    np.testing.assert_allclose(vector[4:], [0.45, 0.0, 0.45], atol=1e-15)

@@ -1,0 +1,190 @@
+"""Named checks of a simulated case: data, not prints.
+
+Each check is a name, a value, a limit and whether it passed (value <= limit;
+a NaN never passes). A case passes when all of its checks do; the exit code
+of every command and the ``passed`` fields of summary.json come from here.
+
+Notation: W world, O object frame at its center of mass; wrenches (f; t) in
+N and N·m on the object at each grasp, expressed in O. ``log`` maps each
+signal name of ``CooperativeStack.logs`` to its samples (T, n), and
+``log["time"]`` to the sample times (T,), s.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopdrake.systems.grasp import grasp_matrix
+
+
+@dataclass(frozen=True)
+class Check:
+    """One named check: passed when value <= limit."""
+
+    name: str
+    value: float
+    limit: float
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.value <= self.limit)  # False for NaN
+
+    def to_json(self) -> dict:
+        value = self.value if math.isfinite(self.value) else str(self.value)
+        return {"value": value, "limit": self.limit, "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Boolean masks over the samples of a case (T,).
+
+    - ``stepped``: taken after the plant's first step (Drake reports zero
+      reaction forces before it, so the wrist sensors read only the tool's
+      weight at t = 0);
+    - ``at_rest``: stepped, after the commanded motion, and within the last
+      averaging window of the run (all of the stepped samples when the run
+      is shorter).
+    """
+
+    stepped: np.ndarray
+    at_rest: np.ndarray
+
+
+def sample_windows(times, *, time_step: float, motion_end: float, window: float):
+    """The Windows of samples at ``times`` (s)."""
+    times = np.asarray(times, dtype=float)
+    stepped = times >= time_step * (1.0 - 1e-9)
+    start = max(times[-1] - window - 1e-9, motion_end)
+    return Windows(stepped=stepped, at_rest=stepped & (times >= start))
+
+
+def non_finite_count(log: dict) -> int:
+    """How many logged values are NaN or infinite."""
+    return int(sum(np.size(v) - np.isfinite(v).sum() for v in log.values()))
+
+
+def rest_means(log: dict, arm_names, at_rest) -> list[dict]:
+    """Mean desired and measured wrench (6,) of each arm over ``at_rest``."""
+    return [
+        {
+            "name": name,
+            "desired": log[f"{name}.desired_wrench"][at_rest].mean(axis=0).tolist(),
+            "measured": log[f"{name}.measured_wrench"][at_rest].mean(axis=0).tolist(),
+        }
+        for name in arm_names
+    ]
+
+
+def max_grasp_residual(log: dict, p_OGs_O) -> float:
+    """max |G h - h_o| (N and N·m) of the allocated wrenches over the run."""
+    G = grasp_matrix(p_OGs_O)
+    residual = log["arm_wrenches"] @ G.T - log["desired_object_wrench"]
+    return float(np.abs(residual).max())
+
+
+def position_errors(log: dict) -> np.ndarray:
+    """|p_WO - p_WO desired| (m) at each sample."""
+    return np.linalg.norm(
+        log["object.state"][:, 4:7] - log["object.desired_pose"][:, 4:7], axis=1
+    )
+
+
+def clipped_fraction(log: dict, arm_names, after) -> float:
+    """Fraction of the samples in ``after`` where some joint torque is clipped."""
+    clipped = np.hstack([log[f"{name}.torque_saturated"] for name in arm_names])
+    return float(clipped[after].any(axis=1).mean()) if after.any() else 0.0
+
+
+def lyapunov_max_rise(log: dict) -> float:
+    """Largest rise of phi (errata item 5b) between consecutive samples over
+    which the wrench limits and the object wrench stay constant (only there
+    is phi non-increasing); 0 when it never rises."""
+    phi = log["allocator.lyapunov_value"][:, 0]
+    constant = np.all(np.diff(log["wrench_limits"], axis=0) == 0.0, axis=1) & np.all(
+        np.diff(log["desired_object_wrench"], axis=0) == 0.0, axis=1
+    )
+    return float(np.diff(phi)[constant].max(initial=0.0))
+
+
+def limit_ratios(log: dict, arm_names, epsilon: float, settled) -> tuple[float, float]:
+    """Largest |h_k| / ((1 + eps) hbar_k), allocated and measured, over
+    ``settled``; 0 when no sample has settled."""
+    if not settled.any():
+        return 0.0, 0.0
+    limits = (1.0 + epsilon) * np.maximum(log["wrench_limits"][settled], 1e-12)
+    measured = np.hstack([log[f"{name}.measured_wrench"] for name in arm_names])
+    return (
+        float((np.abs(log["arm_wrenches"][settled]) / limits).max()),
+        float((np.abs(measured[settled]) / limits).max()),
+    )
+
+
+def case_checks(scenario, log: dict, arm_names, p_OGs_O, windows: Windows):
+    """The checks every case evaluates, with limits from ``scenario.checks``.
+
+    Returns:
+        (list of Check, the per-arm rest means of ``rest_means``).
+    """
+    limits = scenario.checks
+    times = log["time"]
+    after_grace = windows.stepped & (times >= limits.torque_clip_grace_s)
+    arms = rest_means(log, arm_names, windows.at_rest)
+    checks = [
+        Check("finite", non_finite_count(log), 0),
+        Check(
+            "torque_clipped_fraction",
+            clipped_fraction(log, arm_names, after_grace),
+            0.0,
+        ),
+        Check(
+            "object_position_error_m",
+            float(position_errors(log)[windows.stepped].max()),
+            limits.position_error_m,
+        ),
+        Check(
+            "grasp_residual", max_grasp_residual(log, p_OGs_O), limits.grasp_residual
+        ),
+    ]
+    for arm in arms:
+        error = np.abs(np.subtract(arm["measured"], arm["desired"]))
+        checks.append(
+            Check(
+                f"{arm['name']}.force_error_N",
+                float(error[:3].max()),
+                limits.force_error_N,
+            )
+        )
+        checks.append(
+            Check(
+                f"{arm['name']}.torque_error_Nm",
+                float(error[3:].max()),
+                limits.torque_error_Nm,
+            )
+        )
+    if scenario.dynamic_allocation is not None:
+        checks += dynamic_allocation_checks(scenario, log, arm_names)
+    return checks, arms
+
+
+def limits_settle_time(scenario) -> float:
+    """When the allocated wrenches must be within their limits again (s)."""
+    config = scenario.dynamic_allocation
+    changes_end = max(
+        [change.start + change.duration for change in config.limit_changes] or [0.0]
+    )
+    return changes_end + scenario.checks.limit_settle_s
+
+
+def dynamic_allocation_checks(scenario, log: dict, arm_names) -> list[Check]:
+    """Limits respected after settling (allocated and measured, with the
+    margin eps of eq. (18)), and phi non-increasing while nothing changes."""
+    settled = log["time"] >= limits_settle_time(scenario)
+    allocated, measured = limit_ratios(
+        log, arm_names, scenario.dynamic_allocation.epsilon, settled
+    )
+    return [
+        Check("allocated_limit_ratio", allocated, 1.0),
+        Check("measured_limit_ratio", measured, 1.0),
+        Check("lyapunov_rise", lyapunov_max_rise(log), scenario.checks.lyapunov_rise),
+    ]

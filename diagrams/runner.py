@@ -1,0 +1,397 @@
+"""The one runner: build, simulate, check and write the cases of a command.
+
+A case is one simulation of ``build_cooperative_stack``. Its summary holds,
+over the samples at rest (the last ``checks.averaging_window_s`` after the
+plant's first step and after the commanded motion), the mean desired (sent
+to the controllers) and measured wrench of each arm ((f; t) on the object at
+its grasp, in the object frame, N and N·m), the largest |G h - h_o|, the
+largest object position error (m), the real-time factor, its named checks
+(``diagrams/checks.py``) and the resolved scenario as YAML text.
+
+Files per case (prefix = case name): ``.png`` (desired and measured f_z and
+t_x of each arm), ``.npz`` (every logged signal, plus ``columns``: JSON
+naming each signal's columns with units and frames), ``.html`` (Meshcat
+replay, unless ``html=False``). Per run: ``diagram.svg``, ``allocator.svg``
+and ``control_diagram.svg`` (and ``.dot``), and ``summary.json``, rewritten
+atomically after every case so that an interrupted run keeps what finished.
+"""
+
+import contextlib
+import json
+import os
+import platform
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+
+from coopdrake.diagrams.checks import case_checks, sample_windows
+from coopdrake.diagrams.cooperative_stack import (
+    CooperativeStack,
+    build_cooperative_stack,
+)
+from coopdrake.diagrams.graphviz import export_control_graph, export_graph
+from coopdrake.diagrams.scenario import Scenario, scenario_to_yaml
+from coopdrake.diagrams.visualization import (
+    set_three_quarter_view,
+    start_meshcat,
+    write_replay,
+)
+from coopdrake.systems.wrench_convention import WRENCH_AXES
+
+#: Exit codes of every command.
+EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def versions() -> dict:
+    """The versions that made an output."""
+    return {
+        "coopdrake": version("coopdrake"),
+        "drake": version("drake"),
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+
+
+@dataclass
+class CaseResult:
+    name: str
+    summary: dict
+    log: dict
+
+
+def motion_end(scenario: Scenario) -> float:
+    """When the commanded motion ends (s); 0 for a hold."""
+    carry = scenario.carry
+    return 0.0 if carry is None else carry.start + carry.duration
+
+
+def simulate_case(
+    scenario: Scenario, *, name: str, meshcat=None, progress=None
+) -> tuple[CooperativeStack, CaseResult]:
+    """Builds and simulates one case; returns the stack and its result.
+
+    Args:
+        progress: called as progress(simulated_s, duration_s) every 0.1 s of
+            simulated time.
+    """
+    stack = build_cooperative_stack(scenario, meshcat=meshcat)
+    scenario = stack.scenario
+    simulator = Simulator(stack.diagram, stack.create_context())
+    if simulator.get_context().num_continuous_states():
+        integrator = ResetIntegratorFromFlags(
+            simulator, scenario.integrator, scenario.integrator_step
+        )
+        integrator.set_fixed_step_mode(scenario.integrator == "explicit_euler")
+    simulator.Initialize()
+    if stack.visualizer is not None:
+        stack.visualizer.StartRecording()
+    duration = scenario.duration
+    start = time.perf_counter()
+    for now in np.linspace(0.0, duration, max(2, int(duration / 0.1) + 1))[1:]:
+        simulator.AdvanceTo(now)
+        if progress is not None:
+            progress(now, duration)
+    wall = time.perf_counter() - start
+    context = simulator.get_context()
+    log = {"time": stack.logs["arm_wrenches"].FindLog(context).sample_times()}
+    for key, sink in stack.logs.items():
+        log[key] = sink.FindLog(context).data().T
+    summary = summarize(stack, log, name=name, wall_seconds=wall)
+    return stack, CaseResult(name, summary, log)
+
+
+def summarize(stack: CooperativeStack, log: dict, *, name: str, wall_seconds: float):
+    """The summary of one case (see the module docstring)."""
+    scenario, cooperative = stack.scenario, stack.cooperative
+    arm_names = [arm.name for arm in cooperative.arms]
+    windows = sample_windows(
+        log["time"],
+        time_step=scenario.time_step,
+        motion_end=motion_end(scenario),
+        window=scenario.checks.averaging_window_s,
+    )
+    checks, arms = case_checks(scenario, log, arm_names, cooperative.p_OGs_O, windows)
+    values = {check.name: check.value for check in checks}
+    return {
+        "name": name,
+        "passed": all(check.passed for check in checks),
+        "checks": {check.name: check.to_json() for check in checks},
+        "beta": list(scenario.beta),
+        "lam": list(scenario.compensation_weights or scenario.beta),
+        "arms": arms,
+        "rest_samples": int(windows.at_rest.sum()),
+        "max_grasp_residual": values["grasp_residual"],
+        "object_position_error_m": values["object_position_error_m"],
+        "real_time_factor": scenario.duration / wall_seconds,
+        "wall_seconds": wall_seconds,
+        "scenario": scenario_to_yaml(scenario),
+    }
+
+
+def signal_columns(stack: CooperativeStack) -> dict:
+    """Column names, with units and frames, of each logged signal."""
+
+    def wrench(prefix, where="on O at the grasp, in O"):
+        units = ["N"] * 3 + ["N·m"] * 3
+        return [
+            f"{prefix}{axis} ({unit}, {where})"
+            for axis, unit in zip(WRENCH_AXES, units, strict=True)
+        ]
+
+    arms = stack.cooperative.arms
+    stacked = [column for arm in arms for column in wrench(f"{arm.name}.")]
+    pose = [f"q_WO_{c} (quaternion)" for c in "wxyz"] + [
+        f"p_WO_{c} (m, in W)" for c in "xyz"
+    ]
+    columns = {
+        "time": ["t (s)"],
+        "desired_object_wrench": wrench("", "at O, in O"),
+        "arm_wrenches": stacked,
+        "static_arm_wrenches": stacked,
+        "object.state": pose
+        + [f"w_WO_{c} (rad/s, in W)" for c in "xyz"]
+        + [f"v_WO_{c} (m/s, in W)" for c in "xyz"],
+        "object.desired_pose": pose,
+    }
+    for arm in arms:
+        joints = range(1, arm.num_joints + 1)
+        columns[f"{arm.name}.state"] = [f"q{j} (rad)" for j in joints] + [
+            f"v{j} (rad/s)" for j in joints
+        ]
+        columns[f"{arm.name}.desired_wrench"] = wrench("")
+        columns[f"{arm.name}.measured_wrench"] = wrench("")
+        columns[f"{arm.name}.joint_torques"] = [f"tau{j} (N·m)" for j in joints]
+        columns[f"{arm.name}.torque_saturated"] = [f"clipped{j} (0/1)" for j in joints]
+    if stack.dynamic:
+        limits = [f"{c.split(' (')[0]} limit ({c.split(' (')[1]}" for c in stacked]
+        columns["wrench_limits"] = limits
+        columns["allocator.state"] = [f"w{k} (N or N·m)" for k in range(len(stacked))]
+        columns["allocator.lyapunov_value"] = ["phi (N or N·m)"]
+        columns["allocator.saturation"] = [
+            f"{c.split(' (')[0]} |h|/hbar (1)" for c in stacked
+        ]
+    return columns
+
+
+def atomic_write(path: Path, write) -> None:
+    """Calls write(temporary_path), then renames it to ``path``."""
+    temporary = path.with_name(f".{path.name}.partial")
+    write(temporary)
+    os.replace(temporary, path)
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Writes JSON atomically (a partial file never appears)."""
+    atomic_write(path, lambda p: p.write_text(json.dumps(data, indent=2) + "\n"))
+
+
+def write_case_files(stack, result: CaseResult, out_dir: Path) -> list[str]:
+    """``<name>.npz`` and ``<name>.png``; returns the file names."""
+    columns = signal_columns(stack)
+    arrays = {key.replace(".", "__"): value for key, value in result.log.items()}
+
+    def save(path):
+        with open(path, "wb") as file:
+            np.savez_compressed(file, columns=json.dumps(columns), **arrays)
+
+    atomic_write(out_dir / f"{result.name}.npz", save)
+    arm_names = [arm.name for arm in stack.cooperative.arms]
+    atomic_write(
+        out_dir / f"{result.name}.png",
+        lambda path: plot_case(result, path, arm_names, stack.scenario.time_step),
+    )
+    return [f"{result.name}.npz", f"{result.name}.png"]
+
+
+def plot_case(result: CaseResult, path: Path, arm_names, time_step: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    log = result.log
+    stepped = log["time"] >= time_step * (1.0 - 1e-9)
+    figure, axes = plt.subplots(
+        2, len(arm_names), figsize=(5 * len(arm_names), 6), sharex=True, squeeze=False
+    )
+    for column, arm in enumerate(arm_names):
+        for row, (axis, label) in enumerate(((2, "f_z (N)"), (3, "t_x (N·m)"))):
+            ax = axes[row, column]
+            ax.plot(
+                log["time"][stepped],
+                log[f"{arm}.measured_wrench"][stepped, axis],
+                label="measured",
+            )
+            ax.plot(
+                log["time"],
+                log[f"{arm}.desired_wrench"][:, axis],
+                "--",
+                label="desired",
+            )
+            if "wrench_limits" in log and row == 0:
+                ax.plot(
+                    log["time"],
+                    log["wrench_limits"][:, 6 * column + axis],
+                    ":",
+                    color="gray",
+                    label="limit",
+                )
+            low, high = ax.get_ylim()
+            if high - low < 1.0:  # keep round-off from filling the axis
+                middle = 0.5 * (low + high)
+                ax.set_ylim(middle - 0.5, middle + 0.5)
+            ax.set_title(f"{arm}: {label.split()[0]}")
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+            if row == 1:
+                ax.set_xlabel("time (s)")
+    axes[0, 0].legend(loc="best")
+    lam = ", ".join(f"{value:g}" for value in result.summary["lam"])
+    beta = ", ".join(f"{value:.3g}" for value in result.summary["beta"])
+    figure.suptitle(f"{result.name}: beta = ({beta}), lambda = ({lam})")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110, format="png")
+    plt.close(figure)
+
+
+def export_diagrams(stack: CooperativeStack, out_dir: Path) -> tuple[list, list]:
+    """``diagram`` (two levels), ``allocator`` and ``control_diagram`` graphs.
+
+    Returns:
+        (file names written, notes on rendering where Graphviz is missing).
+    """
+    files, notes = [], []
+    for written in (
+        export_graph(stack.diagram, out_dir / "diagram", max_depth=1),
+        export_graph(stack.allocator, out_dir / "allocator"),
+        export_control_graph(stack.diagram, out_dir / "control_diagram"),
+    ):
+        files += [path.name for path in (written["dot"], written["svg"]) if path]
+        if written["note"]:
+            notes.append(written["note"])
+    return files, notes
+
+
+def scene_points(stack: CooperativeStack) -> np.ndarray:
+    """The arm bases and the object's start, (N + 1, 3), m, in W."""
+    scenario = stack.scenario
+    bases = [arm.X_WA.GetDeterministicValue().translation() for arm in scenario.arms]
+    return np.array([*bases, stack.cooperative.X_WO.translation()])
+
+
+def remove_previous_outputs(out_dir: Path) -> None:
+    """Deletes the files an earlier run listed in ``summary.json``."""
+    summary = out_dir / "summary.json"
+    try:
+        listed = json.loads(summary.read_text()).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return
+    for name in [*listed, summary.name]:
+        if Path(name).name == name:  # never a path out of the folder
+            (out_dir / name).unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def interrupts_deferred():
+    """Holds back Ctrl-C while a case's files and summary are written, so a
+    case is either written whole or not at all; re-raises it afterwards.
+    (Only the main thread receives signals; elsewhere it does nothing.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
+
+
+def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress=None):
+    """Runs (name, scenario) cases into out_dir; returns the run summary.
+
+    The run summary has ``command``, ``versions``, ``cases`` (their
+    summaries), ``files``, ``passed`` (every case passed), ``complete`` and
+    ``interrupted``. Ctrl-C stops the run after writing what finished
+    (``interrupted: true``).
+
+    Args:
+        progress: a factory progress(label) -> callable(simulated, duration).
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    remove_previous_outputs(out_dir)
+    meshcat = start_meshcat() if html else None
+    summary = {
+        "command": command,
+        "versions": versions(),
+        "passed": False,
+        "complete": False,
+        "interrupted": False,
+        "cases": [],
+        "files": [],
+        "notes": [],
+    }
+
+    def save(**changes):
+        summary.update(changes)
+        summary["passed"] = summary["complete"] and all(
+            case["passed"] for case in summary["cases"]
+        )
+        write_json(out_dir / "summary.json", summary)
+
+    try:
+        for index, (name, scenario) in enumerate(cases, start=1):
+            if meshcat is not None:
+                meshcat.Delete()
+            label = f"{command} case {index}/{len(cases)} {name}"
+            stack, result = simulate_case(
+                scenario,
+                name=name,
+                meshcat=meshcat,
+                progress=progress(label) if progress else None,
+            )
+            with interrupts_deferred():
+                files = write_case_files(stack, result, out_dir)
+                if meshcat is not None:
+                    set_three_quarter_view(meshcat, scene_points(stack))
+                    write_replay(stack.visualizer, meshcat, out_dir / f"{name}.html")
+                    files.append(f"{name}.html")
+                if index == 1:
+                    graph_files, summary["notes"] = export_diagrams(stack, out_dir)
+                    files += graph_files
+                summary["cases"].append(result.summary)
+                save(files=summary["files"] + files)
+    except KeyboardInterrupt:
+        save(interrupted=True)
+        return summary
+    save(complete=True)
+    return summary
+
+
+def failed_checks(summary: dict) -> list[str]:
+    """One line per failed check: case, check, value, limit."""
+    return [
+        f"check failed: case {case['name']}: {name} = {check['value']:.4g}"
+        f" (limit {check['limit']:.4g})"
+        if isinstance(check["value"], float | int)
+        else f"check failed: case {case['name']}: {name} = {check['value']}"
+        f" (limit {check['limit']:.4g})"
+        for case in summary["cases"]
+        for name, check in case["checks"].items()
+        if not check["passed"]
+    ]
+
+
+def exit_code(summary: dict) -> int:
+    """0 passed, 1 a check failed, 130 interrupted."""
+    if summary["interrupted"]:
+        return EXIT_INTERRUPTED
+    return EXIT_PASSED if summary["passed"] else EXIT_FAILED

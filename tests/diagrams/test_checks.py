@@ -1,0 +1,163 @@
+"""Each check of diagrams/checks.py passes on a clean log and fails on the
+fault it is there to catch (synthetic logs: no simulation needed)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from coopdrake.diagrams.checks import Check, case_checks, sample_windows
+from coopdrake.diagrams.experiments import capacity_drop_scenario
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.systems.static_allocation import allocate_wrench
+
+P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
+ARMS = ("arm1", "arm2")
+F_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
+
+
+def clean_log(dynamic: bool = False, samples: int = 201) -> dict:
+    """A 2 s hold sampled every 0.01 s that meets every check."""
+    times = np.linspace(0.0, 2.0, samples)
+    h = allocate_wrench(F_O, P_OGS_O, [0.7, 0.3])
+    pose = np.r_[1.0, 0.0, 0.0, 0.0, 0.45, 0.0, 0.4]
+    log = {
+        "time": times,
+        "desired_object_wrench": np.tile(F_O, (samples, 1)),
+        "arm_wrenches": np.tile(h, (samples, 1)),
+        "object.state": np.tile(np.r_[pose, np.zeros(6)], (samples, 1)),
+        "object.desired_pose": np.tile(pose, (samples, 1)),
+    }
+    for index, name in enumerate(ARMS):
+        log[f"{name}.desired_wrench"] = np.tile(
+            h[6 * index : 6 * index + 6], (samples, 1)
+        )
+        log[f"{name}.measured_wrench"] = log[f"{name}.desired_wrench"] + 1e-3
+        log[f"{name}.torque_saturated"] = np.zeros((samples, 7))
+    # Before the plant's first step the sensors read only the tool's weight.
+    for name in ARMS:
+        log[f"{name}.measured_wrench"][0] = [0.0, 0.0, -2.943, 0.0, 0.0, 0.0]
+    if dynamic:
+        log["wrench_limits"] = np.tile([50.0] * 3 + [10.0] * 3, (samples, 2))
+        log["allocator.lyapunov_value"] = np.linspace(1.0, 0.5, samples)[:, None]
+    return log
+
+
+def evaluate(log, scenario=None):
+    scenario = scenario or Scenario(beta=[0.7, 0.3], duration=2.0)
+    windows = sample_windows(
+        log["time"],
+        time_step=scenario.time_step,
+        motion_end=0.0,
+        window=scenario.checks.averaging_window_s,
+    )
+    checks, arms = case_checks(scenario, log, ARMS, P_OGS_O, windows)
+    return {check.name: check for check in checks}, arms
+
+
+def failed(log, scenario=None) -> set[str]:
+    checks, _ = evaluate(log, scenario)
+    return {name for name, check in checks.items() if not check.passed}
+
+
+def dynamic_scenario():
+    return dataclasses.replace(capacity_drop_scenario(Scenario()), duration=2.0)
+
+
+def test_a_clean_log_passes_every_check():
+    checks, arms = evaluate(clean_log())
+    assert set(checks) == {
+        "finite",
+        "torque_clipped_fraction",
+        "object_position_error_m",
+        "grasp_residual",
+        "arm1.force_error_N",
+        "arm1.torque_error_Nm",
+        "arm2.force_error_N",
+        "arm2.torque_error_Nm",
+    }
+    assert all(check.passed for check in checks.values())
+    # The t = 0 sample (-2.943 N) is not averaged.
+    assert arms[0]["measured"][2] == pytest.approx(arms[0]["desired"][2] + 1e-3)
+    assert checks["grasp_residual"].value < 1e-13
+
+
+def test_a_nan_fails_finite():
+    log = clean_log()
+    log["arm1.state"] = np.zeros((201, 14))
+    log["arm1.state"][50, 3] = np.nan
+    assert failed(log) == {"finite"}
+
+
+def test_clipping_after_the_grace_period_fails_and_before_it_does_not():
+    log = clean_log()
+    log["arm2.torque_saturated"][10:20, 3] = 1.0  # 0.1-0.19 s
+    assert failed(log) == set()
+    log["arm2.torque_saturated"][100, 3] = 1.0
+    checks, _ = evaluate(log)
+    assert checks["torque_clipped_fraction"].value == pytest.approx(1 / 181)
+    assert not checks["torque_clipped_fraction"].passed
+
+
+def test_a_tracking_error_fails_the_position_check():
+    log = clean_log()
+    log["object.state"][120, 6] += 6e-3
+    assert failed(log) == {"object_position_error_m"}
+    checks, _ = evaluate(log)
+    assert checks["object_position_error_m"].value == pytest.approx(6e-3)
+
+
+@pytest.mark.parametrize(
+    "column, offset, check",
+    [(2, 0.6, "arm1.force_error_N"), (3, 0.06, "arm1.torque_error_Nm")],
+)
+def test_a_wrench_offset_at_rest_fails_its_arm_check(column, offset, check):
+    log = clean_log()
+    log["arm1.measured_wrench"][101:, column] += offset  # the last second
+    assert failed(log) == {check}
+    log = clean_log()
+    log["arm1.measured_wrench"][1:100, column] += offset  # before it: not at rest
+    assert failed(log) == set()
+
+
+def test_a_short_run_averages_what_it_has_after_the_first_step():
+    log = {key: value[:51] for key, value in clean_log().items()}  # 0.5 s
+    _, arms = evaluate(log, Scenario(beta=[0.7, 0.3], duration=0.5))
+    assert arms[1]["measured"][2] == pytest.approx(arms[1]["desired"][2] + 1e-3)
+
+
+def test_an_allocation_off_the_object_wrench_fails_the_residual():
+    log = clean_log()
+    log["arm_wrenches"][30, 2] += 1e-6
+    assert failed(log) == {"grasp_residual"}
+
+
+def test_dynamic_allocation_checks_limits_after_settling_and_phi():
+    scenario = dynamic_scenario()  # arm 2's f_z limit change ends at 1 s
+    log = clean_log(dynamic=True)
+    assert failed(log, scenario) == set()
+    log["arm_wrenches"][120, 8] = 60.0  # 1.2 s: settling (until 1.5 s)
+    log["arm2.measured_wrench"][120, 2] = 60.0
+    checks, _ = evaluate(log, scenario)
+    assert {"allocated_limit_ratio", "measured_limit_ratio"} <= {
+        name for name, check in checks.items() if check.passed
+    }
+    log["arm_wrenches"][170, 8] = 60.0  # after settling: over (1 + eps) 50 N
+    log["arm2.measured_wrench"][170, 2] = 60.0
+    assert {"allocated_limit_ratio", "measured_limit_ratio"} <= failed(log, scenario)
+
+
+def test_phi_may_rise_only_while_limits_or_the_object_wrench_change():
+    scenario = dynamic_scenario()
+    log = clean_log(dynamic=True)
+    log["allocator.lyapunov_value"][80] += 0.1  # rise at 0.79 -> 0.8 s
+    assert "lyapunov_rise" in failed(log, scenario)
+    log["wrench_limits"][80:, 8] = 12.0  # a limit changed at that sample
+    log["wrench_limits"][81:, 8] = 11.0  # and again at the next
+    checks, _ = evaluate(log, scenario)
+    assert checks["lyapunov_rise"].passed
+
+
+def test_nan_values_never_pass():
+    assert not Check("x", float("nan"), 1.0).passed
+    assert Check("x", float("nan"), 1.0).to_json()["value"] == "nan"
