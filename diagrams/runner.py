@@ -378,12 +378,13 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
 
 def failed_checks(summary: dict) -> list[str]:
     """One line per failed check: case, check, value, limit."""
+
+    def number(value) -> str:
+        return f"{value:.4g}" if isinstance(value, float | int) else str(value)
+
     return [
-        f"check failed: case {case['name']}: {name} = {check['value']:.4g}"
-        f" (limit {check['limit']:.4g})"
-        if isinstance(check["value"], float | int)
-        else f"check failed: case {case['name']}: {name} = {check['value']}"
-        f" (limit {check['limit']:.4g})"
+        f"check failed: case {case['name']}: {name} = {number(check['value'])}"
+        f" (limit {number(check['limit'])})"
         for case in summary["cases"]
         for name, check in case["checks"].items()
         if not check["passed"]

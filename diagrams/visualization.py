@@ -49,4 +49,4 @@ def set_three_quarter_view(meshcat: Meshcat, p_WPs_W) -> None:
     target = 0.5 * (points.min(axis=0) + points.max(axis=0))
     extent = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     direction = THREE_QUARTER_DIRECTION / np.linalg.norm(THREE_QUARTER_DIRECTION)
-    meshcat.SetCameraPose(target + (1.5 * extent + 1.0) * direction, target)
+    meshcat.SetCameraPose(target + (extent + 0.6) * direction, target)
