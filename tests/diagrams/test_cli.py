@@ -258,7 +258,7 @@ def test_hold_runs_the_scenario_file_s_beta_and_a_rerun_cleans_up(tmp_path):
     (out / "old_case.npz").write_text("stale")
     (out / "mine.txt").write_text("not coopdrake's")
     result = coopdrake(
-        "hold-beam", "--scenario", path, "--duration", 0.3, "--out", out, "--no-html"
+        "hold", "--scenario", path, "--duration", 0.3, "--out", out, "--no-html"
     )
     assert result.returncode == 0, result.stderr
     (case,) = json.loads((out / "summary.json").read_text())["cases"]
