@@ -2,6 +2,8 @@
 
     coopdrake hold [--scenario FILE.yaml] [--beta B1 ... BN] [--lam L1 ... LN]
     coopdrake carry | hold-beam | carry-beam | capacity-drop [same options]
+    coopdrake sweep SWEEP.yaml [--out DIR] [--workers N] [--scheduler ADDRESS]
+                    [--resume] [--save-logs]
 
 Every command also takes --duration S, --out DIR, --log-period S and
 --no-html (``coopdrake <command> --help`` lists them with their defaults).
@@ -9,6 +11,7 @@ Every command also takes --duration S, --out DIR, --log-period S and
 Exit codes: 0 every check passed; 1 a check failed (one stderr line per
 failed check); 2 bad input (one stderr line, nothing simulated); 130 Ctrl-C
 (the finished cases are written and summary.json says "interrupted": true).
+A sweep exits 1 when some case failed a check or raised.
 """
 
 import argparse
@@ -29,6 +32,8 @@ from coopdrake.diagrams.runner import (
     run_cases,
 )
 from coopdrake.diagrams.scenario import Scenario, load_scenario, validate_scenario
+from coopdrake.diagrams.sweep import exit_code as sweep_exit_code
+from coopdrake.diagrams.sweep import load_sweep, run_sweep
 
 DEFAULT_OUT = Path("coopdrake-out")
 
@@ -99,7 +104,73 @@ def make_parser() -> argparse.ArgumentParser:
             action="store_true",
             help="write no Meshcat replay (.html)",
         )
+    sweep = commands.add_parser(
+        "sweep",
+        help="many cases of one command, in parallel (Dask), resumable",
+        description="Runs the cases of a sweep file (see diagrams/sweep.py) on"
+        " a local Dask cluster, an existing one, or in this process.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    sweep.add_argument("file", type=Path, metavar="SWEEP.yaml", help="sweep file")
+    sweep.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT / "sweep",
+        metavar="DIR",
+        help="output folder",
+    )
+    sweep.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local worker processes (default: one per core; 1: in this"
+        " process, without Dask)",
+    )
+    sweep.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="an existing Dask scheduler, e.g. tcp://HOST:8786 (default: a"
+        " local cluster)",
+    )
+    sweep.add_argument(
+        "--resume", action="store_true", help="run only the cases with no result"
+    )
+    sweep.add_argument(
+        "--save-logs", action="store_true", help="also write cases/<id>.npz"
+    )
     return parser
+
+
+def run_sweep_command(arguments) -> int:
+    """The sweep command: load, run, report; the exit code."""
+    if arguments.workers is not None and arguments.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {arguments.workers}")
+    if arguments.workers is not None and arguments.scheduler is not None:
+        raise ValueError("--workers and --scheduler exclude each other")
+    sweep = load_sweep(arguments.file)
+    _check_writable(arguments.out)
+    summary = run_sweep(
+        sweep,
+        arguments.out,
+        workers=arguments.workers,
+        scheduler=arguments.scheduler,
+        resume=arguments.resume,
+        save_logs=arguments.save_logs,
+    )
+    print(
+        f"{summary['finished']} of {summary['cases']} cases finished,"
+        f" {summary['failed']} failed ({summary['errors']} raised);"
+        f" wrote {arguments.out}/results.parquet"
+    )
+    if summary["failed"]:
+        print(
+            f"coopdrake: {summary['failed']} of {summary['finished']} cases failed"
+            f" ({summary['errors']} raised)",
+            file=sys.stderr,
+        )
+    if summary["interrupted"]:
+        print("coopdrake: interrupted; the finished cases are written", file=sys.stderr)
+    return sweep_exit_code(summary)
 
 
 def plan_cases(arguments) -> list[tuple[str, Scenario]]:
@@ -193,6 +264,15 @@ def format_table(cases: list[dict]) -> str:
 
 def main(argv=None) -> int:
     arguments = make_parser().parse_args(argv)
+    if arguments.command == "sweep":
+        try:
+            return run_sweep_command(arguments)
+        except (OSError, ValueError) as error:
+            print(f"coopdrake: error: {' '.join(str(error).split())}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("coopdrake: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
     try:
         cases = plan_cases(arguments)
         _check_writable(arguments.out)

@@ -191,6 +191,14 @@ def scenario_to_yaml(scenario: Scenario) -> str:
     return yaml_dump_typed(scenario)
 
 
+def yaml_error_message(error: yaml.YAMLError) -> str:
+    """A YAML syntax error in one line: the problem and where it is."""
+    problem = getattr(error, "problem", None) or "malformed YAML"
+    mark = getattr(error, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    return f"{problem}{where}"
+
+
 def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
     """Loads and validates a Scenario from a YAML file (or string).
 
@@ -214,10 +222,7 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
             scenario = yaml_load_typed(schema=Scenario, data=data or "{}")
         validate_scenario(scenario)
     except yaml.YAMLError as error:
-        problem = getattr(error, "problem", None) or "malformed YAML"
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ValueError(f"{source}: {problem}{where}") from error
+        raise ValueError(f"{source}: {yaml_error_message(error)}") from error
     except (RuntimeError, ValueError, TypeError) as error:
         message = " ".join(str(error).split())
         raise ValueError(f"{source}: {message}") from error

@@ -1,0 +1,570 @@
+"""Sweeps: many cases of one command, in parallel, resumable, nothing lost.
+
+A sweep file (YAML) names a command, an optional base scenario, overrides, a
+grid and random draws::
+
+    command: hold                 # hold, carry, carry-beam or capacity-drop
+    scenario: beam.yaml           # optional, relative to the sweep file
+    overrides: {duration: 2.0}    # dotted path into Scenario -> value
+    grid:                         # dotted path -> values; cases = product
+      beta: [[0.5, 0.5], [0.7, 0.3]]
+      lam: [[], [1.0, 0.0]]
+    samples: 0                    # random draws per grid point (0: none)
+    seed: 0
+    random:                       # dotted path -> distribution
+      impedance.nullspace_stiffness: {distribution: uniform, low: 5.0, high: 20.0}
+      X_WO.translation: {distribution: normal, mean: [0.45, 0, 0.4], std: [0, 0.01, 0]}
+
+Dotted paths go through Scenario's fields and list indices
+(``arms.1.X_WA.translation``); an optional block that is absent (``carry``,
+``dynamic_allocation``) starts from its defaults. Every case is loaded back
+through ``load_scenario`` and resolved, so a value of the wrong type, a bad
+path or an invalid value makes the sweep file bad (exit 2) before anything
+runs.
+
+Engine: Dask distributed. Each task gets plain data (the resolved scenario
+as YAML text) and returns plain JSON (``run_case_task``); it builds its own
+diagram in the worker, so no Drake object crosses a process boundary. By
+default a LocalCluster of spawned processes, one per core with one thread
+each; ``scheduler`` sends the same tasks to an existing cluster (``dask
+scheduler`` and ``dask worker ADDRESS``); ``workers=1`` runs in this process.
+
+Files in the output folder: ``cases/<id>.json`` (written atomically as each
+case finishes; with ``save_logs`` also ``cases/<id>.npz``, which on a cluster
+needs a folder every worker can write), ``results.parquet`` and
+``results.csv`` (one row per case), ``sweep.json`` (what ran, versions,
+counts) and ``plots/``.
+"""
+
+import copy
+import csv
+import hashlib
+import io
+import itertools
+import json
+import logging
+import math
+import sys
+import time
+import traceback
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from coopdrake.diagrams.cooperative_stack import resolve_scenario
+from coopdrake.diagrams.experiments import EXPERIMENTS, Weights
+from coopdrake.diagrams.runner import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_PASSED,
+    simulate_case,
+    versions,
+    write_json,
+)
+from coopdrake.diagrams.scenario import (
+    Scenario,
+    load_scenario,
+    scenario_to_yaml,
+    yaml_error_message,
+)
+
+#: Commands a sweep can run: those that make one case from a scenario.
+SWEEP_COMMANDS = ("hold", "carry", "carry-beam", "capacity-drop")
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
+SWEEP_KEYS = {"command", "scenario", "overrides", "grid", "samples", "seed", "random"}
+
+
+@dataclass
+class SweepCase:
+    """One case of a sweep: its id, seed, swept values and scenario text."""
+
+    case_id: str
+    seed: int
+    values: dict
+    scenario_yaml: str
+
+
+@dataclass
+class Sweep:
+    command: str
+    text: str
+    grid_paths: list[str]
+    random_paths: list[str]
+    cases: list[SweepCase] = field(default_factory=list)
+
+
+# Dotted paths into a Scenario.
+
+
+def _optional_dataclass(owner, name: str):
+    """The dataclass type of an optional field ``owner.name``, or None."""
+    hints = typing.get_type_hints(type(owner))
+    for option in typing.get_args(hints.get(name)):
+        if is_dataclass(option):
+            return option
+    return None
+
+
+def set_path(scenario: Scenario, path: str, value) -> None:
+    """Sets the field at dotted ``path`` (attributes and list indices)."""
+    parts = path.split(".")
+    target = scenario
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = ".".join(parts[: depth + 1])
+        if isinstance(target, list):
+            if not (part.isdigit() and int(part) < len(target)):
+                raise ValueError(
+                    f"{where}: no list entry {part} (it has {len(target)})"
+                )
+            if last:
+                target[int(part)] = value
+                return
+            target = target[int(part)]
+            continue
+        known = [f.name for f in fields(target)] if is_dataclass(target) else None
+        if known is not None and part not in known:
+            raise ValueError(f"{where}: no such field (one of {', '.join(known)})")
+        if known is None and not hasattr(target, part):
+            raise ValueError(f"{where}: no such field")
+        if last:
+            setattr(target, part, copy.deepcopy(value))
+            return
+        child = getattr(target, part)
+        if child is None:
+            kind = _optional_dataclass(target, part)
+            if kind is None:
+                raise ValueError(f"{where}: is not set and has no defaults")
+            child = kind()
+            setattr(target, part, child)
+        target = child
+
+
+# The sweep file.
+
+
+def _plain(value):
+    """numpy values as plain Python (JSON and YAML safe)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def draw(distribution: dict, rng: np.random.Generator, path: str):
+    """One draw of ``{distribution: uniform|normal, ...}`` (scalars or lists)."""
+    kind = distribution.get("distribution")
+    if kind not in DISTRIBUTIONS:
+        raise ValueError(
+            f"random.{path}: distribution must be one of"
+            f" {', '.join(DISTRIBUTIONS)}, got {kind!r}"
+        )
+    names = DISTRIBUTIONS[kind]
+    extra = set(distribution) - {"distribution", *names}
+    if extra or any(name not in distribution for name in names):
+        raise ValueError(
+            f"random.{path}: a {kind} distribution takes exactly {' and '.join(names)}"
+        )
+    try:
+        first, second = (np.asarray(distribution[n], dtype=float) for n in names)
+        np.broadcast(first, second)
+    except (TypeError, ValueError) as error:
+        raise ValueError(
+            f"random.{path}: {' and '.join(names)} must be numbers"
+        ) from error
+    if kind == "uniform":
+        if np.any(second < first):
+            raise ValueError(f"random.{path}: high must be >= low")
+        return _plain(rng.uniform(first, second))
+    if np.any(second < 0.0):
+        raise ValueError(f"random.{path}: std must be >= 0")
+    return _plain(rng.normal(first, second))
+
+
+def case_id_of(command: str, scenario_yaml: str) -> str:
+    """A stable id: a hash of the command and the resolved scenario."""
+    digest = hashlib.sha256(f"{command}\n{scenario_yaml}".encode()).hexdigest()
+    return digest[:12]
+
+
+def load_sweep(path: Path) -> Sweep:
+    """Reads and expands a sweep file into resolved cases.
+
+    Raises:
+        ValueError: one line naming the file and the problem.
+    """
+    path = Path(path)
+    try:
+        if not path.is_file():
+            raise ValueError("no such file")
+        text = path.read_text()
+        return _expand(yaml.safe_load(text), text, path.resolve().parent)
+    except yaml.YAMLError as error:
+        message = yaml_error_message(error)
+        raise ValueError(f"sweep file {path}: malformed YAML: {message}") from error
+    except ValueError as error:
+        raise ValueError(
+            f"sweep file {path}: {' '.join(str(error).split())}"
+        ) from error
+
+
+def _expand(data, text: str, folder: Path) -> Sweep:
+    if not isinstance(data, dict):
+        raise ValueError("must be a mapping of command, scenario, grid, ...")
+    unknown = set(data) - SWEEP_KEYS
+    if unknown:
+        raise ValueError(
+            f"unknown keys {sorted(unknown)} (known: {sorted(SWEEP_KEYS)})"
+        )
+    command = data.get("command")
+    if command not in SWEEP_COMMANDS:
+        raise ValueError(
+            f"command must be one of {', '.join(SWEEP_COMMANDS)}, got {command!r}"
+        )
+    overrides = data.get("overrides") or {}
+    grid = data.get("grid") or {}
+    random = data.get("random") or {}
+    samples, seed = data.get("samples", 0), data.get("seed", 0)
+    for name, value in (("overrides", overrides), ("grid", grid), ("random", random)):
+        if not isinstance(value, dict):
+            raise ValueError(f"{name} must map dotted paths to values")
+    for name, value in (("samples", samples), ("seed", seed)):
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+            raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+    if random and samples == 0:
+        raise ValueError("random draws need samples >= 1")
+    for grid_path, values in grid.items():
+        if not (isinstance(values, list) and values):
+            raise ValueError(f"grid.{grid_path} must be a non-empty list of values")
+
+    if "scenario" in data:
+        base = load_scenario(folder / str(data["scenario"]))
+    else:
+        base = Scenario()
+    (_, base), *more = EXPERIMENTS[command].cases(base, Weights(), True)
+    if more:
+        raise ValueError(f"command {command} makes {len(more) + 1} cases")
+    base_yaml = scenario_to_yaml(base)
+    base = _with_values(base_yaml, overrides, "overrides")
+    base_yaml = scenario_to_yaml(base)
+
+    sweep = Sweep(command, text, list(grid), list(random))
+    seen = {}
+    points = list(itertools.product(*grid.values())) if grid else [()]
+    for point_index, point in enumerate(points):
+        for sample in range(max(samples, 1)):
+            case_seed = int(
+                np.random.SeedSequence([seed, point_index, sample]).generate_state(1)[0]
+            )
+            rng = np.random.default_rng(case_seed)
+            values = dict(zip(grid, point, strict=True))
+            for random_path, distribution in random.items():
+                if not isinstance(distribution, dict):
+                    raise ValueError(f"random.{random_path} must be a mapping")
+                values[random_path] = draw(distribution, rng, random_path)
+            where = f"case {len(sweep.cases) + 1} ({_describe(values)})"
+            scenario = _with_values(base_yaml, values, where)
+            try:
+                scenario = resolve_scenario(scenario)
+            except ValueError as error:
+                raise ValueError(f"{where}: {error}") from error
+            scenario_yaml = scenario_to_yaml(scenario)
+            case_id = case_id_of(command, scenario_yaml)
+            if case_id in seen:
+                raise ValueError(
+                    f"{where} is the same scenario as case {seen[case_id]}"
+                )
+            seen[case_id] = len(sweep.cases) + 1
+            sweep.cases.append(SweepCase(case_id, case_seed, values, scenario_yaml))
+    return sweep
+
+
+def _describe(values: dict) -> str:
+    return ", ".join(f"{key} = {json.dumps(value)}" for key, value in values.items())
+
+
+def _with_values(base_yaml: str, values: dict, where: str) -> Scenario:
+    """The base scenario with ``values`` set, type-checked by a YAML round trip."""
+    scenario = load_scenario(data=base_yaml)
+    for path, value in values.items():
+        try:
+            set_path(scenario, str(path), value)
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from error
+    try:
+        return load_scenario(data=scenario_to_yaml(scenario))
+    except Exception as error:  # noqa: BLE001 - any type error is the file's
+        message = " ".join(str(error).split())
+        raise ValueError(f"{where}: {_describe(values)}: {message}") from error
+
+
+# The task: plain data in, plain JSON out.
+
+
+def run_case_task(
+    scenario_yaml: str, case_id: str, log_path: str | None = None
+) -> dict:
+    """Builds and simulates one case from its scenario text; returns JSON.
+
+    Runs in a Dask worker or in-process. Never raises for a case that fails:
+    the error is returned as ``error`` (its type and message) with the
+    traceback's last line, so the sweep goes on.
+    """
+    start = time.perf_counter()
+    try:
+        scenario = load_scenario(data=scenario_yaml)
+        stack, result = simulate_case(scenario, name=case_id)
+        if log_path is not None:
+            from coopdrake.diagrams.runner import atomic_write, signal_columns
+
+            arrays = {k.replace(".", "__"): v for k, v in result.log.items()}
+            columns = json.dumps(signal_columns(stack))
+
+            def save(path):
+                with open(path, "wb") as file:
+                    np.savez_compressed(file, columns=columns, **arrays)
+
+            atomic_write(Path(log_path), save)
+        return {
+            "case_id": case_id,
+            "error": "",
+            "summary": result.summary,
+            "wall_seconds": time.perf_counter() - start,
+        }
+    except Exception as error:  # noqa: BLE001 - recorded, the sweep goes on
+        where = traceback.extract_tb(error.__traceback__)[-1]
+        return {
+            "case_id": case_id,
+            "error": f"{type(error).__name__}: {' '.join(str(error).split())}"
+            f" ({Path(where.filename).name}:{where.lineno})",
+            "summary": None,
+            "wall_seconds": time.perf_counter() - start,
+        }
+
+
+# Running a sweep.
+
+
+def case_record(case: SweepCase, outcome: dict) -> dict:
+    """What cases/<id>.json holds."""
+    return {
+        "case_id": case.case_id,
+        "seed": case.seed,
+        "values": case.values,
+        "error": outcome["error"],
+        "passed": bool(outcome["summary"] and outcome["summary"]["passed"]),
+        "wall_seconds": outcome["wall_seconds"],
+        "summary": outcome["summary"],
+    }
+
+
+def _dask_results(cases, tasks, *, workers: int, scheduler: str | None):
+    """Yields (case, outcome) as Dask tasks finish; cancels them on exit."""
+    import dask
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        # A worker that dies takes its task along once; the second death
+        # fails the task (recorded), instead of Dask's default of three.
+        dask.config.set({"distributed.scheduler.allowed-failures": 1})
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+    client = Client(cluster if cluster is not None else scheduler)
+    try:
+        futures = {
+            client.submit(
+                run_case_task, *task, key=f"case-{case.case_id}", pure=False
+            ): case
+            for case, task in zip(cases, tasks, strict=True)
+        }
+        try:
+            for future in as_completed(futures):
+                case = futures[future]
+                try:
+                    outcome = future.result()
+                except Exception as error:  # noqa: BLE001 - e.g. KilledWorker
+                    outcome = {
+                        "case_id": case.case_id,
+                        "error": f"{type(error).__name__}: {error}",
+                        "summary": None,
+                        "wall_seconds": math.nan,
+                    }
+                yield case, outcome
+        finally:
+            client.cancel(list(futures))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(
+    sweep: Sweep,
+    out_dir: Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    save_logs: bool = False,
+) -> dict:
+    """Runs the sweep's cases into out_dir; returns the sweep summary.
+
+    With ``resume``, cases that already have ``cases/<id>.json`` are kept and
+    not run again. Ctrl-C stops scheduling, keeps every finished case and
+    returns with ``interrupted: true``.
+    """
+    from tqdm import tqdm
+
+    cases_dir = out_dir / "cases"
+    cases_dir.mkdir(parents=True, exist_ok=True)
+    done = {
+        case.case_id
+        for case in sweep.cases
+        if (cases_dir / f"{case.case_id}.json").exists()
+    }
+    if not resume:
+        for case in sweep.cases:
+            for suffix in (".json", ".npz"):
+                (cases_dir / f"{case.case_id}{suffix}").unlink(missing_ok=True)
+        done = set()
+    todo = [case for case in sweep.cases if case.case_id not in done]
+    tasks = [
+        (
+            case.scenario_yaml,
+            case.case_id,
+            str(cases_dir / f"{case.case_id}.npz") if save_logs else None,
+        )
+        for case in todo
+    ]
+    workers = workers or _default_workers()
+    interrupted, failed = False, 0
+    bar = tqdm(total=len(todo), file=sys.stderr, unit="case", desc="sweep")
+    try:
+        if workers == 1 and scheduler is None:
+            results = (
+                (case, run_case_task(*task))
+                for case, task in zip(todo, tasks, strict=True)
+            )
+        else:
+            results = _dask_results(todo, tasks, workers=workers, scheduler=scheduler)
+        for case, outcome in results:
+            record = case_record(case, outcome)
+            write_json(cases_dir / f"{case.case_id}.json", record)
+            failed += not record["passed"]
+            bar.set_postfix(failed=failed)
+            bar.update()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    return finish_sweep(sweep, out_dir, interrupted=interrupted)
+
+
+def _default_workers() -> int:
+    import os
+
+    return max(1, len(os.sched_getaffinity(0)))
+
+
+def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: bool) -> dict:
+    """Writes results.parquet/.csv, plots and sweep.json from cases/."""
+    records = []
+    for case in sweep.cases:
+        path = out_dir / "cases" / f"{case.case_id}.json"
+        if path.exists():
+            records.append(json.loads(path.read_text()))
+    rows = result_rows(sweep, records)
+    write_tables(rows, out_dir)
+    if records:
+        from coopdrake.diagrams.sweep_plots import plot_sweep
+
+        plot_sweep(sweep, records, out_dir / "plots")
+    failed = [record for record in records if not record["passed"]]
+    summary = {
+        "command": sweep.command,
+        "versions": versions(),
+        "sweep": sweep.text,
+        "cases": len(sweep.cases),
+        "finished": len(records),
+        "failed": len(failed),
+        "errors": sum(bool(record["error"]) for record in records),
+        "interrupted": interrupted,
+        "passed": not interrupted and len(records) == len(sweep.cases) and not failed,
+    }
+    write_json(out_dir / "sweep.json", summary)
+    return summary
+
+
+def result_rows(sweep: Sweep, records: list[dict]) -> list[dict]:
+    """One row per finished case: id, swept values, check values, outcome."""
+    check_names = sorted(
+        {
+            name
+            for record in records
+            if record["summary"]
+            for name in record["summary"]["checks"]
+        }
+    )
+    rows = []
+    for record in records:
+        row = {"case_id": record["case_id"]}
+        for path in sweep.grid_paths + sweep.random_paths:
+            row[path] = record["values"].get(path)
+        checks = record["summary"]["checks"] if record["summary"] else {}
+        for name in check_names:
+            value = checks.get(name, {}).get("value")
+            row[f"check.{name}"] = float(value) if value is not None else None
+        row["passed"] = record["passed"]
+        row["wall_seconds"] = record["wall_seconds"]
+        row["error"] = record["error"]
+        rows.append(row)
+    return rows
+
+
+def write_tables(rows: list[dict], out_dir: Path) -> None:
+    """results.parquet and results.csv (lists as JSON text in the CSV)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from coopdrake.diagrams.runner import atomic_write
+
+    columns = list(rows[0]) if rows else ["case_id", "passed", "wall_seconds", "error"]
+    try:
+        table = (
+            pa.Table.from_pylist(rows) if rows else pa.table({c: [] for c in columns})
+        )
+    except (pa.ArrowInvalid, pa.ArrowTypeError):  # values of mixed types
+        table = pa.Table.from_pylist(
+            [
+                {k: json.dumps(v) if isinstance(v, list) else v for k, v in r.items()}
+                for r in rows
+            ]
+        )
+    atomic_write(out_dir / "results.parquet", lambda path: pq.write_table(table, path))
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=columns)
+    writer.writeheader()
+    for row in rows:
+        writer.writerow(
+            {
+                k: json.dumps(v) if isinstance(v, list | dict) else v
+                for k, v in row.items()
+            }
+        )
+    atomic_write(out_dir / "results.csv", lambda path: path.write_text(text.getvalue()))
+
+
+def exit_code(summary: dict) -> int:
+    if summary["interrupted"]:
+        return EXIT_INTERRUPTED
+    return EXIT_PASSED if summary["passed"] else EXIT_FAILED
