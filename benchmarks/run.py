@@ -265,6 +265,67 @@ def full_stack(quick: bool, *, profile: bool = False) -> dict:
     }
 
 
+def sweep_throughput(quick: bool) -> dict:
+    """Simulated seconds per wall second of a sweep: in-process vs 2 workers.
+
+    Both with warm processes (pydrake imported, one case run first); the
+    local cluster's start-up is reported apart. The machine's load average
+    is recorded beside, since other work skews the speed-up.
+    """
+    import tempfile
+
+    from dask.distributed import Client, LocalCluster
+
+    from coopdrake.diagrams.sweep import load_sweep, run_case_task
+
+    count, seconds = (4, 1.0) if quick else (8, 2.0)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "sweep.yaml"
+        path.write_text(
+            f"command: hold\noverrides: {{duration: {seconds}}}\n"
+            f"grid: {{impedance.nullspace_stiffness: {list(range(5, 5 + count))}}}\n"
+        )
+        tasks = [(case.scenario_yaml, case.case_id) for case in load_sweep(path).cases]
+    run_case_task(*tasks[0])  # warm
+    start = time.perf_counter()
+    serial = [run_case_task(*task) for task in tasks]
+    serial_wall = time.perf_counter() - start
+    start = time.perf_counter()
+    cluster = LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    client = Client(cluster)
+    startup = time.perf_counter() - start
+    try:
+        workers = list(client.scheduler_info()["workers"])
+        client.gather(
+            [
+                client.submit(run_case_task, *tasks[0], workers=[w], pure=False)
+                for w in workers
+            ]
+        )
+        start = time.perf_counter()
+        parallel = client.gather(
+            [client.submit(run_case_task, *task, pure=False) for task in tasks]
+        )
+        parallel_wall = time.perf_counter() - start
+    finally:
+        client.close()
+        cluster.close()
+    simulated = count * seconds
+    return {
+        "cases": count,
+        "sim_seconds_per_case": seconds,
+        "one_worker_sim_per_wall": simulated / serial_wall,
+        "two_workers_sim_per_wall": simulated / parallel_wall,
+        "speedup": serial_wall / parallel_wall,
+        "cluster_startup_seconds": startup,
+        "load_average_1min": os.getloadavg()[0],
+        "same_results": [r["summary"]["checks"] for r in serial]
+        == [r["summary"]["checks"] for r in parallel],
+    }
+
+
 def hold_force(quick: bool) -> dict:
     """The exact SOCP against the paper's closed-form direction method."""
     calls = 20 if quick else 100
@@ -309,6 +370,7 @@ TARGETS = (
     ("batched <= 2 µs per wrench", "batched", 2.0),
     ("full stack wall_ratio <= 3", "wall_ratio", 3.0),
     ("full stack real-time factor >= 1", "real_time_factor", 1.0),
+    ("sweep: 2 workers >= 1.6x one worker", "sweep_speedup", 1.6),
 )
 
 
@@ -322,6 +384,7 @@ def check_targets(results: dict) -> list[dict]:
         "batched": results["batched"]["us_per_wrench"],
         "wall_ratio": results["full_stack"]["wall_ratio"],
         "real_time_factor": results["full_stack"]["real_time_factor"],
+        "sweep_speedup": results["sweep"]["speedup"],
     }
     checks = []
     for text, key, bound in TARGETS:
@@ -378,6 +441,15 @@ def format_table(results: dict) -> str:
             f" {row['paper_cost']:.4f} N^2), SOCP {row['socp_us']:.0f} µs (cost"
             f" {row['socp_cost']:.4f} N^2)."
         )
+    sweep = results["sweep"]
+    lines.append(
+        f"Sweep, {sweep['cases']} holds of {sweep['sim_seconds_per_case']:g} s, warm"
+        f" workers: 1 worker {sweep['one_worker_sim_per_wall']:.2f}, 2 workers"
+        f" {sweep['two_workers_sim_per_wall']:.2f} simulated s per wall s"
+        f" (speed-up {sweep['speedup']:.2f}; cluster start-up"
+        f" {sweep['cluster_startup_seconds']:.1f} s apart; load average"
+        f" {sweep['load_average_1min']:.2f})."
+    )
     lines += ["", "| target | value | met |", "|---|---|---|"]
     for check in results["targets"]:
         lines.append(
@@ -405,6 +477,7 @@ def run(quick: bool, *, profile: bool = False) -> dict:
     results["system_step"] = system_step(quick)
     results["full_stack"] = full_stack(quick, profile=profile)
     results["hold_force"] = hold_force(quick)
+    results["sweep"] = sweep_throughput(quick)
     results["targets"] = check_targets(results)
     return results
 

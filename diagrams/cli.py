@@ -45,6 +45,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"coopdrake: error: {message}\n")
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds "(default: ...)" to each option whose help does not say it."""
+
+    def _get_help_string(self, action):
+        if "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="coopdrake", description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -59,7 +68,7 @@ def make_parser() -> argparse.ArgumentParser:
             experiment.name,
             help=experiment.description,
             description=experiment.description,
-            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+            formatter_class=_HelpFormatter,
         )
         command.add_argument(
             "--scenario",
@@ -109,7 +118,7 @@ def make_parser() -> argparse.ArgumentParser:
         help="many cases of one command, in parallel (Dask), resumable",
         description="Runs the cases of a sweep file (see diagrams/sweep.py) on"
         " a local Dask cluster, an existing one, or in this process.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_HelpFormatter,
     )
     sweep.add_argument("file", type=Path, metavar="SWEEP.yaml", help="sweep file")
     sweep.add_argument(

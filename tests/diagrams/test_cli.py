@@ -160,15 +160,17 @@ def test_help_describes_every_option_with_its_default():
         "hold-beam",
         "carry-beam",
         "capacity-drop",
+        "sweep",
     }
     for command in commands.values():
+        formatter = command._get_formatter()
         for action in command._actions:
             if action.dest == "help":
                 continue
-            assert action.help, action.dest
-            assert "default" in command.format_help(), command.prog
-        text = command.format_help()
-        assert "(default: coopdrake-out" in text and "--no-html" in text
+            assert action.help, (command.prog, action.dest)
+            if action.option_strings:
+                assert "default" in formatter._get_help_string(action), action.dest
+        assert "(default: coopdrake-out" in command.format_help()
 
 
 @pytest.fixture(scope="module")
