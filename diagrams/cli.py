@@ -24,6 +24,7 @@ import yaml
 import coopdrake
 from coopdrake.diagrams.cooperative_stack import resolve_scenario
 from coopdrake.diagrams.experiments import EXPERIMENTS, Weights
+from coopdrake.diagrams.robustness import robustness_sweep, write_report
 from coopdrake.diagrams.runner import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -33,7 +34,7 @@ from coopdrake.diagrams.runner import (
 )
 from coopdrake.diagrams.scenario import Scenario, load_scenario, validate_scenario
 from coopdrake.diagrams.sweep import exit_code as sweep_exit_code
-from coopdrake.diagrams.sweep import load_sweep, run_sweep
+from coopdrake.diagrams.sweep import finished_records, load_sweep, run_sweep
 
 DEFAULT_OUT = Path("coopdrake-out")
 
@@ -128,35 +129,79 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="output folder",
     )
+    _add_engine_options(sweep)
     sweep.add_argument(
+        "--save-logs", action="store_true", help="also write cases/<id>.npz"
+    )
+    robustness = commands.add_parser(
+        "robustness",
+        help="the Sec. V cases under drawn calibration, model and sensor errors",
+        description="Runs the three Sec. V cases with K draws each from the"
+        " scenario's robustness error distribution, on the sweep engine.",
+        formatter_class=_HelpFormatter,
+    )
+    robustness.add_argument(
+        "--trials", type=int, default=8, metavar="K", help="error draws per case"
+    )
+    robustness.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="seed of the draws"
+    )
+    robustness.add_argument(
+        "--scenario",
+        type=Path,
+        metavar="FILE",
+        help="scenario YAML file; its robustness block sets the standard"
+        " deviations (default: the Sec. V beam, 2 mm / 0.5 deg grasps, 1 mm /"
+        " 0.2 deg bases, 2 %% mass, 0.3 N / 0.03 N·m bias, 0.2 N / 0.02 N·m"
+        " noise, 50 Hz)",
+    )
+    robustness.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulated seconds per trial (default: the scenario's, 5 s)",
+    )
+    robustness.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT / "robustness",
+        metavar="DIR",
+        help="output folder",
+    )
+    _add_engine_options(robustness)
+    return parser
+
+
+def _add_engine_options(command) -> None:
+    """--workers, --scheduler and --resume of the commands that sweep."""
+    command.add_argument(
         "--workers",
         type=int,
         metavar="N",
         help="local worker processes (default: one per core; 1: in this"
         " process, without Dask)",
     )
-    sweep.add_argument(
+    command.add_argument(
         "--scheduler",
         metavar="ADDRESS",
         help="an existing Dask scheduler, e.g. tcp://HOST:8786 (default: a"
         " local cluster)",
     )
-    sweep.add_argument(
+    command.add_argument(
         "--resume", action="store_true", help="run only the cases with no result"
     )
-    sweep.add_argument(
-        "--save-logs", action="store_true", help="also write cases/<id>.npz"
+
+
+def run_robustness_command(arguments) -> int:
+    """The robustness command: draw, run on the sweep engine, report."""
+    _check_engine_options(arguments)
+    base = (
+        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
     )
-    return parser
-
-
-def run_sweep_command(arguments) -> int:
-    """The sweep command: load, run, report; the exit code."""
-    if arguments.workers is not None and arguments.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {arguments.workers}")
-    if arguments.workers is not None and arguments.scheduler is not None:
-        raise ValueError("--workers and --scheduler exclude each other")
-    sweep = load_sweep(arguments.file)
+    if arguments.duration is not None:
+        base = dataclasses.replace(base, duration=arguments.duration)
+    validate_scenario(base)
+    sweep = robustness_sweep(base, trials=arguments.trials, seed=arguments.seed)
     _check_writable(arguments.out)
     summary = run_sweep(
         sweep,
@@ -164,12 +209,23 @@ def run_sweep_command(arguments) -> int:
         workers=arguments.workers,
         scheduler=arguments.scheduler,
         resume=arguments.resume,
-        save_logs=arguments.save_logs,
     )
+    print(write_report(finished_records(sweep, arguments.out), arguments.out))
+    return _report_sweep(summary, arguments.out)
+
+
+def _check_engine_options(arguments) -> None:
+    if arguments.workers is not None and arguments.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {arguments.workers}")
+    if arguments.workers is not None and arguments.scheduler is not None:
+        raise ValueError("--workers and --scheduler exclude each other")
+
+
+def _report_sweep(summary: dict, out: Path) -> int:
     print(
         f"{summary['finished']} of {summary['cases']} cases finished,"
         f" {summary['failed']} failed ({summary['errors']} raised);"
-        f" wrote {arguments.out}/results.parquet"
+        f" wrote {out}/results.parquet"
     )
     if summary["failed"]:
         print(
@@ -180,6 +236,22 @@ def run_sweep_command(arguments) -> int:
     if summary["interrupted"]:
         print("coopdrake: interrupted; the finished cases are written", file=sys.stderr)
     return sweep_exit_code(summary)
+
+
+def run_sweep_command(arguments) -> int:
+    """The sweep command: load, run, report; the exit code."""
+    _check_engine_options(arguments)
+    sweep = load_sweep(arguments.file)
+    _check_writable(arguments.out)
+    summary = run_sweep(
+        sweep,
+        arguments.out,
+        workers=arguments.workers,
+        scheduler=arguments.scheduler,
+        resume=arguments.resume,
+        save_logs=arguments.save_logs,
+    )
+    return _report_sweep(summary, arguments.out)
 
 
 def plan_cases(arguments) -> list[tuple[str, Scenario]]:
@@ -273,9 +345,10 @@ def format_table(cases: list[dict]) -> str:
 
 def main(argv=None) -> int:
     arguments = make_parser().parse_args(argv)
-    if arguments.command == "sweep":
+    engines = {"sweep": run_sweep_command, "robustness": run_robustness_command}
+    if arguments.command in engines:
         try:
-            return run_sweep_command(arguments)
+            return engines[arguments.command](arguments)
         except (OSError, ValueError) as error:
             print(f"coopdrake: error: {' '.join(str(error).split())}", file=sys.stderr)
             return EXIT_BAD_INPUT

@@ -114,11 +114,17 @@ def _add_model(parser: Parser, url: str, what: str):
     return instance
 
 
-def make_controller_plant(scenario: Scenario, arm: int) -> MultibodyPlant:
+def make_controller_plant(
+    scenario: Scenario, arm: int, *, X_WA: RigidTransform | None = None
+) -> MultibodyPlant:
     """A finalized plant of arm ``arm`` alone, its base welded at X_WA.
 
     Controllers and payload models of that arm use it (never the simulation
     plant); its world frame is the simulation's.
+
+    Args:
+        X_WA: the base pose; None: the scenario's (a believed pose other
+            than the true one models a base calibration error).
     """
     config = scenario.arms[arm]
     plant = MultibodyPlant(0.0)
@@ -126,7 +132,7 @@ def make_controller_plant(scenario: Scenario, arm: int) -> MultibodyPlant:
     plant.WeldFrames(
         plant.world_frame(),
         plant.GetFrameByName(BASE_LINK),
-        config.X_WA.GetDeterministicValue(),
+        config.X_WA.GetDeterministicValue() if X_WA is None else X_WA,
     )
     plant.Finalize()
     return plant

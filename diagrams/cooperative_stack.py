@@ -14,15 +14,23 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
 
 from coopdrake.diagrams.allocator import build_allocator_diagram
 from coopdrake.diagrams.cooperative_plant import (
+    TOOL_FRAME,
     CooperativePlant,
     build_cooperative_plant,
     object_grasp_points,
+)
+from coopdrake.diagrams.errors import (
+    BelievedModel,
+    add_sensor_model,
+    believed_model,
+    has_sensor_noise,
 )
 from coopdrake.diagrams.scenario import Scenario, validate_scenario
 from coopdrake.diagrams.visualization import add_recording_visualizer
@@ -31,6 +39,7 @@ from coopdrake.systems.dynamic_allocator import (
     null_space_projector,
 )
 from coopdrake.systems.impedance_controller import CartesianImpedanceController
+from coopdrake.systems.internal_wrench_monitor import InternalWrenchMonitor
 from coopdrake.systems.object_inverse_dynamics import ObjectInverseDynamics
 from coopdrake.systems.object_trajectory_source import ObjectTrajectorySource
 from coopdrake.systems.payload_limits import (
@@ -49,6 +58,7 @@ class CooperativeStack:
 
     diagram: object
     cooperative: CooperativePlant
+    believed: BelievedModel
     allocator: object
     visualizer: object | None
     scenario: Scenario
@@ -59,8 +69,13 @@ class CooperativeStack:
         return "allocator.lyapunov_value" in self.logs
 
     def create_context(self):
-        """A default context of the diagram with the scenario's object mass."""
+        """A default context of the diagram with the scenario's object mass,
+        its sensor noise seeded with ``errors.seed``."""
         context = self.diagram.CreateDefaultContext()
+        if has_sensor_noise(self.scenario):
+            self.diagram.SetRandomContext(
+                context, RandomGenerator(self.scenario.errors.seed)
+            )
         if self.scenario.object_mass is not None:
             plant = self.cooperative.plant
             self.cooperative.set_object_inertia(
@@ -159,18 +174,19 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
     scenario = resolve_scenario(scenario)
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
+    believed = believed_model(scenario, cooperative)
     plant = cooperative.plant
     count = len(cooperative.arms)
     dynamic = scenario.dynamic_allocation is not None
     if dynamic:
-        _check_euler_step(scenario, cooperative.p_OGs_O)
+        _check_euler_step(scenario, believed.p_OGs_O)
 
     carry = scenario.carry
     trajectory = builder.AddNamedSystem(
         "trajectory",
         ObjectTrajectorySource(
             cooperative.X_WO,
-            cooperative.X_OGs,
+            believed.X_OGs,
             carry.displacement if carry else np.zeros(3),
             start=carry.start if carry else 0.0,
             duration=carry.duration if carry else 1.0,
@@ -178,7 +194,7 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
     )
     inverse_dynamics = builder.AddNamedSystem(
         "object_inverse_dynamics",
-        ObjectInverseDynamics(cooperative.object_mass, cooperative.I_OO_O),
+        ObjectInverseDynamics(believed.object_mass, believed.I_OO_O),
     )
     builder.Connect(
         trajectory.get_output_port_object_pose(),
@@ -197,7 +213,7 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
     allocator = builder.AddNamedSystem(
         "allocator",
         build_allocator_diagram(
-            cooperative.p_OGs_O,
+            believed.p_OGs_O,
             scenario.beta,
             lam=scenario.compensation_weights,
             K=config.K if dynamic else 100.0,
@@ -223,26 +239,43 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
         "object.desired_pose": trajectory.get_output_port_object_pose_vector(),
     }
     if dynamic:
-        limits = _add_wrench_limits(builder, scenario, cooperative)
+        limits = _add_wrench_limits(builder, scenario, cooperative, believed)
         builder.Connect(limits, allocator.GetInputPort("wrench_limits"))
         outputs["wrench_limits"] = limits
         for name in ("state", "lyapunov_value", "saturation"):
             source = "allocator_state" if name == "state" else name
             outputs[f"allocator.{name}"] = allocator.GetOutputPort(source)
 
+    # The measured wrenches, stacked, feed the internal-wrench monitor.
+    measured_wrenches = builder.AddNamedSystem(
+        "measured_wrenches", Multiplexer([6] * count)
+    )
+    monitor = builder.AddNamedSystem(
+        "internal_wrench_monitor", InternalWrenchMonitor(cooperative.p_OGs_O)
+    )
+    builder.Connect(
+        measured_wrenches.get_output_port(0), monitor.get_input_port_arm_wrenches()
+    )
+    outputs["internal.grasp_line_tensions"] = (
+        monitor.get_output_port_grasp_line_tensions()
+    )
+    outputs["internal.wrench"] = monitor.get_output_port_internal_wrench()
+    outputs["internal.wrench_pinv"] = monitor.get_output_port_internal_wrench_pinv()
+    outputs["internal.norms"] = monitor.get_output_port_internal_wrench_norms()
+
     impedance = scenario.impedance
     for index, arm in enumerate(cooperative.arms):
         controller = builder.AddNamedSystem(
             f"{arm.name}.impedance",
             CartesianImpedanceController(
-                arm.controller_plant,
-                arm.controller_tool_frame,
+                believed.controller_plants[index],
+                believed.controller_plants[index].GetFrameByName(TOOL_FRAME),
                 stiffness=impedance.stiffness,
                 damping=impedance.damping,
                 nullspace_stiffness=impedance.nullspace_stiffness,
                 nullspace_damping=impedance.nullspace_damping,
                 q_nominal=arm.q0,
-                R_OT=RotationMatrix(cooperative.X_OGs[index].rotation()),
+                R_OT=RotationMatrix(believed.X_OGs[index].rotation()),
             ),
         )
         state = cooperative.get_output_port_arm_state(index)
@@ -264,9 +297,12 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
         )
         outputs[f"{arm.name}.state"] = state
         outputs[f"{arm.name}.desired_wrench"] = split.get_output_port(index)
-        outputs[f"{arm.name}.measured_wrench"] = (
-            cooperative.get_output_port_measured_wrench(index)
-        )
+        true_wrench = cooperative.get_output_port_measured_wrench(index)
+        measured = add_sensor_model(builder, scenario, cooperative, index, true_wrench)
+        builder.Connect(measured, measured_wrenches.get_input_port(index))
+        outputs[f"{arm.name}.measured_wrench"] = measured
+        if measured is not true_wrench:
+            outputs[f"{arm.name}.true_wrench"] = true_wrench
         outputs[f"{arm.name}.joint_torques"] = (
             controller.get_output_port_joint_torques()
         )
@@ -284,11 +320,20 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
         visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name("cooperative_stack")
-    return CooperativeStack(diagram, cooperative, allocator, visualizer, scenario, logs)
+    return CooperativeStack(
+        diagram=diagram,
+        cooperative=cooperative,
+        believed=believed,
+        allocator=allocator,
+        visualizer=visualizer,
+        scenario=scenario,
+        logs=logs,
+    )
 
 
-def _add_wrench_limits(builder, scenario: Scenario, cooperative):
-    """The 6N wrench limits: scripted, or each arm's PayloadLimits."""
+def _add_wrench_limits(builder, scenario: Scenario, cooperative, believed):
+    """The 6N wrench limits: scripted, or each arm's PayloadLimits (from the
+    believed controller plant and grasp orientation)."""
     if scenario.dynamic_allocation.limits == "scripted":
         initial, changes = scripted_limit_profile_args(scenario)
         source = builder.AddNamedSystem(
@@ -306,9 +351,9 @@ def _add_wrench_limits(builder, scenario: Scenario, cooperative):
         limits = builder.AddNamedSystem(
             f"{arm.name}.payload_limits",
             PayloadLimits(
-                arm.controller_plant,
-                arm.controller_tool_frame,
-                RotationMatrix(cooperative.X_OGs[index].rotation()),
+                believed.controller_plants[index],
+                believed.controller_plants[index].GetFrameByName(TOOL_FRAME),
+                RotationMatrix(believed.X_OGs[index].rotation()),
             ),
         )
         builder.Connect(

@@ -42,6 +42,7 @@ from coopdrake.diagrams.visualization import (
     start_meshcat,
     write_replay,
 )
+from coopdrake.systems.internal_wrench_monitor import grasp_pairs
 from coopdrake.systems.wrench_convention import WRENCH_AXES
 
 #: Exit codes of every command.
@@ -116,7 +117,10 @@ def summarize(stack: CooperativeStack, log: dict, *, name: str, wall_seconds: fl
         motion_end=motion_end(scenario),
         window=scenario.checks.averaging_window_s,
     )
-    checks, arms = case_checks(scenario, log, arm_names, cooperative.p_OGs_O, windows)
+    # G h = h_o holds for the allocator's own (believed) grasp points.
+    checks, arms = case_checks(
+        scenario, log, arm_names, stack.believed.p_OGs_O, windows
+    )
     values = {check.name: check.value for check in checks}
     return {
         "name": name,
@@ -126,6 +130,7 @@ def summarize(stack: CooperativeStack, log: dict, *, name: str, wall_seconds: fl
         "lam": list(scenario.compensation_weights or scenario.beta),
         "arms": arms,
         "rest_samples": int(windows.at_rest.sum()),
+        "internal_wrench": internal_wrench_summary(log, windows),
         "max_grasp_residual": values["grasp_residual"],
         "object_position_error_m": values["object_position_error_m"],
         "real_time_factor": scenario.duration / wall_seconds,
@@ -134,30 +139,60 @@ def summarize(stack: CooperativeStack, log: dict, *, name: str, wall_seconds: fl
     }
 
 
+def internal_wrench_summary(log: dict, windows) -> dict:
+    """Means at rest and maxima after the first step of the monitor's
+    outputs (grasp-line tensions in pair order (1,2), (1,3), ..., (2,3))."""
+    tensions = log["internal.grasp_line_tensions"]
+    norms = log["internal.norms"]
+    return {
+        "grasp_line_tensions_N": tensions[windows.at_rest].mean(axis=0).tolist(),
+        "force_norm_N": float(norms[windows.at_rest, 0].mean()),
+        "torque_norm_Nm": float(norms[windows.at_rest, 1].mean()),
+        "max_force_norm_N": float(norms[windows.stepped, 0].max()),
+        "max_torque_norm_Nm": float(norms[windows.stepped, 1].max()),
+    }
+
+
 def signal_columns(stack: CooperativeStack) -> dict:
     """Column names, with units and frames, of each logged signal."""
+    arms = stack.cooperative.arms
 
-    def wrench(prefix, where="on O at the grasp, in O"):
+    def wrench(what: str, where: str = "on O at the grasp, in O") -> list[str]:
         units = ["N"] * 3 + ["N·m"] * 3
         return [
-            f"{prefix}{axis} ({unit}, {where})"
+            f"{axis}{what} ({unit}, {where})"
             for axis, unit in zip(WRENCH_AXES, units, strict=True)
         ]
 
-    arms = stack.cooperative.arms
-    stacked = [column for arm in arms for column in wrench(f"{arm.name}.")]
+    def stacked(what: str, unit: str | None = None) -> list[str]:
+        columns = [f"{arm.name}.{column}" for arm in arms for column in wrench(what)]
+        if unit is None:
+            return columns
+        return [f"{column.split(' (')[0]} ({unit})" for column in columns]
+
     pose = [f"q_WO_{c} (quaternion)" for c in "wxyz"] + [
         f"p_WO_{c} (m, in W)" for c in "xyz"
     ]
     columns = {
         "time": ["t (s)"],
         "desired_object_wrench": wrench("", "at O, in O"),
-        "arm_wrenches": stacked,
-        "static_arm_wrenches": stacked,
+        "arm_wrenches": stacked(""),
+        "static_arm_wrenches": stacked(""),
         "object.state": pose
         + [f"w_WO_{c} (rad/s, in W)" for c in "xyz"]
         + [f"v_WO_{c} (m/s, in W)" for c in "xyz"],
         "object.desired_pose": pose,
+        "internal.grasp_line_tensions": [
+            f"{arms[i].name}-{arms[j].name} tension (N)"
+            for i, j in grasp_pairs(len(arms))
+        ],
+        "internal.wrench": stacked(" internal"),
+        "internal.wrench_pinv": stacked(" internal, Moore-Penrose"),
+        "internal.norms": ["|f_int| (N)", "|t_int| (N·m)"],
+        "wrench_limits": stacked(" limit"),
+        "allocator.state": stacked(" w"),
+        "allocator.lyapunov_value": ["phi (N or N·m)"],
+        "allocator.saturation": stacked(" |h|/hbar", "1"),
     }
     for arm in arms:
         joints = range(1, arm.num_joints + 1)
@@ -166,17 +201,14 @@ def signal_columns(stack: CooperativeStack) -> dict:
         ]
         columns[f"{arm.name}.desired_wrench"] = wrench("")
         columns[f"{arm.name}.measured_wrench"] = wrench("")
+        columns[f"{arm.name}.true_wrench"] = wrench(", ideal sensor")
         columns[f"{arm.name}.joint_torques"] = [f"tau{j} (N·m)" for j in joints]
         columns[f"{arm.name}.torque_saturated"] = [f"clipped{j} (0/1)" for j in joints]
-    if stack.dynamic:
-        limits = [f"{c.split(' (')[0]} limit ({c.split(' (')[1]}" for c in stacked]
-        columns["wrench_limits"] = limits
-        columns["allocator.state"] = [f"w{k} (N or N·m)" for k in range(len(stacked))]
-        columns["allocator.lyapunov_value"] = ["phi (N or N·m)"]
-        columns["allocator.saturation"] = [
-            f"{c.split(' (')[0]} |h|/hbar (1)" for c in stacked
-        ]
-    return columns
+    return {
+        key: value
+        for key, value in columns.items()
+        if key in stack.logs or key == "time"
+    }
 
 
 def atomic_write(path: Path, write) -> None:
@@ -218,7 +250,7 @@ def plot_case(result: CaseResult, path: Path, arm_names, time_step: float) -> No
     log = result.log
     stepped = log["time"] >= time_step * (1.0 - 1e-9)
     figure, axes = plt.subplots(
-        2, len(arm_names), figsize=(5 * len(arm_names), 6), sharex=True, squeeze=False
+        3, len(arm_names), figsize=(5 * len(arm_names), 8.5), sharex=True, squeeze=False
     )
     for column, arm in enumerate(arm_names):
         for row, (axis, label) in enumerate(((2, "f_z (N)"), (3, "t_x (N·m)"))):
@@ -249,8 +281,24 @@ def plot_case(result: CaseResult, path: Path, arm_names, time_step: float) -> No
             ax.set_title(f"{arm}: {label.split()[0]}")
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
-            if row == 1:
-                ax.set_xlabel("time (s)")
+    # Third row: the internal-wrench monitor (tensions; norms of h_int).
+    times = log["time"][stepped]
+    tensions = log["internal.grasp_line_tensions"][stepped]
+    ax = axes[2, 0]
+    for pair, (i, j) in enumerate(grasp_pairs(len(arm_names))):
+        ax.plot(times, tensions[:, pair], label=f"{arm_names[i]}-{arm_names[j]}")
+    ax.set_ylabel("grasp-line tension (N)")
+    ax.legend(loc="best", fontsize=8)
+    norms = log["internal.norms"][stepped]
+    for column in range(1, len(arm_names)):
+        ax = axes[2, column]
+        ax.plot(times, norms[:, 0], label="|f_int| (N)")
+        ax.plot(times, norms[:, 1], label="|t_int| (N·m)")
+        ax.set_ylabel("internal wrench (A*)")
+        ax.legend(loc="best", fontsize=8)
+    for ax in axes[2]:
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("time (s)")
     axes[0, 0].legend(loc="best")
     lam = ", ".join(f"{value:g}" for value in result.summary["lam"])
     beta = ", ".join(f"{value:.3g}" for value in result.summary["beta"])

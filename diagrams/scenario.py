@@ -120,6 +120,59 @@ class CarryConfig:
 
 
 @dataclass
+class ArmErrorsConfig:
+    """What one arm's controller and sensor get wrong (all zero: nothing)."""
+
+    # Believed minus true grasp point (m, in O) and grasp orientation error
+    # (rotation vector, rad, in O).
+    grasp_position: list[float] = field(default_factory=lambda: [0.0] * 3)
+    grasp_rotation: list[float] = field(default_factory=lambda: [0.0] * 3)
+    # Believed minus true base position (m, in W) and base orientation error
+    # (rotation vector, rad, in W).
+    base_position: list[float] = field(default_factory=lambda: [0.0] * 3)
+    base_rotation: list[float] = field(default_factory=lambda: [0.0] * 3)
+    # Wrist sensor: constant bias and white-noise sigma, (f; t) in the tool
+    # frame, N and N·m; first-order low-pass cutoff (Hz; 0: none).
+    sensor_bias: list[float] = field(default_factory=lambda: [0.0] * 6)
+    sensor_noise: list[float] = field(default_factory=lambda: [0.0] * 6)
+    sensor_cutoff_hz: float = 0.0
+
+
+@dataclass
+class ErrorsConfig:
+    """Calibration, model and sensor errors. The plant is the truth; these
+    change what the trajectory source, the controllers and the allocator
+    believe, and what the sensors report."""
+
+    # Seed of the sensor noise (Drake's RandomGenerator).
+    seed: int = 0
+    # Fractional error of the believed object mass (0.02: 2 % heavier).
+    object_mass: float = 0.0
+    # Believed minus true center of mass (m, in O).
+    object_com: list[float] = field(default_factory=lambda: [0.0] * 3)
+    # One entry per arm in scenario order, or none.
+    arms: list[ArmErrorsConfig] = field(default_factory=list)
+
+
+@dataclass
+class RobustnessConfig:
+    """Standard deviations (per axis) of the errors ``coopdrake robustness``
+    draws, and the sensor noise and filter it applies to every trial."""
+
+    grasp_position_m: float = 0.002
+    grasp_rotation_rad: float = 0.5 * math.pi / 180.0
+    base_position_m: float = 0.001
+    base_rotation_rad: float = 0.2 * math.pi / 180.0
+    object_mass: float = 0.02
+    sensor_bias_N: float = 0.3
+    sensor_bias_Nm: float = 0.03
+    # Applied as they are (not drawn): white-noise sigma and low-pass cutoff.
+    sensor_noise_N: float = 0.2
+    sensor_noise_Nm: float = 0.02
+    sensor_cutoff_hz: float = 50.0
+
+
+@dataclass
 class ChecksConfig:
     """Limits of the checks every case evaluates (``diagrams/checks.py``)."""
 
@@ -174,6 +227,8 @@ class Scenario:
     # Sampling period of the loggers (s).
     log_period: float = 0.01
     checks: ChecksConfig = field(default_factory=ChecksConfig)
+    errors: ErrorsConfig = field(default_factory=ErrorsConfig)
+    robustness: RobustnessConfig = field(default_factory=RobustnessConfig)
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Scenario):
@@ -285,6 +340,7 @@ def validate_scenario(scenario: Scenario) -> None:
         )
     if scenario.object_mass is not None:
         _positive_finite(scenario.object_mass, "object_mass", "kg")
+    _validate_errors(scenario.errors, count)
     checks = scenario.checks
     for name in (
         "averaging_window_s",
@@ -299,4 +355,38 @@ def validate_scenario(scenario: Scenario) -> None:
         _require(
             math.isfinite(value) and value >= 0.0,
             f"checks.{name} must be finite and >= 0, got {value}",
+        )
+
+
+def _finite_vector(values, size: int, name: str, *, non_negative=False) -> None:
+    _require(
+        len(values) == size and all(math.isfinite(v) for v in values),
+        f"{name} must have {size} finite entries, got {list(values)}",
+    )
+    if non_negative:
+        _require(min(values) >= 0.0, f"{name} must be >= 0, got {list(values)}")
+
+
+def _validate_errors(errors: ErrorsConfig, count: int) -> None:
+    _require(
+        math.isfinite(errors.object_mass) and errors.object_mass > -1.0,
+        f"errors.object_mass is a fraction > -1, got {errors.object_mass}",
+    )
+    _finite_vector(errors.object_com, 3, "errors.object_com")
+    _require(
+        len(errors.arms) in (0, count),
+        f"errors.arms must have one entry per arm ({count}) or none, got"
+        f" {len(errors.arms)}",
+    )
+    for index, arm in enumerate(errors.arms, start=1):
+        where = f"errors.arms[{index}]"
+        for name in ("grasp_position", "grasp_rotation", "base_position"):
+            _finite_vector(getattr(arm, name), 3, f"{where}.{name}")
+        _finite_vector(arm.base_rotation, 3, f"{where}.base_rotation")
+        _finite_vector(arm.sensor_bias, 6, f"{where}.sensor_bias")
+        _finite_vector(arm.sensor_noise, 6, f"{where}.sensor_noise", non_negative=True)
+        _require(
+            math.isfinite(arm.sensor_cutoff_hz) and arm.sensor_cutoff_hz >= 0.0,
+            f"{where}.sensor_cutoff_hz must be finite and >= 0 Hz, got"
+            f" {arm.sensor_cutoff_hz}",
         )

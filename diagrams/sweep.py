@@ -253,7 +253,6 @@ def _expand(data, text: str, folder: Path) -> Sweep:
     base_yaml = scenario_to_yaml(base)
 
     sweep = Sweep(command, text, list(grid), list(random))
-    seen = {}
     points = list(itertools.product(*grid.values())) if grid else [()]
     for point_index, point in enumerate(points):
         for sample in range(max(samples, 1)):
@@ -268,19 +267,27 @@ def _expand(data, text: str, folder: Path) -> Sweep:
                 values[random_path] = draw(distribution, rng, random_path)
             where = f"case {len(sweep.cases) + 1} ({_describe(values)})"
             scenario = _with_values(base_yaml, values, where)
-            try:
-                scenario = resolve_scenario(scenario)
-            except ValueError as error:
-                raise ValueError(f"{where}: {error}") from error
-            scenario_yaml = scenario_to_yaml(scenario)
-            case_id = case_id_of(command, scenario_yaml)
-            if case_id in seen:
-                raise ValueError(
-                    f"{where} is the same scenario as case {seen[case_id]}"
-                )
-            seen[case_id] = len(sweep.cases) + 1
-            sweep.cases.append(SweepCase(case_id, case_seed, values, scenario_yaml))
+            add_case(sweep, scenario, values, case_seed, where)
     return sweep
+
+
+def add_case(sweep: Sweep, scenario: Scenario, values: dict, seed: int, where: str):
+    """Resolves ``scenario`` and appends it to the sweep as a SweepCase.
+
+    Raises:
+        ValueError: naming ``where`` when the scenario does not resolve or
+            repeats an earlier case.
+    """
+    try:
+        scenario = resolve_scenario(scenario)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from error
+    scenario_yaml = scenario_to_yaml(scenario)
+    case_id = case_id_of(sweep.command, scenario_yaml)
+    for number, case in enumerate(sweep.cases, start=1):
+        if case.case_id == case_id:
+            raise ValueError(f"{where} is the same scenario as case {number}")
+    sweep.cases.append(SweepCase(case_id, seed, values, scenario_yaml))
 
 
 def _describe(values: dict) -> str:
@@ -476,13 +483,19 @@ def _default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)))
 
 
-def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: bool) -> dict:
-    """Writes results.parquet/.csv, plots and sweep.json from cases/."""
+def finished_records(sweep: Sweep, out_dir: Path) -> list[dict]:
+    """The records in ``out_dir/cases`` of the sweep's finished cases."""
     records = []
     for case in sweep.cases:
         path = out_dir / "cases" / f"{case.case_id}.json"
         if path.exists():
             records.append(json.loads(path.read_text()))
+    return records
+
+
+def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: bool) -> dict:
+    """Writes results.parquet/.csv, plots and sweep.json from cases/."""
+    records = finished_records(sweep, out_dir)
     rows = result_rows(sweep, records)
     write_tables(rows, out_dir)
     if records:

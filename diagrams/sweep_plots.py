@@ -21,7 +21,9 @@ def rest_errors(record: dict) -> dict:
 
 
 def _label(value) -> str:
-    return json.dumps(value) if isinstance(value, list) else f"{value:g}"
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return f"{value:g}"
+    return value if isinstance(value, str) else json.dumps(value)
 
 
 def plot_sweep(sweep, records: list[dict], folder: Path) -> list[Path]:

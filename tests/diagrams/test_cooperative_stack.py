@@ -8,6 +8,10 @@ from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
 from coopdrake.diagrams.experiments import capacity_drop_scenario, carry_scenario
 from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import CarryConfig, Scenario
+from coopdrake.systems.internal_wrench_monitor import (
+    force_torque_norms,
+    internal_wrench,
+)
 
 SEC_V_DESIRED = {  # (beta, lam): f_z and t_x of arm 1 / arm 2, N and N·m
     ((0.5, 0.5), (0.5, 0.5)): ((16.702, 16.702), (0.0, 0.0)),
@@ -31,6 +35,19 @@ def test_hold_beam_sec_v_cases(weights):
     assert summary["object_position_error_m"] < 2e-3
     assert summary["max_grasp_residual"] < 1e-9
     assert summary["passed"], summary["checks"]
+    # No errors: no grasp-line tension; the internal wrench is that of the
+    # allocation itself (zero for the zero-offset shares of case 1).
+    internal = summary["internal_wrench"]
+    assert abs(internal["grasp_line_tensions_N"][0]) <= 0.01
+    allocated = force_torque_norms(
+        internal_wrench(desired.ravel(), [[0, -0.4, 0], [0, 0.4, 0]])
+    )
+    if beta == (0.5, 0.5):
+        assert internal["force_norm_N"] <= 0.01
+        assert internal["torque_norm_Nm"] <= 0.005
+    else:
+        assert internal["force_norm_N"] == pytest.approx(allocated[0], rel=0.02)
+        assert internal["torque_norm_Nm"] == pytest.approx(allocated[1], rel=0.02)
 
 
 def test_the_stack_exports_namespaced_ports_and_named_subsystems():

@@ -1,0 +1,182 @@
+"""``coopdrake robustness``: the Sec. V cases under drawn calibration,
+model and sensor errors, run on the sweep engine.
+
+Each trial draws, per axis and independently, from zero-mean normal
+distributions with the standard deviations of the scenario's ``robustness``
+block: each arm's grasp offset and rotation, base position and rotation and
+sensor bias, and the object's mass error; every trial applies the same
+sensor white noise and low-pass filter, with its own noise seed. The trials
+of case c are seeded by (seed, c, trial), so a seed reproduces the study.
+
+Outputs (beside the sweep's files): ``robustness.png``, box plots per case of
+each arm's measured - desired f_z and t_x at rest and of the internal force
+|f_int| (the scatter of the paper's Figs. 5-7), and ``robustness.md`` /
+``robustness.json``, the medians and 5-95 % ranges of the same quantities.
+Units: N and N·m.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from coopdrake.diagrams.experiments import SECTION_V_CASES, case_name
+from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig, Scenario
+from coopdrake.diagrams.sweep import Sweep, add_case
+
+
+def draw_errors(scenario: Scenario, rng: np.random.Generator, seed: int):
+    """One trial's ErrorsConfig drawn from ``scenario.robustness``."""
+    sigma = scenario.robustness
+
+    def normal(std: float, size: int = 3) -> list[float]:
+        return rng.normal(0.0, std, size).tolist()
+
+    noise = [sigma.sensor_noise_N] * 3 + [sigma.sensor_noise_Nm] * 3
+    arms = [
+        ArmErrorsConfig(
+            grasp_position=normal(sigma.grasp_position_m),
+            grasp_rotation=normal(sigma.grasp_rotation_rad),
+            base_position=normal(sigma.base_position_m),
+            base_rotation=normal(sigma.base_rotation_rad),
+            sensor_bias=normal(sigma.sensor_bias_N) + normal(sigma.sensor_bias_Nm),
+            sensor_noise=list(noise),
+            sensor_cutoff_hz=sigma.sensor_cutoff_hz,
+        )
+        for _ in scenario.arms
+    ]
+    return ErrorsConfig(
+        seed=seed, object_mass=float(rng.normal(0.0, sigma.object_mass)), arms=arms
+    )
+
+
+def robustness_sweep(base: Scenario, *, trials: int, seed: int) -> Sweep:
+    """The Sec. V cases times ``trials`` error draws, as a sweep."""
+    if trials < 1:
+        raise ValueError(f"--trials must be >= 1, got {trials}")
+    if len(base.arms) != 2:
+        raise ValueError(
+            f"robustness runs the two-arm Sec. V cases; the scenario has"
+            f" {len(base.arms)} arms"
+        )
+    sweep = Sweep("robustness", f"robustness: trials {trials}, seed {seed}", [], [])
+    sweep.grid_paths = ["case"]
+    for case_index, (beta, lam) in enumerate(SECTION_V_CASES):
+        for trial in range(trials):
+            trial_seed = int(
+                np.random.SeedSequence([seed, case_index, trial]).generate_state(1)[0]
+            )
+            rng = np.random.default_rng(trial_seed)
+            scenario = dataclasses.replace(
+                base,
+                beta=list(beta),
+                lam=list(lam),
+                errors=draw_errors(base, rng, trial_seed),
+            )
+            values = {"case": case_name(beta, lam), "trial": trial}
+            add_case(sweep, scenario, values, trial_seed, f"trial {trial}")
+    return sweep
+
+
+def spread(values) -> dict:
+    """Median and 5-95 % range of ``values``."""
+    values = np.asarray(values, dtype=float)
+    low, median, high = np.percentile(values, [5.0, 50.0, 95.0])
+    return {"median": float(median), "p5": float(low), "p95": float(high)}
+
+
+def robustness_table(records: list[dict]) -> dict:
+    """{case: {quantity: spread}} over the finished trials of each case."""
+    quantities = {}
+    for record in records:
+        if not record["summary"]:
+            continue
+        case = quantities.setdefault(record["values"]["case"], {})
+        for arm in record["summary"]["arms"]:
+            for axis, label in ((2, "f_z error (N)"), (3, "t_x error (N·m)")):
+                key = f"{arm['name']} {label}"
+                error = arm["measured"][axis] - arm["desired"][axis]
+                case.setdefault(key, []).append(error)
+        internal = record["summary"]["internal_wrench"]["force_norm_N"]
+        case.setdefault("|f_int| (N)", []).append(internal)
+    return {
+        case: {key: spread(values) for key, values in table.items()}
+        for case, table in quantities.items()
+    }
+
+
+def format_table(table: dict) -> str:
+    """Markdown: one row per case and quantity."""
+    lines = [
+        "| case | quantity | median | 5 % | 95 % |",
+        "|---|---|---|---|---|",
+    ]
+    for case, rows in table.items():
+        for key, row in rows.items():
+            lines.append(
+                f"| {case} | {key} | {row['median']:.3f} | {row['p5']:.3f} |"
+                f" {row['p95']:.3f} |"
+            )
+    return "\n".join(lines)
+
+
+def plot_robustness(records: list[dict], path) -> None:
+    """Box plots per case: each arm's f_z and t_x errors, and |f_int|."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    finished = [record for record in records if record["summary"]]
+    cases = list(dict.fromkeys(record["values"]["case"] for record in finished))
+    arms = [arm["name"] for arm in finished[0]["summary"]["arms"]]
+    panels = [
+        (f"{arm} {label}", arm, axis)
+        for axis, label in ((2, "f_z error (N)"), (3, "t_x error (N·m)"))
+        for arm in arms
+    ] + [("|f_int| (N)", None, None)]
+    figure, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 4.2))
+    for ax, (title, arm, axis) in zip(axes, panels, strict=True):
+        data = []
+        for case in cases:
+            values = []
+            for record in finished:
+                if record["values"]["case"] != case:
+                    continue
+                summary = record["summary"]
+                if arm is None:
+                    values.append(summary["internal_wrench"]["force_norm_N"])
+                else:
+                    (entry,) = [a for a in summary["arms"] if a["name"] == arm]
+                    values.append(entry["measured"][axis] - entry["desired"][axis])
+            data.append(values)
+        ax.boxplot(data)
+        ax.set_xticks(
+            range(1, len(cases) + 1),
+            [case.replace("_lam", "\nlam") for case in cases],
+            fontsize=7,
+        )
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, alpha=0.3)
+    figure.suptitle(
+        f"Sec. V cases under calibration, model and sensor errors"
+        f" ({len(finished)} trials): measured - desired at rest"
+    )
+    figure.tight_layout()
+    figure.savefig(path, dpi=100, format="png")
+    plt.close(figure)
+
+
+def write_report(records: list[dict], out_dir) -> str:
+    """robustness.png, .md and .json; returns the markdown table."""
+    from coopdrake.diagrams.runner import atomic_write, write_json
+
+    table = robustness_table(records)
+    text = format_table(table)
+    write_json(out_dir / "robustness.json", table)
+    atomic_write(out_dir / "robustness.md", lambda p: p.write_text(text + "\n"))
+    if any(record["summary"] for record in records):
+        atomic_write(
+            out_dir / "robustness.png",
+            lambda p: plot_robustness(records, p),
+        )
+    return text
