@@ -161,6 +161,7 @@ def test_help_describes_every_option_with_its_default():
         "carry-beam",
         "capacity-drop",
         "sweep",
+        "robustness",
     }
     for command in commands.values():
         formatter = command._get_formatter()
