@@ -265,6 +265,26 @@ def full_stack(quick: bool, *, profile: bool = False) -> dict:
     }
 
 
+def squeeze_case(quick: bool) -> dict:
+    """The default squeeze-box case (box, SOCP, margin 1.5): its speed."""
+    from coopdrake.diagrams.experiments import ContactOptions, squeeze_box_scenario
+    from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
+
+    seconds = 2.0 if quick else 4.0
+    scenario = squeeze_box_scenario(Scenario(duration=seconds), ContactOptions())
+    stack = build_squeeze_stack(scenario)
+    simulator = Simulator(stack.diagram, stack.create_context())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(seconds)
+    wall = time.perf_counter() - start
+    return {
+        "sim_seconds": seconds,
+        "wall_seconds": wall,
+        "real_time_factor": seconds / wall,
+    }
+
+
 def sweep_throughput(quick: bool) -> dict:
     """Simulated seconds per wall second of a sweep: in-process vs 2 workers.
 
@@ -371,6 +391,7 @@ TARGETS = (
     ("full stack wall_ratio <= 3", "wall_ratio", 3.0),
     ("full stack real-time factor >= 1", "real_time_factor", 1.0),
     ("sweep: 2 workers >= 1.6x one worker", "sweep_speedup", 1.6),
+    ("squeeze case real-time factor >= 0.5", "squeeze_real_time_factor", 0.5),
 )
 
 
@@ -385,6 +406,7 @@ def check_targets(results: dict) -> list[dict]:
         "wall_ratio": results["full_stack"]["wall_ratio"],
         "real_time_factor": results["full_stack"]["real_time_factor"],
         "sweep_speedup": results["sweep"]["speedup"],
+        "squeeze_real_time_factor": results["squeeze"]["real_time_factor"],
     }
     checks = []
     for text, key, bound in TARGETS:
@@ -450,6 +472,12 @@ def format_table(results: dict) -> str:
         f" {sweep['cluster_startup_seconds']:.1f} s apart; load average"
         f" {sweep['load_average_1min']:.2f})."
     )
+    squeeze = results["squeeze"]
+    lines.append(
+        f"Squeeze case (box, SOCP, margin 1.5), {squeeze['sim_seconds']:g} s: wall"
+        f" {squeeze['wall_seconds']:.2f} s (real-time factor"
+        f" {squeeze['real_time_factor']:.2f})."
+    )
     lines += ["", "| target | value | met |", "|---|---|---|"]
     for check in results["targets"]:
         lines.append(
@@ -478,6 +506,7 @@ def run(quick: bool, *, profile: bool = False) -> dict:
     results["full_stack"] = full_stack(quick, profile=profile)
     results["hold_force"] = hold_force(quick)
     results["sweep"] = sweep_throughput(quick)
+    results["squeeze"] = squeeze_case(quick)
     results["targets"] = check_targets(results)
     return results
 

@@ -44,7 +44,8 @@ class Windows:
       weight at t = 0);
     - ``at_rest``: stepped, after the commanded motion, and within the last
       averaging window of the run (all of the stepped samples when the run
-      is shorter).
+      is shorter; the last window's, moving or not, when the run ends
+      before the motion does).
     """
 
     stepped: np.ndarray
@@ -55,8 +56,9 @@ def sample_windows(times, *, time_step: float, motion_end: float, window: float)
     """The Windows of samples at ``times`` (s)."""
     times = np.asarray(times, dtype=float)
     stepped = times >= time_step * (1.0 - 1e-9)
-    start = max(times[-1] - window - 1e-9, motion_end)
-    return Windows(stepped=stepped, at_rest=stepped & (times >= start))
+    last_window = stepped & (times >= times[-1] - window - 1e-9)
+    at_rest = last_window & (times >= motion_end)
+    return Windows(stepped=stepped, at_rest=at_rest if at_rest.any() else last_window)
 
 
 def non_finite_count(log: dict) -> int:

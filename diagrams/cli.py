@@ -23,7 +23,12 @@ import yaml
 
 import coopdrake
 from coopdrake.diagrams.cooperative_stack import resolve_scenario
-from coopdrake.diagrams.experiments import EXPERIMENTS, Weights
+from coopdrake.diagrams.experiments import (
+    EXPERIMENTS,
+    SQUEEZE_OBJECTS,
+    ContactOptions,
+    Weights,
+)
 from coopdrake.diagrams.robustness import robustness_sweep, write_report
 from coopdrake.diagrams.runner import (
     EXIT_BAD_INPUT,
@@ -35,6 +40,7 @@ from coopdrake.diagrams.runner import (
 from coopdrake.diagrams.scenario import Scenario, load_scenario, validate_scenario
 from coopdrake.diagrams.sweep import exit_code as sweep_exit_code
 from coopdrake.diagrams.sweep import finished_records, load_sweep, run_sweep
+from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
 
 DEFAULT_OUT = Path("coopdrake-out")
 
@@ -84,22 +90,25 @@ def make_parser() -> argparse.ArgumentParser:
             metavar="S",
             help="simulated seconds per case (default: the scenario's, 5 s)",
         )
-        command.add_argument(
-            "--beta",
-            type=float,
-            nargs="+",
-            metavar="B",
-            help="load shares, one per arm, summing to 1 (default: the"
-            " scenario's; empty there: zero-offset weights)",
-        )
-        command.add_argument(
-            "--lam",
-            type=float,
-            nargs="+",
-            metavar="L",
-            help="compensation weights, one per arm, summing to 1; needs --beta"
-            " (default: lambda = beta)",
-        )
+        if experiment.name == "squeeze-box":
+            _add_contact_options(command)
+        else:
+            command.add_argument(
+                "--beta",
+                type=float,
+                nargs="+",
+                metavar="B",
+                help="load shares, one per arm, summing to 1 (default: the"
+                " scenario's; empty there: zero-offset weights)",
+            )
+            command.add_argument(
+                "--lam",
+                type=float,
+                nargs="+",
+                metavar="L",
+                help="compensation weights, one per arm, summing to 1; needs"
+                " --beta (default: lambda = beta)",
+            )
         command.add_argument(
             "--out", type=Path, default=out, metavar="DIR", help="output folder"
         )
@@ -170,6 +179,37 @@ def make_parser() -> argparse.ArgumentParser:
     )
     _add_engine_options(robustness)
     return parser
+
+
+def _add_contact_options(command) -> None:
+    """squeeze-box's options (defaults: ContactConfig's)."""
+    command.add_argument(
+        "--object", choices=SQUEEZE_OBJECTS, default="box", help="the object"
+    )
+    command.add_argument(
+        "--method",
+        choices=HOLD_FORCE_METHODS,
+        help="hold force: the exact SOCP or the paper's direction method"
+        " (default: socp)",
+    )
+    command.add_argument(
+        "--hold-margin",
+        type=float,
+        metavar="S",
+        help="factor on the least hold force (default: 1.5)",
+    )
+    command.add_argument(
+        "--mu",
+        type=float,
+        metavar="MU",
+        help="the plant's friction coefficient (default: 0.6)",
+    )
+    command.add_argument(
+        "--allocator-mu",
+        type=float,
+        metavar="MU",
+        help="the friction coefficient the allocator believes (default: --mu)",
+    )
 
 
 def _add_engine_options(command) -> None:
@@ -270,7 +310,18 @@ def plan_cases(arguments) -> list[tuple[str, Scenario]]:
         base, **{key: value for key, value in overrides.items() if value is not None}
     )
     validate_scenario(base)
-    weights = Weights(beta=arguments.beta, lam=arguments.lam)
+    weights = Weights(
+        beta=getattr(arguments, "beta", None), lam=getattr(arguments, "lam", None)
+    )
+    contact = None
+    if arguments.command == "squeeze-box":
+        contact = ContactOptions(
+            object=arguments.object,
+            method=arguments.method,
+            hold_margin=arguments.hold_margin,
+            mu=arguments.mu,
+            allocator_mu=arguments.allocator_mu,
+        )
     experiment = EXPERIMENTS[arguments.command]
     # Weights given on the command line are named after their flags.
     names = {
@@ -279,7 +330,7 @@ def plan_cases(arguments) -> list[tuple[str, Scenario]]:
     }
     return [
         (name, resolve_scenario(scenario, **names))
-        for name, scenario in experiment.cases(base, weights, file_sets_beta)
+        for name, scenario in experiment.cases(base, weights, file_sets_beta, contact)
     ]
 
 
@@ -318,8 +369,36 @@ class _Progress:
             self._next = simulated + max(1.0, duration / 4)
 
 
+def format_contact_table(cases: list[dict]) -> str:
+    """A plain-text table of point-contact case summaries."""
+    lines = [
+        "case              contact  f_n alloc  f_n meas  max usage  max slip (mm)"
+        "  squeeze (N)  RTF   passed"
+    ]
+    for case in cases:
+        for index, contact in enumerate(case["contacts"]):
+            first = index == 0
+            usage = contact["max_friction_usage"]
+            lines.append(
+                f"{case['name'] if first else '':<17} {index + 1:>7}"
+                f" {contact['desired_normal_N']:>10.2f}"
+                f" {contact['measured_normal_N']:>9.2f}"
+                f" {'-' if usage is None else f'{usage:.2f}':>10}"
+                f" {1000 * contact['max_slip_m']:>14.2f}"
+                + (
+                    f"  {case['squeeze_N']:>11.2f}  {case['real_time_factor']:>4.2f}"
+                    f"  {'yes' if case['passed'] else 'NO'}"
+                    if first
+                    else ""
+                )
+            )
+    return "\n".join(lines)
+
+
 def format_table(cases: list[dict]) -> str:
     """A plain-text table of the case summaries."""
+    if cases and "contacts" in cases[0]:
+        return format_contact_table(cases)
     lines = [
         "case                          arm   f_z des  f_z meas  t_x des  t_x meas"
         "  |Gh-h_o|   pos err (m)  RTF   passed"

@@ -19,12 +19,18 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import CollisionFilterDeclaration
+from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    ProximityProperties,
+    Role,
+    RoleAssign,
+)
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
+    CoulombFriction,
     MultibodyPlant,
     MultibodyPlantConfig,
 )
@@ -40,8 +46,11 @@ from coopdrake.systems.wrench_convention import rotated_to_drake_order
 BASE_LINK = "link0"
 TOOL_FRAME = "tool"
 SENSOR_JOINT = "ft_sensor"
-#: Bodies near the grasp whose collisions with the object are filtered.
+#: Bodies near the grasp whose collisions with the object are filtered:
+#: with welded grasps the tool body too; with fingertips it is the one that
+#: must touch.
 DISTAL_LINKS = ("link6", "link7", "ft_tool")
+FINGERTIP_DISTAL_LINKS = ("link6", "link7")
 #: An initial configuration must meet each grasp to this (m and rad).
 GRASP_TOLERANCE = 1e-6
 #: Two grasp frames closer than this (m) would put two tools in one place.
@@ -83,6 +92,11 @@ class CooperativePlant:
     p_OGs_O: np.ndarray
     object_mass: float
     I_OO_O: np.ndarray
+    # Point contacts only: the contact points on the faces (N, 3), m, and
+    # their inner unit normals (N, 3), in O; X_OGs are then the fingertip
+    # centers' targets.
+    p_OCs_O: np.ndarray | None = None
+    normals_O: np.ndarray | None = None
 
     def set_object_inertia(self, plant_context) -> None:
         """Writes object_mass and I_OO_O into ``plant_context``.
@@ -304,9 +318,17 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
     ``CooperativePlant.set_object_inertia`` on each plant context
     (``CooperativeStack.create_context`` does).
     """
-    config = MultibodyPlantConfig(
-        time_step=scenario.time_step, discrete_contact_approximation="lagged"
-    )
+    contact = scenario.contact
+    if contact is None:
+        config = MultibodyPlantConfig(
+            time_step=scenario.time_step, discrete_contact_approximation="lagged"
+        )
+    else:
+        config = MultibodyPlantConfig(
+            time_step=scenario.time_step,
+            discrete_contact_approximation="sap",
+            contact_model="point",
+        )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     parser = configure_parser(Parser(plant))
     object_instance = _add_model(parser, scenario.object_model, "object_model")
@@ -332,13 +354,31 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
 
     X_WO = scenario.X_WO.GetDeterministicValue()
     X_OGs = grasp_frames(plant, object_instance, scenario)
-    for instance, X_OG in zip(instances, X_OGs, strict=True):
-        tool = plant.GetFrameByName(TOOL_FRAME, instance)
-        plant.AddWeldConstraint(
-            tool.body(), tool.GetFixedPoseInBodyFrame(), object_body, X_OG
-        )
+    p_OCs_O = normals_O = None
+    if contact is None:
+        for instance, X_OG in zip(instances, X_OGs, strict=True):
+            tool = plant.GetFrameByName(TOOL_FRAME, instance)
+            plant.AddWeldConstraint(
+                tool.body(), tool.GetFixedPoseInBodyFrame(), object_body, X_OG
+            )
+    else:
+        # Contact frames: origin on the face, z along its inner normal. The
+        # fingertip center goes one radius outside, the tool aligned with O.
+        p_OCs_O = np.array([X_OC.translation() for X_OC in X_OGs])
+        normals_O = np.array([X_OC.rotation().matrix()[:, 2] for X_OC in X_OGs])
+        X_OGs = [
+            RigidTransform(p_OC - contact.fingertip_radius * normal)
+            for p_OC, normal in zip(p_OCs_O, normals_O, strict=True)
+        ]
+        set_friction(plant, scene_graph, contact.mu)
     plant.Finalize()
-    _filter_collisions(plant, scene_graph, instances, object_body)
+    _filter_collisions(
+        plant,
+        scene_graph,
+        instances,
+        object_body,
+        DISTAL_LINKS if contact is None else FINGERTIP_DISTAL_LINKS,
+    )
 
     inertia = object_body.default_spatial_inertia()
     # scenario.object_mass scales the mass and the inertia alike.
@@ -401,12 +441,31 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
         p_OGs_O=np.array([X_OG.translation() for X_OG in X_OGs]),
         object_mass=inertia.get_mass() * mass_scale,
         I_OO_O=inertia.CalcRotationalInertia().CopyToFullMatrix3() * mass_scale,
+        p_OCs_O=p_OCs_O,
+        normals_O=normals_O,
     )
 
 
-def _filter_collisions(plant, scene_graph, instances, object_body) -> None:
-    """No collisions within an arm, nor between the object and the grasping
-    links (they touch it by design); arm-arm and arm-object contact stays."""
+def set_friction(plant, scene_graph, mu: float) -> None:
+    """Coulomb friction mu (static = dynamic) on every proximity geometry of
+    ``plant``; Drake combines two equal coefficients into the same one."""
+    inspector = scene_graph.model_inspector()
+    for geometry_id in inspector.GetAllGeometryIds(Role.kProximity):
+        if inspector.GetOwningSourceName(geometry_id) != plant.get_name():
+            continue
+        properties = ProximityProperties(inspector.GetProximityProperties(geometry_id))
+        properties.UpdateProperty(
+            "material", "coulomb_friction", CoulombFriction(mu, mu)
+        )
+        scene_graph.AssignRole(
+            plant.get_source_id(), geometry_id, properties, RoleAssign.kReplace
+        )
+
+
+def _filter_collisions(plant, scene_graph, instances, object_body, distal) -> None:
+    """No collisions within an arm, nor between the object and the links near
+    the grasp (``distal``: they are there by design); arm-arm and the rest of
+    arm-object contact stays."""
     manager = scene_graph.collision_filter_manager()
     object_geometry = plant.CollectRegisteredGeometries([object_body])
     for instance in instances:
@@ -416,10 +475,10 @@ def _filter_collisions(plant, scene_graph, instances, object_body) -> None:
                 plant.CollectRegisteredGeometries(arm_bodies)
             )
         )
-        distal = [plant.GetBodyByName(name, instance) for name in DISTAL_LINKS]
+        distal_bodies = [plant.GetBodyByName(name, instance) for name in distal]
         manager.Apply(
             CollisionFilterDeclaration().ExcludeBetween(
-                plant.CollectRegisteredGeometries(distal), object_geometry
+                plant.CollectRegisteredGeometries(distal_bodies), object_geometry
             )
         )
 

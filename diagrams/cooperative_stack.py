@@ -90,9 +90,10 @@ def resolve_scenario(
     """The scenario validated against its object model, with beta filled in.
 
     An empty beta becomes the zero-offset weights of Proposition 1 for the
-    object's grasp points (``zero_offset_weights``); beta and lam are checked
-    as load shares and compensation weights, named beta_name and lam_name in
-    the messages.
+    object's grasp points (``zero_offset_weights``; welded grasps only:
+    point contacts share no load by beta); beta and lam are checked as load
+    shares and compensation weights, named beta_name and lam_name in the
+    messages.
 
     Raises:
         ValueError: naming the problem (a model that does not resolve, a
@@ -106,6 +107,8 @@ def resolve_scenario(
         as_compensation_weights(scenario.lam, count, lam_name)
     validate_scenario(scenario)
     p_OGs_O = object_grasp_points(scenario)
+    if scenario.contact is not None:  # point contacts share no wrench by beta
+        return scenario
     beta = scenario.beta or zero_offset_weights(p_OGs_O).tolist()
     return dataclasses.replace(scenario, beta=list(beta))
 

@@ -22,10 +22,14 @@ from dataclasses import dataclass
 
 from coopdrake.diagrams.scenario import (
     CarryConfig,
+    ContactConfig,
     DynamicAllocationConfig,
+    ImpedanceConfig,
     LimitChange,
     Scenario,
 )
+from coopdrake.diagrams.squeeze_stack import object_name
+from coopdrake.models import model_url
 
 #: The three load distributions of Sec. V (Figs. 5-7): (beta, lambda).
 SECTION_V_CASES = (
@@ -46,11 +50,23 @@ class Weights:
 
 
 @dataclass(frozen=True)
+class ContactOptions:
+    """squeeze-box's choices (None: the scenario's or the default)."""
+
+    object: str = "box"
+    method: str | None = None
+    hold_margin: float | None = None
+    mu: float | None = None
+    allocator_mu: float | None = None
+
+
+@dataclass(frozen=True)
 class Experiment:
     """A command: what it does to the base scenario.
 
-    ``cases(base, weights, file_sets_beta)`` returns the (name, scenario)
-    pairs to run; ``file_sets_beta`` says whether a scenario file set beta.
+    ``cases(base, weights, file_sets_beta, contact)`` returns the (name,
+    scenario) pairs to run; ``file_sets_beta`` says whether a scenario file
+    set beta, ``contact`` holds squeeze-box's options.
     """
 
     name: str
@@ -108,15 +124,15 @@ def capacity_drop_scenario(base: Scenario) -> Scenario:
     return dataclasses.replace(base, dynamic_allocation=config)
 
 
-def _hold_cases(base, weights, file_sets_beta):
+def _hold_cases(base, weights, file_sets_beta, contact=None):
     return [("hold", with_weights(base, weights))]
 
 
-def _carry_cases(base, weights, file_sets_beta):
+def _carry_cases(base, weights, file_sets_beta, contact=None):
     return [("carry", carry_scenario(with_weights(base, weights)))]
 
 
-def _hold_beam_cases(base, weights, file_sets_beta):
+def _hold_beam_cases(base, weights, file_sets_beta, contact=None):
     if weights.beta is not None or file_sets_beta:
         scenario = with_weights(base, weights)
         if not scenario.beta:
@@ -138,12 +154,94 @@ def _hold_beam_cases(base, weights, file_sets_beta):
     ]
 
 
-def _carry_beam_cases(base, weights, file_sets_beta):
+def _carry_beam_cases(base, weights, file_sets_beta, contact=None):
     return [("carry-beam", carry_scenario(with_weights(base, weights)))]
 
 
-def _capacity_drop_cases(base, weights, file_sets_beta):
+def _capacity_drop_cases(base, weights, file_sets_beta, contact=None):
     return [("capacity-drop", capacity_drop_scenario(with_weights(base, weights)))]
+
+
+#: squeeze-box's objects: model file and fingertip contact frames.
+SQUEEZE_OBJECTS = ("box", "wedge")
+
+
+#: Impedance of a fingertip (translation; rotation). A free fingertip leaves
+#: the wrist roll with only the tool's inertia (about 1e-3 kg m^2), so the
+#: welded grasp's 4 N·m·s/rad would be unstable at the 1 ms control step
+#: (h D / I >> 2); a point contact carries no torque, so the orientation
+#: gains only keep the finger upright, and the normal stiffness is removed
+#: by the stack (see diagrams/squeeze_stack.py).
+FINGERTIP_IMPEDANCE = ImpedanceConfig(
+    stiffness=[1000.0, 1000.0, 1000.0, 10.0, 10.0, 2.0],
+    damping=[60.0, 60.0, 60.0, 0.5, 0.5, 0.1],
+    nullspace_stiffness=10.0,
+    nullspace_damping=2.0,
+)
+
+
+def fingertip_model(model: str) -> str:
+    """The fingertip variant of an arm model URL (``arm7.sdf`` ->
+    ``arm7_fingertip.sdf``)."""
+    if model.endswith("_fingertip.sdf"):
+        return model
+    return model.removesuffix(".sdf") + "_fingertip.sdf"
+
+
+def squeeze_box_scenario(base: Scenario, options: ContactOptions) -> Scenario:
+    """Two fingertips squeeze the box (or the wedge): held 1 s, lifted 0.1 m
+    in 2 s, then held; the base's arms with fingertip tools.
+
+    A base that already has ``contact`` keeps its object and settings unless
+    an option names them.
+    """
+    if options.object not in SQUEEZE_OBJECTS:
+        raise ValueError(
+            f"--object must be one of {', '.join(SQUEEZE_OBJECTS)}, got"
+            f" {options.object!r}"
+        )
+    if len(base.arms) != 2:
+        raise ValueError(
+            f"squeeze-box uses two arms, the scenario has {len(base.arms)}"
+        )
+    contact = base.contact or ContactConfig()
+    changes = {
+        key: value
+        for key, value in (
+            ("method", options.method),
+            ("hold_margin", options.hold_margin),
+            ("mu", options.mu),
+            ("allocator_mu", options.allocator_mu),
+        )
+        if value is not None
+    }
+    contact = dataclasses.replace(contact, **changes)
+    if base.contact is not None and options.object == "box":
+        return dataclasses.replace(base, contact=contact)
+    arms = [
+        dataclasses.replace(
+            arm, model=fingertip_model(arm.model), grasp_frame=f"contact{index}"
+        )
+        for index, arm in enumerate(base.arms, start=1)
+    ]
+    return dataclasses.replace(
+        base,
+        arms=arms,
+        object_model=model_url(f"{options.object}.sdf"),
+        beta=[],
+        lam=[],
+        carry=CarryConfig([0.0, 0.0, 0.1], start=1.0, duration=2.0),
+        duration=base.duration if base.duration != Scenario().duration else 4.0,
+        impedance=FINGERTIP_IMPEDANCE,
+        contact=contact,
+    )
+
+
+def _squeeze_box_cases(base, weights, file_sets_beta, contact=None):
+    if weights.beta is not None:
+        raise ValueError("squeeze-box takes no --beta: the contacts share the load")
+    scenario = squeeze_box_scenario(base, contact or ContactOptions())
+    return [(f"squeeze-{object_name(scenario)}", scenario)]
 
 
 EXPERIMENTS = {
@@ -172,6 +270,13 @@ EXPERIMENTS = {
             "lift the beam 0.2 m and move it 0.2 m sideways in 3 s",
             _carry_beam_cases,
             "carry-beam",
+        ),
+        Experiment(
+            "squeeze-box",
+            "two fingertips squeeze the box (or the wedge) with friction and lift"
+            " it 0.1 m; slip measured",
+            _squeeze_box_cases,
+            "squeeze-box",
         ),
         Experiment(
             "capacity-drop",

@@ -37,6 +37,12 @@ from coopdrake.diagrams.cooperative_stack import (
 )
 from coopdrake.diagrams.graphviz import export_control_graph, export_graph
 from coopdrake.diagrams.scenario import Scenario, scenario_to_yaml
+from coopdrake.diagrams.squeeze_results import (
+    plot_squeeze,
+    squeeze_columns,
+    squeeze_summary,
+)
+from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
 from coopdrake.diagrams.visualization import (
     set_three_quarter_view,
     start_meshcat,
@@ -81,7 +87,8 @@ def simulate_case(
         progress: called as progress(simulated_s, duration_s) every 0.1 s of
             simulated time.
     """
-    stack = build_cooperative_stack(scenario, meshcat=meshcat)
+    build = build_cooperative_stack if scenario.contact is None else build_squeeze_stack
+    stack = build(scenario, meshcat=meshcat)
     scenario = stack.scenario
     simulator = Simulator(stack.diagram, stack.create_context())
     if simulator.get_context().num_continuous_states():
@@ -100,15 +107,16 @@ def simulate_case(
             progress(now, duration)
     wall = time.perf_counter() - start
     context = simulator.get_context()
-    log = {"time": stack.logs["arm_wrenches"].FindLog(context).sample_times()}
+    log = {"time": stack.logs["object.state"].FindLog(context).sample_times()}
     for key, sink in stack.logs.items():
         log[key] = sink.FindLog(context).data().T
     summary = summarize(stack, log, name=name, wall_seconds=wall)
     return stack, CaseResult(name, summary, log)
 
 
-def summarize(stack: CooperativeStack, log: dict, *, name: str, wall_seconds: float):
-    """The summary of one case (see the module docstring)."""
+def summarize(stack, log: dict, *, name: str, wall_seconds: float) -> dict:
+    """The summary of one case (see the module docstring; point-contact
+    cases have their own checks and fields, ``diagrams/squeeze_results.py``)."""
     scenario, cooperative = stack.scenario, stack.cooperative
     arm_names = [arm.name for arm in cooperative.arms]
     windows = sample_windows(
@@ -117,6 +125,22 @@ def summarize(stack: CooperativeStack, log: dict, *, name: str, wall_seconds: fl
         motion_end=motion_end(scenario),
         window=scenario.checks.averaging_window_s,
     )
+    common = {
+        "real_time_factor": scenario.duration / wall_seconds,
+        "wall_seconds": wall_seconds,
+        "scenario": scenario_to_yaml(scenario),
+    }
+    if scenario.contact is not None:
+        checks, fields = squeeze_summary(stack, log, windows)
+        return {
+            "name": name,
+            "passed": all(check.passed for check in checks),
+            "checks": {check.name: check.to_json() for check in checks},
+            "rest_samples": int(windows.at_rest.sum()),
+            **fields,
+            "object_position_error_m": checks[2].value,
+            **common,
+        }
     # G h = h_o holds for the allocator's own (believed) grasp points.
     checks, arms = case_checks(
         scenario, log, arm_names, stack.believed.p_OGs_O, windows
@@ -133,9 +157,7 @@ def summarize(stack: CooperativeStack, log: dict, *, name: str, wall_seconds: fl
         "internal_wrench": internal_wrench_summary(log, windows),
         "max_grasp_residual": values["grasp_residual"],
         "object_position_error_m": values["object_position_error_m"],
-        "real_time_factor": scenario.duration / wall_seconds,
-        "wall_seconds": wall_seconds,
-        "scenario": scenario_to_yaml(scenario),
+        **common,
     }
 
 
@@ -225,7 +247,8 @@ def write_json(path: Path, data: dict) -> None:
 
 def write_case_files(stack, result: CaseResult, out_dir: Path) -> list[str]:
     """``<name>.npz`` and ``<name>.png``; returns the file names."""
-    columns = signal_columns(stack)
+    contact = stack.scenario.contact is not None
+    columns = squeeze_columns(stack) if contact else signal_columns(stack)
     arrays = {key.replace(".", "__"): value for key, value in result.log.items()}
 
     def save(path):
@@ -234,10 +257,13 @@ def write_case_files(stack, result: CaseResult, out_dir: Path) -> list[str]:
 
     atomic_write(out_dir / f"{result.name}.npz", save)
     arm_names = [arm.name for arm in stack.cooperative.arms]
-    atomic_write(
-        out_dir / f"{result.name}.png",
-        lambda path: plot_case(result, path, arm_names, stack.scenario.time_step),
-    )
+    if contact:
+        plot = lambda path: plot_squeeze(result, path, stack)  # noqa: E731
+    else:
+        plot = lambda path: plot_case(  # noqa: E731
+            result, path, arm_names, stack.scenario.time_step
+        )
+    atomic_write(out_dir / f"{result.name}.png", plot)
     return [f"{result.name}.npz", f"{result.name}.png"]
 
 
@@ -315,11 +341,13 @@ def export_diagrams(stack: CooperativeStack, out_dir: Path) -> tuple[list, list]
         (file names written, notes on rendering where Graphviz is missing).
     """
     files, notes = [], []
-    for written in (
+    exports = [
         export_graph(stack.diagram, out_dir / "diagram", max_depth=1),
-        export_graph(stack.allocator, out_dir / "allocator"),
         export_control_graph(stack.diagram, out_dir / "control_diagram"),
-    ):
+    ]
+    if isinstance(stack, CooperativeStack):
+        exports.append(export_graph(stack.allocator, out_dir / "allocator"))
+    for written in exports:
         files += [path.name for path in (written["dot"], written["svg"]) if path]
         if written["note"]:
             notes.append(written["note"])

@@ -120,6 +120,37 @@ class CarryConfig:
 
 
 @dataclass
+class ContactConfig:
+    """Point-contact (fingertip) grasps; absent means welded grasps.
+
+    The arms' models must carry a fingertip sphere (``*_fingertip.sdf``) and
+    their grasp frames are the object's contact frames (z axis: the face's
+    inner normal).
+    """
+
+    # Friction coefficient of the plant (fingertips and object alike), and
+    # the one the allocator believes (None: the same).
+    mu: float = 0.6
+    allocator_mu: float | None = None
+    # Hold force: "socp" (exact, problem 7) or "paper" (Sec. 3), times the
+    # hold margin.
+    method: str = "socp"
+    hold_margin: float = 1.5
+    # Radius of the fingertip spheres (m), as in the arm models.
+    fingertip_radius: float = 0.02
+    # The fingertips take the object over from its support in this time (s).
+    handover_s: float = 0.3
+    # Checks: largest slip of a fingertip on its face (m) and the relative
+    # error of the measured normal forces at rest.
+    slip_limit_m: float = 0.002
+    normal_force_tolerance: float = 0.1
+
+    @property
+    def believed_mu(self) -> float:
+        return self.mu if self.allocator_mu is None else self.allocator_mu
+
+
+@dataclass
 class ArmErrorsConfig:
     """What one arm's controller and sensor get wrong (all zero: nothing)."""
 
@@ -218,6 +249,7 @@ class Scenario:
     impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
     dynamic_allocation: DynamicAllocationConfig | None = None
     carry: CarryConfig | None = None
+    contact: ContactConfig | None = None
     # Simulated time (s), plant time step (s).
     duration: float = 5.0
     time_step: float = 1e-3
@@ -341,6 +373,8 @@ def validate_scenario(scenario: Scenario) -> None:
     if scenario.object_mass is not None:
         _positive_finite(scenario.object_mass, "object_mass", "kg")
     _validate_errors(scenario.errors, count)
+    if scenario.contact is not None:
+        _validate_contact(scenario.contact)
     checks = scenario.checks
     for name in (
         "averaging_window_s",
@@ -390,3 +424,21 @@ def _validate_errors(errors: ErrorsConfig, count: int) -> None:
             f"{where}.sensor_cutoff_hz must be finite and >= 0 Hz, got"
             f" {arm.sensor_cutoff_hz}",
         )
+
+
+def _validate_contact(contact: ContactConfig) -> None:
+    for name in ("mu", "fingertip_radius", "handover_s", "slip_limit_m"):
+        _positive_finite(getattr(contact, name), f"contact.{name}", "")
+    if contact.allocator_mu is not None:
+        _positive_finite(contact.allocator_mu, "contact.allocator_mu", "")
+    _require(
+        contact.method in ("socp", "paper"),
+        f"contact.method must be socp or paper, got {contact.method!r}",
+    )
+    _require(
+        math.isfinite(contact.hold_margin) and contact.hold_margin >= 0.0,
+        f"contact.hold_margin must be finite and >= 0, got {contact.hold_margin}",
+    )
+    _positive_finite(
+        contact.normal_force_tolerance, "contact.normal_force_tolerance", ""
+    )

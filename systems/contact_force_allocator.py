@@ -9,7 +9,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from coopdrake.systems.contact_forces import check_contacts, optimal_hold_force
+from coopdrake.systems.contact_forces import (
+    HOLD_FORCE_METHODS,
+    check_contacts,
+    hold_force,
+)
 from coopdrake.systems.grasp import point_contact_grasp_matrix
 from coopdrake.systems.validation import as_points
 
@@ -27,21 +31,36 @@ class ContactForceAllocator(LeafSystem):
         - desired_object_wrench
         output_ports:
         - contact_forces
+        - hold_forces
         - feasible
 
     - ``desired_object_wrench`` (6): F_O = (f; t) the contacts must produce
       about O, expressed in O, N and N·m.
-    - ``contact_forces`` (3N): f_i = f_i^m + f_i^h, expressed in O, N:
-      f^m = W^+ F_O (precomputed pseudo-inverse) and f^h the exact optimum of
-      problem (7) for that f^m (``optimal_hold_force``, Clarabel).
-    - ``feasible`` (1): 1.0 when every contact force is inside its friction
-      cone and W f = F_O; 0.0 when the object would slip (then
-      ``contact_forces`` holds the moving part alone).
+    - ``contact_forces`` (3N): f_i = f_i^m + S f_i^h, expressed in O, N:
+      f^m = W^+ F_O (precomputed pseudo-inverse), f^h the least hold force
+      for that f^m (``hold_force``: the exact SOCP of problem (7) with
+      Clarabel, or the paper's direction method) and S the hold margin.
+    - ``hold_forces`` (3N): S f^h, N, in O.
+    - ``feasible`` (1): 1.0 when some hold force puts every contact force
+      inside its friction cone and W f^m = F_O; 0.0 when no squeeze can hold
+      the object (then both force outputs hold the moving part alone, and
+      zeros). A margin S < 1 commands less than the least hold force on
+      purpose: ``feasible`` still says whether the object could be held.
 
-    One SOCP per new input value (about a millisecond); both outputs share it.
+    One solve per new input value (about a millisecond for the SOCP); the
+    outputs share it.
+
+    Args:
+        p_OCs_O: contact points (N, 3), m, in O.
+        normals: inner unit normals (N, 3), in O.
+        eta: 1 / sqrt(1 + mu^2), scalar or (N,) (eq. 4).
+        method: "socp" or "paper".
+        hold_margin: S >= 0, the factor on the hold force.
     """
 
-    def __init__(self, p_OCs_O, normals, eta):
+    def __init__(
+        self, p_OCs_O, normals, eta, *, method: str = "socp", hold_margin: float = 1.0
+    ):
         super().__init__()
         self._p_OCs_O = as_points(p_OCs_O, "p_OCs_O")
         count = self._p_OCs_O.shape[0]
@@ -51,6 +70,14 @@ class ContactForceAllocator(LeafSystem):
                 f" {np.shape(normals)}"
             )
         self._normals, self._eta, _ = check_contacts(normals, eta, np.zeros((count, 3)))
+        if method not in HOLD_FORCE_METHODS:
+            raise ValueError(
+                f"method must be one of {', '.join(HOLD_FORCE_METHODS)}, got {method!r}"
+            )
+        if not (np.isfinite(hold_margin) and hold_margin >= 0.0):
+            raise ValueError(f"hold_margin must be finite and >= 0, got {hold_margin}")
+        self._method, self._hold_margin = method, float(hold_margin)
+        self._count = count
         self._W = point_contact_grasp_matrix(self._p_OCs_O)
         self._W_pinv = np.linalg.pinv(self._W)
         self._desired_object_wrench = self.DeclareVectorInputPort(
@@ -60,7 +87,7 @@ class ContactForceAllocator(LeafSystem):
         self._solution = self.DeclareCacheEntry(
             "contact_force_solution",
             ValueProducer(
-                allocate=AbstractValue.Make(np.zeros(3 * count + 1)).Clone,
+                allocate=AbstractValue.Make(np.zeros(6 * count + 1)).Clone,
                 calc=self._calc_solution,
             ),
             reads,
@@ -69,6 +96,12 @@ class ContactForceAllocator(LeafSystem):
             "contact_forces",
             3 * count,
             self._calc_contact_forces,
+            prerequisites_of_calc={self._solution.ticket()},
+        )
+        self._hold_forces = self.DeclareVectorOutputPort(
+            "hold_forces",
+            3 * count,
+            self._calc_hold_forces,
             prerequisites_of_calc={self._solution.ticket()},
         )
         self._feasible = self.DeclareVectorOutputPort(
@@ -84,6 +117,9 @@ class ContactForceAllocator(LeafSystem):
     def get_output_port_contact_forces(self):
         return self._contact_forces
 
+    def get_output_port_hold_forces(self):
+        return self._hold_forces
+
     def get_output_port_feasible(self):
         return self._feasible
 
@@ -93,13 +129,18 @@ class ContactForceAllocator(LeafSystem):
         realisable = np.abs(self._W @ f_moving.ravel() - F_O).max() <= (
             WRENCH_RESIDUAL_TOLERANCE * max(1.0, np.abs(F_O).max())
         )
-        hold = optimal_hold_force(self._p_OCs_O, self._normals, self._eta, f_moving)
+        hold = hold_force(
+            self._p_OCs_O, self._normals, self._eta, f_moving, self._method
+        )
         feasible = realisable and hold.feasible
-        forces = f_moving + hold.forces if feasible else f_moving
-        value.set_value(np.r_[forces.ravel(), float(feasible)])
+        held = self._hold_margin * hold.forces if feasible else 0.0 * f_moving
+        value.set_value(np.r_[(f_moving + held).ravel(), held.ravel(), float(feasible)])
 
     def _calc_contact_forces(self, context, output: BasicVector):
-        output.set_value(self._solution.Eval(context)[:-1])
+        output.set_value(self._solution.Eval(context)[: 3 * self._count])
+
+    def _calc_hold_forces(self, context, output: BasicVector):
+        output.set_value(self._solution.Eval(context)[3 * self._count : -1])
 
     def _calc_feasible(self, context, output: BasicVector):
         output.SetAtIndex(0, self._solution.Eval(context)[-1])

@@ -375,3 +375,45 @@ def moving_force_shares(F_t, F_h, Q) -> np.ndarray:
     alpha = np.zeros(count)
     alpha[order[:active]] = (-d[order[:active]] - lam[active - 1]) * inverse_c[:active]
     return alpha
+
+
+#: The ways to compute the hold force: the exact SOCP of problem (7), or the
+#: paper's method (the best of its null-space directions, Sec. 3).
+HOLD_FORCE_METHODS = ("socp", "paper")
+
+
+@dataclass
+class HoldForce:
+    """The hold force by one method: forces (N, 3), N; feasible; reason."""
+
+    forces: np.ndarray
+    feasible: bool
+    reason: str = ""
+
+
+def hold_force(p_OCs_O, normals, eta, f_moving, method: str = "socp") -> HoldForce:
+    """The least hold force for moving forces ``f_moving`` by ``method``.
+
+    "socp": ``optimal_hold_force``. "paper": every candidate direction of
+    ``hold_force_directions`` by ``hold_force_along_direction``, the feasible
+    one of least cost (no candidate feasible: infeasible, with the reasons).
+    """
+    if method not in HOLD_FORCE_METHODS:
+        raise ValueError(
+            f"method must be one of {', '.join(HOLD_FORCE_METHODS)}, got {method!r}"
+        )
+    if method == "socp":
+        result = optimal_hold_force(p_OCs_O, normals, eta, f_moving)
+        reason = "" if result.feasible else f"the SOCP found none ({result.status})"
+        return HoldForce(result.forces, result.feasible, reason)
+    candidates = [
+        hold_force_along_direction(normals, eta, f_moving, direction)
+        for direction in hold_force_directions(p_OCs_O, normals)
+    ]
+    feasible = [candidate for candidate in candidates if candidate.feasible]
+    if not feasible:
+        reasons = "; ".join(c.reason for c in candidates) or "no inward direction"
+        count = np.shape(f_moving)[0]
+        return HoldForce(np.full((count, 3), np.nan), False, reasons)
+    best = min(feasible, key=lambda candidate: candidate.cost)
+    return HoldForce(best.forces, True)

@@ -40,7 +40,10 @@ def _gain_matrix(gain, name: str) -> np.ndarray:
     if gain.shape != (6, 6):
         raise ValueError(f"{name} must have shape (6,) or (6, 6), got {gain.shape}")
     require_finite(gain, name)
-    if not np.allclose(gain, gain.T) or np.linalg.eigvalsh(gain).min() < 0.0:
+    # Round-off may leave a zero eigenvalue (a direction without a spring)
+    # slightly negative.
+    scale = max(1.0, float(np.abs(gain).max()))
+    if not np.allclose(gain, gain.T) or np.linalg.eigvalsh(gain).min() < -1e-12 * scale:
         raise ValueError(f"{name} must be symmetric positive semidefinite")
     return gain
 

@@ -29,7 +29,8 @@ def test_the_report_has_the_issue_s_shape(results):
     assert np.isclose(
         stack["wall_ratio"], stack["wall_seconds"] / stack["baseline_wall_seconds"]
     )
-    assert len(results["targets"]) == 8
+    assert len(results["targets"]) == 9
+    assert results["squeeze"]["real_time_factor"] > 0
     assert results["sweep"]["same_results"]
     assert "| target | value | met |" in format_table(results)
 

@@ -161,3 +161,11 @@ def test_phi_may_rise_only_while_limits_or_the_object_wrench_change():
 def test_nan_values_never_pass():
     assert not Check("x", float("nan"), 1.0).passed
     assert Check("x", float("nan"), 1.0).to_json()["value"] == "nan"
+
+
+def test_a_run_that_ends_while_moving_averages_its_last_window():
+    times = np.linspace(0.0, 2.0, 201)
+    windows = sample_windows(times, time_step=1e-3, motion_end=3.0, window=1.0)
+    assert windows.at_rest.sum() == 101 and windows.at_rest[-1]  # 1.0 ... 2.0 s
+    windows = sample_windows(times, time_step=1e-3, motion_end=1.5, window=1.0)
+    assert windows.at_rest.sum() == 51 and not windows.at_rest[149]

@@ -162,6 +162,7 @@ def test_help_describes_every_option_with_its_default():
         "capacity-drop",
         "sweep",
         "robustness",
+        "squeeze-box",
     }
     for command in commands.values():
         formatter = command._get_formatter()

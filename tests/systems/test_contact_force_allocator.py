@@ -50,3 +50,44 @@ def test_bad_parameters_are_named():
         ContactForceAllocator(P_OCS_O, 2 * NORMALS, 0.5)
     with pytest.raises(ValueError, match=r"normals must have shape \(2, 3\)"):
         ContactForceAllocator(P_OCS_O, np.vstack([NORMALS, NORMALS[:1]]), 0.5)
+
+
+def test_methods_and_margin_on_the_box():
+    # Two opposite contacts, mu = 0.6: the least squeeze is m g / (2 mu) each.
+    from coopdrake.systems.contact_forces import eta_from_mu
+
+    points = np.array([[0.0, -0.15, 0.03], [0.0, 0.15, 0.03]])
+    normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+    weight = 1.5 * 9.81
+    for method in ("socp", "paper"):
+        dut = ContactForceAllocator(
+            points, normals, eta_from_mu(0.6), method=method, hold_margin=1.5
+        )
+        context = dut.CreateDefaultContext()
+        dut.get_input_port_desired_object_wrench().FixValue(
+            context, [0.0, 0.0, weight, 0.0, 0.0, 0.0]
+        )
+        hold = dut.get_output_port_hold_forces().Eval(context).reshape(2, 3)
+        forces = dut.get_output_port_contact_forces().Eval(context).reshape(2, 3)
+        np.testing.assert_allclose(
+            np.einsum("ij,ij->i", hold, normals), 1.5 * weight / (2 * 0.6), rtol=1e-6
+        )
+        np.testing.assert_allclose(forces[:, 2], weight / 2, rtol=1e-9)
+        assert dut.get_output_port_feasible().Eval(context)[0] == 1.0
+
+
+def test_a_margin_below_one_is_commanded_but_still_feasible():
+    from coopdrake.systems.contact_forces import eta_from_mu
+
+    points = np.array([[0.0, -0.15, 0.03], [0.0, 0.15, 0.03]])
+    normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+    dut = ContactForceAllocator(points, normals, eta_from_mu(0.6), hold_margin=0.5)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_desired_object_wrench().FixValue(context, [0, 0, 14.7, 0, 0, 0])
+    hold = dut.get_output_port_hold_forces().Eval(context).reshape(2, 3)
+    assert hold[0, 1] == pytest.approx(0.5 * 14.7 / 1.2, rel=1e-6)
+    assert dut.get_output_port_feasible().Eval(context)[0] == 1.0
+    with pytest.raises(ValueError, match="method must be one of socp, paper"):
+        ContactForceAllocator(points, normals, 0.8, method="guess")
+    with pytest.raises(ValueError, match="hold_margin must be finite and >= 0"):
+        ContactForceAllocator(points, normals, 0.8, hold_margin=-1.0)

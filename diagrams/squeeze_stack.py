@@ -1,0 +1,323 @@
+"""The point-contact stack: two fingertips squeeze an object with friction.
+
+desired object motion (ObjectTrajectorySource)
+  -> ObjectInverseDynamics -> ContactForceAllocator (moving part W^+ F_O plus
+     the hold force, SOCP or the paper's method, times the hold margin)
+  -> GraspHandover (ramps the forces in while a support lets go)
+  -> one CartesianImpedanceController per arm, with no stiffness along the
+     contact normal -> the plant (no welds: point contact with friction,
+     SAP) -> ContactForceSensor.
+
+Notation: W world, O object frame at its center of mass, C_i contact frames
+on the faces (z: inner normal N_i), F_i fingertip centers; forces in N,
+expressed in O unless said otherwise.
+
+Impedance at a contact: the scenario's translational stiffness acts only
+tangentially, K_t = k (I - n n^T) with n the contact normal in W, so along
+the normal the controller is a pure force source: the normal force is the
+commanded one, whatever the fingertip's and the face's compliance, and no
+spring fights the squeeze when the object is a little off its model. The
+tangential springs keep each fingertip on its path, so that friction carries
+the object; damping acts in every direction; the rotational stiffness only
+holds the finger's orientation (a point contact carries no torque).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from coopdrake.diagrams.cooperative_plant import (
+    TOOL_FRAME,
+    CooperativePlant,
+    build_cooperative_plant,
+)
+from coopdrake.diagrams.cooperative_stack import resolve_scenario
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.visualization import add_recording_visualizer
+from coopdrake.systems.contact_force_allocator import ContactForceAllocator
+from coopdrake.systems.contact_force_sensor import ContactForceSensor
+from coopdrake.systems.contact_forces import eta_from_mu, hold_force
+from coopdrake.systems.grasp import point_contact_grasp_matrix
+from coopdrake.systems.grasp_handover import GraspHandover
+from coopdrake.systems.impedance_controller import CartesianImpedanceController
+from coopdrake.systems.object_inverse_dynamics import ObjectInverseDynamics
+from coopdrake.systems.object_trajectory_source import (
+    ObjectTrajectorySource,
+    minimum_jerk,
+)
+
+GRAVITY = 9.81  # m/s^2
+
+
+@dataclass
+class SqueezeStack:
+    """The built point-contact stack (see ``build_squeeze_stack``)."""
+
+    diagram: object
+    cooperative: CooperativePlant
+    visualizer: object | None
+    scenario: Scenario
+    logs: dict = field(default_factory=dict)
+
+    def create_context(self):
+        context = self.diagram.CreateDefaultContext()
+        if self.scenario.object_mass is not None:
+            plant = self.cooperative.plant
+            self.cooperative.set_object_inertia(
+                plant.GetMyMutableContextFromRoot(context)
+            )
+        return context
+
+
+def contact_stiffness(stiffness, normal_W) -> np.ndarray:
+    """The 6x6 (translation; rotation) stiffness with no normal part."""
+    stiffness = np.asarray(stiffness, dtype=float)
+    n = np.asarray(normal_W, dtype=float)
+    K = np.zeros((6, 6))
+    K[:3, :3] = np.diag(stiffness[:3]) @ (np.eye(3) - np.outer(n, n))
+    K[:3, :3] = 0.5 * (K[:3, :3] + K[:3, :3].T)
+    K[3:, 3:] = np.diag(stiffness[3:])
+    return K
+
+
+def object_wrenches_to_hold(scenario: Scenario, mass: float) -> list[np.ndarray]:
+    """F_O at rest and at the carry's largest up and down accelerations."""
+    accelerations = [0.0]
+    carry = scenario.carry
+    if carry is not None:
+        times = np.linspace(carry.start, carry.start + carry.duration, 41)
+        s_ddot = [minimum_jerk(t, carry.start, carry.duration)[2] for t in times]
+        accelerations += [min(s_ddot), max(s_ddot)]
+    R_OW = scenario.X_WO.GetDeterministicValue().rotation().inverse().matrix()
+    displacement = np.zeros(3) if carry is None else np.asarray(carry.displacement)
+    return [
+        np.r_[mass * R_OW @ (a * displacement + [0.0, 0.0, GRAVITY]), np.zeros(3)]
+        for a in accelerations
+    ]
+
+
+def check_holdable(scenario: Scenario, cooperative: CooperativePlant) -> dict:
+    """Raises ValueError when no squeeze can hold the object through the
+    scenario's motion with the allocator's friction coefficient; returns the
+    squeeze (N, the hold force's normal parts summed) of both methods at
+    rest."""
+    contact = scenario.contact
+    eta = eta_from_mu(contact.believed_mu)
+    W_pinv = np.linalg.pinv(point_contact_grasp_matrix(cooperative.p_OCs_O))
+    squeeze = {}
+    for F_O in object_wrenches_to_hold(scenario, cooperative.object_mass):
+        f_moving = (W_pinv @ F_O).reshape(-1, 3)
+        for method in ("socp", "paper"):
+            result = hold_force(
+                cooperative.p_OCs_O, cooperative.normals_O, eta, f_moving, method
+            )
+            if not result.feasible and method == contact.method:
+                raise ValueError(
+                    f"no squeeze can hold {object_name(scenario)} with allocator"
+                    f" mu {contact.believed_mu:g} (method {method}): {result.reason}"
+                )
+            if method not in squeeze:
+                squeeze[method] = (
+                    float(np.sum(result.forces * cooperative.normals_O))
+                    if result.feasible
+                    else None
+                )
+    return squeeze
+
+
+def object_name(scenario: Scenario) -> str:
+    return scenario.object_model.rsplit("/", 1)[-1].removesuffix(".sdf")
+
+
+def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
+    """Builds the point-contact stack of ``scenario`` (``scenario.contact``).
+
+    Named subsystems: ``trajectory``, ``object_inverse_dynamics``,
+    ``contact_allocator``, ``handover``, ``<arm>.impedance``,
+    ``contact_sensor``, the plant. Loggers (``SqueezeStack.logs``, every
+    ``scenario.log_period``): ``desired_object_wrench``, ``allocated_forces``
+    and ``hold_forces`` (3N, O), ``allocator.feasible``, ``object.state``,
+    ``object.desired_pose``, ``contact.forces`` (3N, O),
+    ``contact.normal_forces``, ``contact.tangential_forces`` (N),
+    ``contact.fingertip_positions`` (3N, O) and per arm ``<arm>.state``,
+    ``<arm>.desired_wrench``, ``<arm>.joint_torques``,
+    ``<arm>.torque_saturated``.
+
+    Raises:
+        ValueError: for a scenario without ``contact``, or when no squeeze
+            can hold the object (``check_holdable``).
+    """
+    if scenario.contact is None:
+        raise ValueError("build_squeeze_stack needs a scenario with contact")
+    scenario = resolve_scenario(scenario)
+    contact = scenario.contact
+    builder = DiagramBuilder()
+    cooperative = build_cooperative_plant(builder, scenario)
+    check_holdable(scenario, cooperative)
+    plant = cooperative.plant
+    count = len(cooperative.arms)
+
+    carry = scenario.carry
+    trajectory = builder.AddNamedSystem(
+        "trajectory",
+        ObjectTrajectorySource(
+            cooperative.X_WO,
+            cooperative.X_OGs,
+            carry.displacement if carry else np.zeros(3),
+            start=carry.start if carry else 0.0,
+            duration=carry.duration if carry else 1.0,
+        ),
+    )
+    inverse_dynamics = builder.AddNamedSystem(
+        "object_inverse_dynamics",
+        ObjectInverseDynamics(cooperative.object_mass, cooperative.I_OO_O),
+    )
+    for source, sink in (
+        (
+            trajectory.get_output_port_object_pose(),
+            inverse_dynamics.get_input_port_desired_pose(),
+        ),
+        (
+            trajectory.get_output_port_object_spatial_velocity(),
+            inverse_dynamics.get_input_port_desired_spatial_velocity(),
+        ),
+        (
+            trajectory.get_output_port_object_spatial_acceleration(),
+            inverse_dynamics.get_input_port_desired_spatial_acceleration(),
+        ),
+    ):
+        builder.Connect(source, sink)
+    allocator = builder.AddNamedSystem(
+        "contact_allocator",
+        ContactForceAllocator(
+            cooperative.p_OCs_O,
+            cooperative.normals_O,
+            eta_from_mu(contact.believed_mu),
+            method=contact.method,
+            hold_margin=contact.hold_margin,
+        ),
+    )
+    builder.Connect(
+        inverse_dynamics.get_output_port_desired_object_wrench(),
+        allocator.get_input_port_desired_object_wrench(),
+    )
+    handover = builder.AddNamedSystem(
+        "handover",
+        GraspHandover(
+            count,
+            contact.fingertip_radius * cooperative.normals_O,
+            cooperative.object_body.index(),
+            cooperative.object_mass * GRAVITY,
+            contact.handover_s,
+        ),
+    )
+    builder.Connect(
+        allocator.get_output_port_contact_forces(),
+        handover.get_input_port_contact_forces(),
+    )
+    builder.Connect(
+        handover.get_output_port_support_force(),
+        plant.get_applied_spatial_force_input_port(),
+    )
+    sensor = builder.AddNamedSystem(
+        "contact_sensor",
+        ContactForceSensor(
+            plant,
+            cooperative.object_body,
+            [arm.tool_frame.body() for arm in cooperative.arms],
+            [
+                arm.tool_frame.GetFixedPoseInBodyFrame().translation()
+                for arm in cooperative.arms
+            ],
+            cooperative.normals_O,
+        ),
+    )
+    builder.Connect(
+        plant.get_contact_results_output_port(),
+        sensor.get_input_port_contact_results(),
+    )
+    builder.Connect(
+        plant.get_body_poses_output_port(), sensor.get_input_port_body_poses()
+    )
+
+    wrench = inverse_dynamics.get_output_port_desired_object_wrench()
+    outputs = {
+        "desired_object_wrench": wrench,
+        "allocated_forces": allocator.get_output_port_contact_forces(),
+        "hold_forces": allocator.get_output_port_hold_forces(),
+        "allocator.feasible": allocator.get_output_port_feasible(),
+        "object.state": plant.get_state_output_port(
+            cooperative.object_body.model_instance()
+        ),
+        "object.desired_pose": trajectory.get_output_port_object_pose_vector(),
+        "contact.forces": sensor.get_output_port_contact_forces(),
+        "contact.normal_forces": sensor.get_output_port_normal_forces(),
+        "contact.tangential_forces": sensor.get_output_port_tangential_forces(),
+        "contact.fingertip_positions": sensor.get_output_port_fingertip_positions(),
+    }
+    impedance = scenario.impedance
+    R_WO = cooperative.X_WO.rotation().matrix()
+    for index, arm in enumerate(cooperative.arms):
+        normal_W = R_WO @ cooperative.normals_O[index]
+        controller = builder.AddNamedSystem(
+            f"{arm.name}.impedance",
+            CartesianImpedanceController(
+                arm.controller_plant,
+                arm.controller_plant.GetFrameByName(TOOL_FRAME),
+                stiffness=contact_stiffness(impedance.stiffness, normal_W),
+                damping=np.diag(impedance.damping),
+                nullspace_stiffness=impedance.nullspace_stiffness,
+                nullspace_damping=impedance.nullspace_damping,
+                q_nominal=arm.q0,
+                R_OT=RotationMatrix(cooperative.X_OGs[index].rotation()),
+            ),
+        )
+        state = cooperative.get_output_port_arm_state(index)
+        builder.Connect(state, controller.get_input_port_arm_state())
+        builder.Connect(
+            trajectory.get_output_port_grasp_pose(index),
+            controller.get_input_port_desired_tool_pose(),
+        )
+        builder.Connect(
+            trajectory.get_output_port_grasp_spatial_velocity(index),
+            controller.get_input_port_desired_tool_spatial_velocity(),
+        )
+        builder.Connect(
+            handover.get_output_port_desired_wrench(index),
+            controller.get_input_port_desired_wrench(),
+        )
+        builder.Connect(
+            controller.get_output_port_joint_torques(),
+            cooperative.get_input_port_arm_actuation(index),
+        )
+        outputs[f"{arm.name}.state"] = state
+        outputs[f"{arm.name}.desired_wrench"] = handover.get_output_port_desired_wrench(
+            index
+        )
+        outputs[f"{arm.name}.joint_torques"] = (
+            controller.get_output_port_joint_torques()
+        )
+        outputs[f"{arm.name}.torque_saturated"] = (
+            controller.get_output_port_torque_saturated()
+        )
+
+    logs = {}
+    for name, port in outputs.items():
+        builder.ExportOutput(port, name)
+        logs[name] = LogVectorOutput(port, builder, scenario.log_period)
+        logs[name].set_name(f"log.{name}")
+    visualizer = None
+    if meshcat is not None:
+        visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
+    diagram = builder.Build()
+    diagram.set_name("squeeze_stack")
+    return SqueezeStack(
+        diagram=diagram,
+        cooperative=cooperative,
+        visualizer=visualizer,
+        scenario=scenario,
+        logs=logs,
+    )
