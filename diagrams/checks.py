@@ -103,10 +103,18 @@ def lyapunov_max_rise(log: dict) -> float:
     which the wrench limits and the object wrench stay constant (only there
     is phi non-increasing); 0 when it never rises."""
     phi = log["allocator.lyapunov_value"][:, 0]
-    constant = np.all(np.diff(log["wrench_limits"], axis=0) == 0.0, axis=1) & np.all(
-        np.diff(log["desired_object_wrench"], axis=0) == 0.0, axis=1
+    constant = _unchanged(log["wrench_limits"]) & _unchanged(
+        log["desired_object_wrench"]
     )
     return float(np.diff(phi)[constant].max(initial=0.0))
+
+
+def _unchanged(samples, relative: float = 1e-6) -> np.ndarray:
+    """Whether each consecutive pair of samples (T, n) agrees to ``relative``
+    (limits from the configuration of an arm at rest still change by about
+    1e-7 as the allocation settles); (T - 1,)."""
+    scale = np.maximum(1.0, np.abs(samples[1:]))
+    return np.all(np.abs(np.diff(samples, axis=0)) <= relative * scale, axis=1)
 
 
 def limit_ratios(log: dict, arm_names, epsilon: float, settled) -> tuple[float, float]:

@@ -300,8 +300,12 @@ def plan_cases(arguments) -> list[tuple[str, Scenario]]:
         base, file_sets_beta = Scenario(), False
     else:
         base = load_scenario(arguments.scenario)
-        keys = yaml.safe_load(arguments.scenario.read_text()) or {}
-        file_sets_beta = isinstance(keys, dict) and "beta" in keys
+        # Which keys the file sets (composed, not constructed: the file may
+        # hold Drake's tags such as !Rpy).
+        node = yaml.compose(arguments.scenario.read_text(), Loader=yaml.SafeLoader)
+        file_sets_beta = isinstance(node, yaml.MappingNode) and any(
+            key.value == "beta" for key, _ in node.value
+        )
     overrides = {"duration": arguments.duration, "log_period": arguments.log_period}
     for key, value in overrides.items():
         if value is not None and not value > 0.0:

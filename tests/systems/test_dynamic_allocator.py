@@ -229,10 +229,28 @@ def test_bad_parameters_are_named(K, epsilon, message):
         DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, epsilon)
 
 
-def test_a_matrix_gain_is_accepted():
-    K = np.diag(np.linspace(10.0, 100.0, 12))
-    dut = DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, 0.05)
+def test_a_full_matrix_gain_drives_the_flow_as_a_matrix():
+    # A coupled SPD K: w_dot = -K G_perp^T U h_tilde, computed by hand.
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(12, 12))
+    K = 20.0 * np.eye(12) + 5.0 * (A @ A.T) / 12
+    dut = DynamicAllocator(BEAM_P_OGS_O, [0.7, 0.3], K, 0.05)
     np.testing.assert_array_equal(dut.K, K)
+    context = dut.CreateDefaultContext()
+    w = rng.normal(scale=2.0, size=12)
+    context.SetContinuousState(w)
+    h = allocate_wrench([0.0, 0.0, 33.4, 0.0, 0.0, 0.0], BEAM_P_OGS_O, [0.7, 0.3])
+    hbar = rng.uniform(20.0, 60.0, 12)
+    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_wrench_limits().FixValue(context, hbar)
+    w_dot = dut.EvalTimeDerivatives(context).CopyToVector()
+    G_perp = null_space_projector(BEAM_P_OGS_O, [0.7, 0.3])
+    h_tilde = h + G_perp @ w
+    U = 1.0 / (1.05 * hbar - np.minimum(np.abs(h_tilde), hbar))
+    np.testing.assert_allclose(w_dot, -K @ (G_perp.T @ (U * h_tilde)), rtol=1e-9)
+    # The diagonal of K alone would give another flow.
+    diagonal = -np.diag(K) * (G_perp.T @ (U * h_tilde))
+    assert np.abs(diagonal - w_dot).max() > 0.05 * np.abs(w_dot).max()
 
 
 def test_euler_step_bound_shrinks_with_the_limits():

@@ -139,3 +139,112 @@ def test_bad_gains_are_named(arm, stiffness, message):
     plant, q, *_ = arm
     with pytest.raises(ValueError, match=message):
         make(plant, q, stiffness=stiffness)
+
+
+def rotation_about(axis, angle) -> np.ndarray:
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.math import RotationMatrix
+
+    axis = np.asarray(axis, dtype=float)
+    return RotationMatrix(AngleAxis(angle, axis / np.linalg.norm(axis))).matrix()
+
+
+def spd(seed: int, scale) -> np.ndarray:
+    """A full symmetric positive definite 6x6 gain (translation; rotation)."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(6, 6))
+    return np.diag(scale) + 0.3 * (A @ A.T) * np.sqrt(np.outer(scale, scale)) / 6
+
+
+def drake_order(gain) -> np.ndarray:
+    """(translation; rotation) 6x6 -> (rotation; translation)."""
+    return np.roll(np.roll(gain, 3, axis=0), 3, axis=1)
+
+
+def test_a_tool_turned_in_o_rotates_the_wrench_by_r_wt_r_to(arm):
+    # The tool frame turned by R_OT in the object frame: the desired wrench,
+    # given in O, acts in W through R_WO = R_WT R_OT^T.
+    from pydrake.math import RotationMatrix
+
+    plant, q, X_WT, J, tau_g = arm
+    R_OT = rotation_about([0.2, 0.3, 1.0], 2.1)
+    dut = CartesianImpedanceController(
+        plant,
+        plant.GetFrameByName("tool"),
+        stiffness=STIFFNESS,
+        damping=DAMPING,
+        nullspace_stiffness=0.0,
+        nullspace_damping=0.0,
+        q_nominal=q,
+        R_OT=RotationMatrix(R_OT),
+    )
+    h_O = np.array([3.0, -1.0, 10.0, 0.4, -0.2, 0.3])
+    R_WO = X_WT.rotation().matrix() @ R_OT.T
+    f_W, t_W = R_WO @ h_O[:3], R_WO @ h_O[3:]
+    tau, _ = evaluate(dut, np.r_[q, np.zeros(7)], X_WT, h_O)
+    np.testing.assert_allclose(tau, -tau_g + J[:3].T @ t_W + J[3:].T @ f_W, atol=1e-9)
+    # The same wrench with the tool aligned with O gives other torques.
+    aligned, _ = evaluate(make(plant, q), np.r_[q, np.zeros(7)], X_WT, h_O)
+    assert np.abs(aligned - tau).max() > 0.5
+
+
+def test_full_6x6_gains_act_as_matrices_on_the_pose_error(arm):
+    plant, q, X_WT, J, tau_g = arm
+    K = spd(1, [1500.0] * 3 + [60.0] * 3)
+    D = spd(2, [80.0] * 3 + [4.0] * 3)
+    assert np.abs(K - np.diag(np.diag(K))).max() > 10.0  # truly coupled
+    dut = CartesianImpedanceController(
+        plant,
+        plant.GetFrameByName("tool"),
+        stiffness=K,
+        damping=D,
+        nullspace_stiffness=0.0,
+        nullspace_damping=0.0,
+        q_nominal=q,
+    )
+    offset = RigidTransform(RollPitchYaw(0.004, -0.003, 0.01), [0.002, -0.001, 0.003])
+    X_desired = RigidTransform(
+        offset.rotation() @ X_WT.rotation(), X_WT.translation() + offset.translation()
+    )
+    tau, _ = evaluate(dut, np.r_[q, np.zeros(7)], X_desired, np.zeros(6))
+    from coopdrake.systems.object_inverse_dynamics import rotation_vector
+
+    error = np.r_[offset.translation(), rotation_vector(offset.rotation().matrix())]
+    wrench = K @ error  # (force; torque) in W
+    np.testing.assert_allclose(
+        tau, -tau_g + J[:3].T @ wrench[3:] + J[3:].T @ wrench[:3], atol=1e-9
+    )
+    # Only the diagonal would give other torques.
+    diagonal = np.diag(np.diag(K)) @ error
+    assert (
+        np.abs(J[:3].T @ diagonal[3:] + J[3:].T @ diagonal[:3] - (tau + tau_g)).max()
+        > 0.05
+    )
+
+
+def test_velocities_enter_through_the_damping_and_the_null_space(arm):
+    plant, q, X_WT, J, tau_g = arm
+    D = spd(3, [80.0] * 3 + [4.0] * 3)
+    K_null, D_null = 10.0, 2.0
+    dut = CartesianImpedanceController(
+        plant,
+        plant.GetFrameByName("tool"),
+        stiffness=STIFFNESS,
+        damping=D,
+        nullspace_stiffness=K_null,
+        nullspace_damping=D_null,
+        q_nominal=q,
+    )
+    v = np.array([0.05, -0.1, 0.08, 0.12, -0.04, 0.2, -0.15])
+    V_desired = np.array([0.01, -0.02, 0.03, 0.05, 0.02, -0.04])  # (w; v) in W
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_arm_state().FixValue(context, np.r_[q, v])
+    dut.get_input_port_desired_tool_pose().FixValue(context, X_WT)
+    dut.get_input_port_desired_tool_spatial_velocity().FixValue(context, V_desired)
+    dut.get_input_port_desired_wrench().FixValue(context, np.zeros(6))
+    tau = dut.get_output_port_joint_torques().Eval(context)
+    # At the target pose: J^T D (V_d - J v) + N^T (-D_null v) - tau_g.
+    task = drake_order(D) @ (V_desired - J @ v)
+    N_T = np.eye(7) - J.T @ np.linalg.solve(J @ J.T, J)
+    expected = J.T @ task + N_T @ (-D_null * v) - tau_g
+    np.testing.assert_allclose(tau, expected, atol=1e-9)

@@ -1,0 +1,112 @@
+"""Three heterogeneous arms hold and carry a plate; dynamic allocation from
+each arm's configuration-dependent payload limits in the loop."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from coopdrake.diagrams.runner import simulate_case
+from coopdrake.diagrams.scenario import DynamicAllocationConfig, load_scenario
+from coopdrake.systems.payload_limits import payload_capacity
+
+PLATE = Path(__file__).resolve().parents[2] / "examples/scenarios/plate_three_arms.yaml"
+
+
+def test_the_plate_hold_meets_its_acceptance(tmp_path):
+    result = subprocess.run(
+        [
+            Path(sys.executable).parent / "coopdrake",
+            "hold",
+            "--scenario",
+            PLATE,
+            "--duration",
+            "1.5",
+            "--out",
+            tmp_path,
+            "--no-html",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
+    assert case["beta"] == pytest.approx([1 / 3] * 3, abs=1e-9)  # zero offset
+    for arm in case["arms"]:
+        error = np.abs(np.subtract(arm["measured"], arm["desired"]))
+        assert error[:3].max() <= 0.5 and error[3:].max() <= 0.05
+        assert arm["desired"][2] == pytest.approx(4.0 * 9.81 / 3, rel=1e-9)
+    assert case["max_grasp_residual"] <= 1e-9
+    assert case["object_position_error_m"] <= 1e-3
+    assert case["internal_wrench"]["force_norm_N"] <= 0.05
+    assert len(case["internal_wrench"]["grasp_line_tensions_N"]) == 3
+    # The grasp frames face three ways: R_OT is not the identity.
+    scenario = load_scenario(data=case["scenario"])
+    assert {arm.model.rsplit("/", 1)[1] for arm in scenario.arms} == {
+        "arm7.sdf",
+        "arm7_light.sdf",
+    }
+
+
+def with_configuration_limits(scenario, duration=1.5):
+    config = DynamicAllocationConfig(K=100.0, epsilon=0.05, limits="configuration")
+    return dataclasses.replace(scenario, duration=duration, dynamic_allocation=config)
+
+
+@pytest.fixture(scope="module")
+def configuration_limited():
+    return simulate_case(with_configuration_limits(load_scenario(PLATE)), name="c")
+
+
+def test_the_logged_limits_are_each_arm_s_capacity_in_the_object_frame(
+    configuration_limited,
+):
+    stack, result = configuration_limited
+    log = result.log
+    for index, arm in enumerate(stack.cooperative.arms):
+        plant = stack.believed.controller_plants[index]
+        context = plant.CreateDefaultContext()
+        tool = plant.GetFrameByName("tool")
+        world = plant.world_frame()
+        R_OT = stack.believed.X_OGs[index].rotation().matrix()
+        assert np.abs(R_OT - np.eye(3)).max() > 0.5  # turned about z
+        for sample in (0, len(log["time"]) // 2, -1):
+            plant.SetPositionsAndVelocities(context, log[f"{arm.name}.state"][sample])
+            J = plant.CalcJacobianSpatialVelocity(
+                context, JacobianWrtVariable.kV, tool, np.zeros(3), world, world
+            )
+            R_OW = R_OT @ tool.CalcRotationMatrixInWorld(context).matrix().T
+            J_O = np.vstack((R_OW @ J[3:], R_OW @ J[:3]))
+            expected = payload_capacity(J_O, plant.GetEffortUpperLimits())
+            logged = log["wrench_limits"][sample, 6 * index : 6 * index + 6]
+            np.testing.assert_allclose(logged, np.minimum(expected, 1e4), rtol=1e-9)
+
+
+def test_the_allocator_moves_load_off_the_weaker_arm(configuration_limited):
+    stack, result = configuration_limited
+    summary = result.summary
+    assert summary["passed"], summary["checks"]
+    f_z = [arm["desired"][2] for arm in summary["arms"]]
+    limits = result.log["wrench_limits"][-1].reshape(3, 6)[:, 2]
+    weakest = int(np.argmin(limits))
+    assert stack.cooperative.arms[weakest].name == "arm3"  # the light arm
+    assert f_z[weakest] < 4.0 * 9.81 / 3 - 2.0  # well below its static third
+    assert sum(f_z) == pytest.approx(4.0 * 9.81, rel=1e-9)
+
+
+def test_swapping_two_arms_models_changes_the_allocation(configuration_limited):
+    _, result = configuration_limited
+    scenario = load_scenario(PLATE)
+    first, last = scenario.arms[0], scenario.arms[2]
+    first.model, last.model = last.model, first.model
+    first.q_nominal, last.q_nominal = last.q_nominal, first.q_nominal
+    _, swapped = simulate_case(with_configuration_limits(scenario), name="s")
+    before = [arm["desired"][2] for arm in result.summary["arms"]]
+    after = [arm["desired"][2] for arm in swapped.summary["arms"]]
+    assert after[0] < before[0] - 2.0 and after[2] > before[2] + 2.0
+    assert after[0] == pytest.approx(before[2], abs=0.1)  # the light arm's share
