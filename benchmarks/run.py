@@ -10,8 +10,10 @@ the targets of issue 7 and prints which hold.
 
 import argparse
 import cProfile
+import importlib
 import json
 import os
+import pkgutil
 import platform
 import pstats
 import re
@@ -265,6 +267,114 @@ def full_stack(quick: bool, *, profile: bool = False) -> dict:
     }
 
 
+def step_walls(simulator, seconds: float, step: float = 1e-3) -> np.ndarray:
+    """Wall time (s) of each plant step, advancing ``step`` at a time."""
+    count = round(seconds / step)
+    walls = np.empty(count)
+    now = simulator.get_context().get_time()
+    for k in range(count):
+        start = time.perf_counter()
+        simulator.AdvanceTo(now + (k + 1) * step)
+        walls[k] = time.perf_counter() - start
+    return walls
+
+
+def python_system_times(make_simulator, seconds: float) -> dict:
+    """Mean µs per plant step spent in each coopdrake system's own Calc
+    methods (exclusive: less the Calc methods of other systems they evaluate).
+
+    A separate, instrumented run (the wrappers cost time themselves): the
+    methods are wrapped first, then ``make_simulator()`` builds the diagram,
+    since a system binds its Calc callbacks when it is constructed.
+    """
+    import coopdrake.systems as package
+
+    totals = {}
+    nested = []  # time spent in the Calc methods a Calc evaluated
+    originals = []
+    for module_info in pkgutil.iter_modules(package.__path__):
+        module = importlib.import_module(f"coopdrake.systems.{module_info.name}")
+        for cls in vars(module).values():
+            if not (isinstance(cls, type) and cls.__module__ == module.__name__):
+                continue
+            for name, method in list(vars(cls).items()):
+                if not (name.startswith("_calc") or name == "DoCalcTimeDerivatives"):
+                    continue
+
+                def timed(*args, _method=method, _key=cls.__name__, **kwargs):
+                    start = time.perf_counter()
+                    nested.append(0.0)
+                    try:
+                        return _method(*args, **kwargs)
+                    finally:
+                        elapsed = time.perf_counter() - start
+                        own = elapsed - nested.pop()  # less what it evaluated
+                        totals[_key] = totals.get(_key, 0.0) + own
+                        if nested:
+                            nested[-1] += elapsed
+
+                originals.append((cls, name, method))
+                setattr(cls, name, timed)
+    try:
+        step_walls(make_simulator(), seconds)
+    finally:
+        for cls, name, method in originals:
+            setattr(cls, name, method)
+    steps = round(seconds / 1e-3)
+    return {key: 1e6 * value / steps for key, value in sorted(totals.items())}
+
+
+def control_compute(quick: bool) -> dict:
+    """Control compute per 1 ms plant step: per-step wall of each stack less
+    the median step of the C++ PidController baseline on the same plant
+    (mean, P99, max, µs), and per-system Calc times.
+
+    The squeeze case runs on another plant (point contacts, no welds), which
+    no C++ controller holds: its control compute is the sum of its systems'
+    Calc times, and its per-step wall is reported beside.
+    """
+    from coopdrake.diagrams.experiments import (
+        ContactOptions,
+        capacity_drop_scenario,
+        squeeze_box_scenario,
+    )
+    from coopdrake.diagrams.runner import make_simulator
+    from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
+
+    seconds = 2.0 if quick else 5.0
+    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
+    baseline = build_joint_hold_diagram(hold)
+    simulator = Simulator(baseline.diagram)
+    simulator.Initialize()
+    baseline_step = float(np.median(step_walls(simulator, seconds)))
+    builders = {
+        "static": lambda: build_cooperative_stack(hold),
+        "dynamic": lambda: build_cooperative_stack(capacity_drop_scenario(hold)),
+        "squeeze": lambda: build_squeeze_stack(
+            squeeze_box_scenario(Scenario(duration=seconds), ContactOptions())
+        ),
+    }
+    results = {"baseline_step_us": 1e6 * baseline_step}
+    for name, build in builders.items():
+        walls = step_walls(make_simulator(build()), seconds)
+        systems = python_system_times(
+            lambda build=build: make_simulator(build()), min(seconds, 1.0)
+        )
+        if name == "squeeze":  # no baseline: the sum of its systems' times
+            compute = np.array([1e-6 * sum(systems.values())])
+        else:
+            compute = walls - baseline_step
+        results[name] = {
+            "mean_us": float(1e6 * compute.mean()),
+            "p99_us": float(1e6 * np.percentile(compute, 99)),
+            "max_us": float(1e6 * compute.max()),
+            "step_mean_us": float(1e6 * walls.mean()),
+            "wall_ratio": float(walls.sum() / (baseline_step * len(walls))),
+            "systems_us": systems,
+        }
+    return results
+
+
 def squeeze_case(quick: bool) -> dict:
     """The default squeeze-box case (box, SOCP, margin 1.5): its speed."""
     from coopdrake.diagrams.experiments import ContactOptions, squeeze_box_scenario
@@ -392,6 +502,9 @@ TARGETS = (
     ("full stack real-time factor >= 1", "real_time_factor", 1.0),
     ("sweep: 2 workers >= 1.6x one worker", "sweep_speedup", 1.6),
     ("squeeze case real-time factor >= 0.5", "squeeze_real_time_factor", 0.5),
+    ("static control compute <= 150 µs mean per step", "control_static", 150.0),
+    ("full stack wall ratio <= 1.6 (static)", "wall_ratio_lean", 1.6),
+    ("full stack wall ratio <= 1.9 (dynamic)", "wall_ratio_dynamic", 1.9),
 )
 
 
@@ -407,13 +520,22 @@ def check_targets(results: dict) -> list[dict]:
         "real_time_factor": results["full_stack"]["real_time_factor"],
         "sweep_speedup": results["sweep"]["speedup"],
         "squeeze_real_time_factor": results["squeeze"]["real_time_factor"],
+        "control_static": results["control_compute"]["static"]["mean_us"],
+        "wall_ratio_lean": results["full_stack"]["wall_ratio"],
+        "wall_ratio_dynamic": results["full_stack"]["wall_ratio_dynamic"],
     }
     checks = []
     for text, key, bound in TARGETS:
         value = values[key]
         if key == "growth":
             met = value <= 1.0
-        elif key in ("batched", "wall_ratio"):
+        elif key in (
+            "batched",
+            "wall_ratio",
+            "control_static",
+            "wall_ratio_lean",
+            "wall_ratio_dynamic",
+        ):
             met = value <= bound
         else:
             met = value >= bound
@@ -478,6 +600,30 @@ def format_table(results: dict) -> str:
         f" {squeeze['wall_seconds']:.2f} s (real-time factor"
         f" {squeeze['real_time_factor']:.2f})."
     )
+    compute = results["control_compute"]
+    lines += [
+        "",
+        "| control compute per 1 ms step (µs) | mean | P99 | max | step wall |"
+        " wall ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in ("static", "dynamic", "squeeze"):
+        row = compute[name]
+        lines.append(
+            f"| {name} | {row['mean_us']:.0f} | {row['p99_us']:.0f} |"
+            f" {row['max_us']:.0f} | {row['step_mean_us']:.0f} |"
+            f" {row['wall_ratio']:.2f} |"
+        )
+    lines.append(
+        f"C++ PidController baseline step: {compute['baseline_step_us']:.0f} µs."
+        " Per system (µs per step, instrumented run): "
+        + "; ".join(
+            f"{name}: "
+            + ", ".join(f"{k} {v:.0f}" for k, v in compute[name]["systems_us"].items())
+            for name in ("static", "dynamic", "squeeze")
+        )
+        + "."
+    )
     lines += ["", "| target | value | met |", "|---|---|---|"]
     for check in results["targets"]:
         lines.append(
@@ -507,6 +653,10 @@ def run(quick: bool, *, profile: bool = False) -> dict:
     results["hold_force"] = hold_force(quick)
     results["sweep"] = sweep_throughput(quick)
     results["squeeze"] = squeeze_case(quick)
+    results["control_compute"] = control_compute(quick)
+    results["full_stack"]["wall_ratio_dynamic"] = results["control_compute"]["dynamic"][
+        "wall_ratio"
+    ]
     results["targets"] = check_targets(results)
     return results
 

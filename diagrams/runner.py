@@ -78,6 +78,21 @@ def motion_end(scenario: Scenario) -> float:
     return 0.0 if carry is None else carry.start + carry.duration
 
 
+def make_simulator(stack) -> Simulator:
+    """An initialized Simulator of a built stack, from its own context, with
+    the scenario's integrator for continuous states (fixed step for explicit
+    Euler)."""
+    scenario = stack.scenario
+    simulator = Simulator(stack.diagram, stack.create_context())
+    if simulator.get_context().num_continuous_states():
+        integrator = ResetIntegratorFromFlags(
+            simulator, scenario.integrator, scenario.integrator_step
+        )
+        integrator.set_fixed_step_mode(scenario.integrator == "explicit_euler")
+    simulator.Initialize()
+    return simulator
+
+
 def simulate_case(
     scenario: Scenario, *, name: str, meshcat=None, progress=None
 ) -> tuple[CooperativeStack, CaseResult]:
@@ -90,13 +105,7 @@ def simulate_case(
     build = build_cooperative_stack if scenario.contact is None else build_squeeze_stack
     stack = build(scenario, meshcat=meshcat)
     scenario = stack.scenario
-    simulator = Simulator(stack.diagram, stack.create_context())
-    if simulator.get_context().num_continuous_states():
-        integrator = ResetIntegratorFromFlags(
-            simulator, scenario.integrator, scenario.integrator_step
-        )
-        integrator.set_fixed_step_mode(scenario.integrator == "explicit_euler")
-    simulator.Initialize()
+    simulator = make_simulator(stack)
     if stack.visualizer is not None:
         stack.visualizer.StartRecording()
     duration = scenario.duration

@@ -29,7 +29,14 @@ def test_the_report_has_the_issue_s_shape(results):
     assert np.isclose(
         stack["wall_ratio"], stack["wall_seconds"] / stack["baseline_wall_seconds"]
     )
-    assert len(results["targets"]) == 9
+    assert len(results["targets"]) == 12
+    compute = results["control_compute"]
+    for name in ("static", "dynamic", "squeeze"):
+        assert set(compute[name]) >= {"mean_us", "p99_us", "max_us"}
+        assert compute[name]["max_us"] >= compute[name]["p99_us"]
+    assert "CartesianImpedanceController" in compute["static"]["systems_us"]
+    assert "DynamicAllocator" in compute["dynamic"]["systems_us"]
+    assert "wall_ratio_dynamic" in results["full_stack"]
     assert results["squeeze"]["real_time_factor"] > 0
     assert results["sweep"]["same_results"]
     assert "| target | value | met |" in format_table(results)
