@@ -69,19 +69,8 @@ class CooperativeStack:
         return "allocator.lyapunov_value" in self.logs
 
     def create_context(self):
-        """A default context of the diagram with the scenario's object mass,
-        its sensor noise seeded with ``errors.seed``."""
-        context = self.diagram.CreateDefaultContext()
-        if has_sensor_noise(self.scenario):
-            self.diagram.SetRandomContext(
-                context, RandomGenerator(self.scenario.errors.seed)
-            )
-        if self.scenario.object_mass is not None:
-            plant = self.cooperative.plant
-            self.cooperative.set_object_inertia(
-                plant.GetMyMutableContextFromRoot(context)
-            )
-        return context
+        """A default context with the scenario's object mass and noise seed."""
+        return create_stack_context(self.diagram, self.scenario, self.cooperative)
 
 
 def resolve_scenario(
@@ -153,6 +142,75 @@ def _check_euler_step(scenario: Scenario, p_OGs_O) -> None:
         )
 
 
+def add_object_motion(builder, scenario: Scenario, X_WO, X_OGs, mass, I_OO_O):
+    """The ``trajectory`` source (the scenario's carry, or a hold) and the
+    ``object_inverse_dynamics`` it feeds, for an object of ``mass`` (kg) and
+    inertia ``I_OO_O`` (kg m^2) with grasp (or fingertip) targets X_OGs."""
+    carry = scenario.carry
+    trajectory = builder.AddNamedSystem(
+        "trajectory",
+        ObjectTrajectorySource(
+            X_WO,
+            X_OGs,
+            carry.displacement if carry else np.zeros(3),
+            start=carry.start if carry else 0.0,
+            duration=carry.duration if carry else 1.0,
+        ),
+    )
+    inverse_dynamics = builder.AddNamedSystem(
+        "object_inverse_dynamics", ObjectInverseDynamics(mass, I_OO_O)
+    )
+    for source, sink in (
+        (
+            trajectory.get_output_port_object_pose(),
+            inverse_dynamics.get_input_port_desired_pose(),
+        ),
+        (
+            trajectory.get_output_port_object_spatial_velocity(),
+            inverse_dynamics.get_input_port_desired_spatial_velocity(),
+        ),
+        (
+            trajectory.get_output_port_object_spatial_acceleration(),
+            inverse_dynamics.get_input_port_desired_spatial_acceleration(),
+        ),
+    ):
+        builder.Connect(source, sink)
+    return trajectory, inverse_dynamics
+
+
+def finish_stack(builder, outputs: dict, scenario, cooperative, meshcat, name: str):
+    """Exports and logs ``outputs`` (name -> port; loggers ``log.<name>``
+    every ``scenario.log_period``), adds the recording visualizer when
+    ``meshcat`` is given, builds the diagram named ``name``.
+
+    Returns:
+        (diagram, logs by name, visualizer or None).
+    """
+    logs = {}
+    for signal, port in outputs.items():
+        builder.ExportOutput(port, signal)
+        logs[signal] = LogVectorOutput(port, builder, scenario.log_period)
+        logs[signal].set_name(f"log.{signal}")
+    visualizer = None
+    if meshcat is not None:
+        visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram, logs, visualizer
+
+
+def create_stack_context(diagram, scenario: Scenario, cooperative):
+    """A default context of a stack's diagram with the scenario's object mass
+    and, when the sensors are noisy, seeded with ``errors.seed``."""
+    context = diagram.CreateDefaultContext()
+    if has_sensor_noise(scenario):
+        diagram.SetRandomContext(context, RandomGenerator(scenario.errors.seed))
+    if scenario.object_mass is not None:
+        plant = cooperative.plant
+        cooperative.set_object_inertia(plant.GetMyMutableContextFromRoot(context))
+    return context
+
+
 def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeStack:
     """Builds the whole stack for ``resolve_scenario(scenario)``.
 
@@ -184,32 +242,13 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
     if dynamic:
         _check_euler_step(scenario, believed.p_OGs_O)
 
-    carry = scenario.carry
-    trajectory = builder.AddNamedSystem(
-        "trajectory",
-        ObjectTrajectorySource(
-            cooperative.X_WO,
-            believed.X_OGs,
-            carry.displacement if carry else np.zeros(3),
-            start=carry.start if carry else 0.0,
-            duration=carry.duration if carry else 1.0,
-        ),
-    )
-    inverse_dynamics = builder.AddNamedSystem(
-        "object_inverse_dynamics",
-        ObjectInverseDynamics(believed.object_mass, believed.I_OO_O),
-    )
-    builder.Connect(
-        trajectory.get_output_port_object_pose(),
-        inverse_dynamics.get_input_port_desired_pose(),
-    )
-    builder.Connect(
-        trajectory.get_output_port_object_spatial_velocity(),
-        inverse_dynamics.get_input_port_desired_spatial_velocity(),
-    )
-    builder.Connect(
-        trajectory.get_output_port_object_spatial_acceleration(),
-        inverse_dynamics.get_input_port_desired_spatial_acceleration(),
+    trajectory, inverse_dynamics = add_object_motion(
+        builder,
+        scenario,
+        cooperative.X_WO,
+        believed.X_OGs,
+        believed.object_mass,
+        believed.I_OO_O,
     )
 
     config = scenario.dynamic_allocation
@@ -313,16 +352,9 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
             controller.get_output_port_torque_saturated()
         )
 
-    logs = {}
-    for name, port in outputs.items():
-        builder.ExportOutput(port, name)
-        logs[name] = LogVectorOutput(port, builder, scenario.log_period)
-        logs[name].set_name(f"log.{name}")
-    visualizer = None
-    if meshcat is not None:
-        visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
-    diagram = builder.Build()
-    diagram.set_name("cooperative_stack")
+    diagram, logs, visualizer = finish_stack(
+        builder, outputs, scenario, cooperative, meshcat, "cooperative_stack"
+    )
     return CooperativeStack(
         diagram=diagram,
         cooperative=cooperative,

@@ -27,25 +27,26 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
 from coopdrake.diagrams.cooperative_plant import (
     TOOL_FRAME,
     CooperativePlant,
     build_cooperative_plant,
 )
-from coopdrake.diagrams.cooperative_stack import resolve_scenario
+from coopdrake.diagrams.cooperative_stack import (
+    add_object_motion,
+    create_stack_context,
+    finish_stack,
+    resolve_scenario,
+)
 from coopdrake.diagrams.scenario import Scenario
-from coopdrake.diagrams.visualization import add_recording_visualizer
 from coopdrake.systems.contact_force_allocator import ContactForceAllocator
 from coopdrake.systems.contact_force_sensor import ContactForceSensor
 from coopdrake.systems.contact_forces import eta_from_mu, hold_force
 from coopdrake.systems.grasp import point_contact_grasp_matrix
 from coopdrake.systems.grasp_handover import GraspHandover
 from coopdrake.systems.impedance_controller import CartesianImpedanceController
-from coopdrake.systems.object_inverse_dynamics import ObjectInverseDynamics
 from coopdrake.systems.object_trajectory_source import (
-    ObjectTrajectorySource,
     minimum_jerk,
 )
 
@@ -63,13 +64,8 @@ class SqueezeStack:
     logs: dict = field(default_factory=dict)
 
     def create_context(self):
-        context = self.diagram.CreateDefaultContext()
-        if self.scenario.object_mass is not None:
-            plant = self.cooperative.plant
-            self.cooperative.set_object_inertia(
-                plant.GetMyMutableContextFromRoot(context)
-            )
-        return context
+        """A default context with the scenario's object mass."""
+        return create_stack_context(self.diagram, self.scenario, self.cooperative)
 
 
 def contact_stiffness(stiffness, normal_W) -> np.ndarray:
@@ -132,6 +128,33 @@ def object_name(scenario: Scenario) -> str:
     return scenario.object_model.rsplit("/", 1)[-1].removesuffix(".sdf")
 
 
+def add_contact_sensor(builder, cooperative: CooperativePlant) -> ContactForceSensor:
+    """The ``contact_sensor`` of the fingertips on the object, connected to
+    the plant's contact results and body poses."""
+    plant = cooperative.plant
+    sensor = builder.AddNamedSystem(
+        "contact_sensor",
+        ContactForceSensor(
+            plant,
+            cooperative.object_body,
+            [arm.tool_frame.body() for arm in cooperative.arms],
+            [
+                arm.tool_frame.GetFixedPoseInBodyFrame().translation()
+                for arm in cooperative.arms
+            ],
+            cooperative.normals_O,
+        ),
+    )
+    builder.Connect(
+        plant.get_contact_results_output_port(),
+        sensor.get_input_port_contact_results(),
+    )
+    builder.Connect(
+        plant.get_body_poses_output_port(), sensor.get_input_port_body_poses()
+    )
+    return sensor
+
+
 def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     """Builds the point-contact stack of ``scenario`` (``scenario.contact``).
 
@@ -160,36 +183,14 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     plant = cooperative.plant
     count = len(cooperative.arms)
 
-    carry = scenario.carry
-    trajectory = builder.AddNamedSystem(
-        "trajectory",
-        ObjectTrajectorySource(
-            cooperative.X_WO,
-            cooperative.X_OGs,
-            carry.displacement if carry else np.zeros(3),
-            start=carry.start if carry else 0.0,
-            duration=carry.duration if carry else 1.0,
-        ),
+    trajectory, inverse_dynamics = add_object_motion(
+        builder,
+        scenario,
+        cooperative.X_WO,
+        cooperative.X_OGs,
+        cooperative.object_mass,
+        cooperative.I_OO_O,
     )
-    inverse_dynamics = builder.AddNamedSystem(
-        "object_inverse_dynamics",
-        ObjectInverseDynamics(cooperative.object_mass, cooperative.I_OO_O),
-    )
-    for source, sink in (
-        (
-            trajectory.get_output_port_object_pose(),
-            inverse_dynamics.get_input_port_desired_pose(),
-        ),
-        (
-            trajectory.get_output_port_object_spatial_velocity(),
-            inverse_dynamics.get_input_port_desired_spatial_velocity(),
-        ),
-        (
-            trajectory.get_output_port_object_spatial_acceleration(),
-            inverse_dynamics.get_input_port_desired_spatial_acceleration(),
-        ),
-    ):
-        builder.Connect(source, sink)
     allocator = builder.AddNamedSystem(
         "contact_allocator",
         ContactForceAllocator(
@@ -222,26 +223,7 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
         handover.get_output_port_support_force(),
         plant.get_applied_spatial_force_input_port(),
     )
-    sensor = builder.AddNamedSystem(
-        "contact_sensor",
-        ContactForceSensor(
-            plant,
-            cooperative.object_body,
-            [arm.tool_frame.body() for arm in cooperative.arms],
-            [
-                arm.tool_frame.GetFixedPoseInBodyFrame().translation()
-                for arm in cooperative.arms
-            ],
-            cooperative.normals_O,
-        ),
-    )
-    builder.Connect(
-        plant.get_contact_results_output_port(),
-        sensor.get_input_port_contact_results(),
-    )
-    builder.Connect(
-        plant.get_body_poses_output_port(), sensor.get_input_port_body_poses()
-    )
+    sensor = add_contact_sensor(builder, cooperative)
 
     wrench = inverse_dynamics.get_output_port_desired_object_wrench()
     outputs = {
@@ -304,16 +286,9 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
             controller.get_output_port_torque_saturated()
         )
 
-    logs = {}
-    for name, port in outputs.items():
-        builder.ExportOutput(port, name)
-        logs[name] = LogVectorOutput(port, builder, scenario.log_period)
-        logs[name].set_name(f"log.{name}")
-    visualizer = None
-    if meshcat is not None:
-        visualizer = add_recording_visualizer(builder, cooperative.scene_graph, meshcat)
-    diagram = builder.Build()
-    diagram.set_name("squeeze_stack")
+    diagram, logs, visualizer = finish_stack(
+        builder, outputs, scenario, cooperative, meshcat, "squeeze_stack"
+    )
     return SqueezeStack(
         diagram=diagram,
         cooperative=cooperative,

@@ -9,7 +9,8 @@ from pydrake.systems.framework import DiagramBuilder
 from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
 from coopdrake.diagrams.experiments import ContactOptions, squeeze_box_scenario
 from coopdrake.diagrams.scenario import Scenario
-from coopdrake.systems.contact_force_sensor import ContactForceSensor, split_force
+from coopdrake.diagrams.squeeze_stack import add_contact_sensor
+from coopdrake.systems.contact_force_sensor import split_force
 from coopdrake.systems.grasp_handover import GraspHandover, handover_ramp
 
 
@@ -49,25 +50,7 @@ def test_the_contact_sensor_reads_the_fingertips_in_the_object_frame():
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
     plant = cooperative.plant
-    sensor = builder.AddSystem(
-        ContactForceSensor(
-            plant,
-            cooperative.object_body,
-            [arm.tool_frame.body() for arm in cooperative.arms],
-            [
-                arm.tool_frame.GetFixedPoseInBodyFrame().translation()
-                for arm in cooperative.arms
-            ],
-            cooperative.normals_O,
-        )
-    )
-    builder.Connect(
-        plant.get_contact_results_output_port(),
-        sensor.get_input_port_contact_results(),
-    )
-    builder.Connect(
-        plant.get_body_poses_output_port(), sensor.get_input_port_body_poses()
-    )
+    sensor = add_contact_sensor(builder, cooperative)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     sensor_context = sensor.GetMyContextFromRoot(context)
