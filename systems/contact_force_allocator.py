@@ -87,7 +87,10 @@ class ContactForceAllocator(LeafSystem):
         self._solution = self.DeclareCacheEntry(
             "contact_force_solution",
             ValueProducer(
-                allocate=AbstractValue.Make(np.zeros(6 * count + 1)).Clone,
+                # (forces, hold forces, feasible, the F_O they are for).
+                allocate=AbstractValue.Make(
+                    np.r_[np.zeros(6 * count + 1), np.full(6, np.nan)]
+                ).Clone,
                 calc=self._calc_solution,
             ),
             reads,
@@ -125,6 +128,10 @@ class ContactForceAllocator(LeafSystem):
 
     def _calc_solution(self, context, value):
         F_O = self._desired_object_wrench.Eval(context)
+        # The input is recomputed every step once its source depends on time
+        # (a carry), often to the same value: solve only when it changed.
+        if np.array_equal(value.get_value()[-6:], F_O):
+            return
         f_moving = (self._W_pinv @ F_O).reshape(-1, 3)
         realisable = np.abs(self._W @ f_moving.ravel() - F_O).max() <= (
             WRENCH_RESIDUAL_TOLERANCE * max(1.0, np.abs(F_O).max())
@@ -134,13 +141,17 @@ class ContactForceAllocator(LeafSystem):
         )
         feasible = realisable and hold.feasible
         held = self._hold_margin * hold.forces if feasible else 0.0 * f_moving
-        value.set_value(np.r_[(f_moving + held).ravel(), held.ravel(), float(feasible)])
+        value.set_value(
+            np.r_[(f_moving + held).ravel(), held.ravel(), float(feasible), F_O]
+        )
 
     def _calc_contact_forces(self, context, output: BasicVector):
         output.set_value(self._solution.Eval(context)[: 3 * self._count])
 
     def _calc_hold_forces(self, context, output: BasicVector):
-        output.set_value(self._solution.Eval(context)[3 * self._count : -1])
+        output.set_value(
+            self._solution.Eval(context)[3 * self._count : 6 * self._count]
+        )
 
     def _calc_feasible(self, context, output: BasicVector):
-        output.SetAtIndex(0, self._solution.Eval(context)[-1])
+        output.SetAtIndex(0, self._solution.Eval(context)[6 * self._count])

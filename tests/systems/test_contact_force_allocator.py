@@ -91,3 +91,21 @@ def test_a_margin_below_one_is_commanded_but_still_feasible():
         ContactForceAllocator(points, normals, 0.8, method="guess")
     with pytest.raises(ValueError, match="hold_margin must be finite and >= 0"):
         ContactForceAllocator(points, normals, 0.8, hold_margin=-1.0)
+
+
+def test_a_new_wrench_is_solved_anew_and_an_equal_one_is_not():
+    from coopdrake.systems.contact_forces import eta_from_mu
+
+    points = np.array([[0.0, -0.15, 0.03], [0.0, 0.15, 0.03]])
+    normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+    dut = ContactForceAllocator(points, normals, eta_from_mu(0.6))
+    context = dut.CreateDefaultContext()
+    port = dut.get_input_port_desired_object_wrench()
+    forces = dut.get_output_port_contact_forces()
+    port.FixValue(context, [0.0, 0.0, 14.7, 0.0, 0.0, 0.0])
+    first = forces.Eval(context).copy()
+    port.FixValue(context, [0.0, 0.0, 14.7, 0.0, 0.0, 0.0])  # equal: kept
+    np.testing.assert_array_equal(forces.Eval(context), first)
+    port.FixValue(context, [0.0, 0.0, 20.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(forces.Eval(context)[[2, 5]], 10.0, rtol=1e-9)
+    assert dut.get_output_port_feasible().Eval(context)[0] == 1.0
