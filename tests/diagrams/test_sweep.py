@@ -233,7 +233,7 @@ def test_a_case_that_cannot_run_is_recorded_and_the_rest_finish(tmp_path):
 
 
 def test_ctrl_c_keeps_finished_cases_and_resume_runs_only_the_rest(tmp_path):
-    text = SMALL.replace("duration: 0.3", "duration: 1.0")
+    text = SMALL.replace("duration: 0.3", "duration: 0.5")
     path = write(tmp_path, text)
     out = tmp_path / "out"
     process = subprocess.Popen(
