@@ -178,6 +178,65 @@ def add_object_motion(builder, scenario: Scenario, X_WO, X_OGs, mass, I_OO_O):
     return trajectory, inverse_dynamics
 
 
+def add_arm_controller(
+    builder,
+    cooperative,
+    index: int,
+    controller_plant,
+    R_OT,
+    stiffness,
+    damping,
+    scenario: Scenario,
+    trajectory,
+    desired_wrench_port,
+    outputs: dict,
+):
+    """Arm ``index``'s ``<arm>.impedance`` controller, wired from its state,
+    its target on the trajectory and ``desired_wrench_port`` to its actuation;
+    adds ``<arm>.state``, ``<arm>.desired_wrench``, ``<arm>.joint_torques`` and
+    ``<arm>.torque_saturated`` to ``outputs``."""
+    arm = cooperative.arms[index]
+    impedance = scenario.impedance
+    controller = builder.AddNamedSystem(
+        f"{arm.name}.impedance",
+        CartesianImpedanceController(
+            controller_plant,
+            controller_plant.GetFrameByName(TOOL_FRAME),
+            stiffness=stiffness,
+            damping=damping,
+            nullspace_stiffness=impedance.nullspace_stiffness,
+            nullspace_damping=impedance.nullspace_damping,
+            q_nominal=arm.q0,
+            R_OT=R_OT,
+        ),
+    )
+    state = cooperative.get_output_port_arm_state(index)
+    for source, sink in (
+        (state, controller.get_input_port_arm_state()),
+        (
+            trajectory.get_output_port_grasp_pose(index),
+            controller.get_input_port_desired_tool_pose(),
+        ),
+        (
+            trajectory.get_output_port_grasp_spatial_velocity(index),
+            controller.get_input_port_desired_tool_spatial_velocity(),
+        ),
+        (desired_wrench_port, controller.get_input_port_desired_wrench()),
+        (
+            controller.get_output_port_joint_torques(),
+            cooperative.get_input_port_arm_actuation(index),
+        ),
+    ):
+        builder.Connect(source, sink)
+    outputs[f"{arm.name}.state"] = state
+    outputs[f"{arm.name}.desired_wrench"] = desired_wrench_port
+    outputs[f"{arm.name}.joint_torques"] = controller.get_output_port_joint_torques()
+    outputs[f"{arm.name}.torque_saturated"] = (
+        controller.get_output_port_torque_saturated()
+    )
+    return controller
+
+
 def finish_stack(builder, outputs: dict, scenario, cooperative, meshcat, name: str):
     """Exports and logs ``outputs`` (name -> port; loggers ``log.<name>``
     every ``scenario.log_period``), adds the recording visualizer when
@@ -307,50 +366,25 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
 
     impedance = scenario.impedance
     for index, arm in enumerate(cooperative.arms):
-        controller = builder.AddNamedSystem(
-            f"{arm.name}.impedance",
-            CartesianImpedanceController(
-                believed.controller_plants[index],
-                believed.controller_plants[index].GetFrameByName(TOOL_FRAME),
-                stiffness=impedance.stiffness,
-                damping=impedance.damping,
-                nullspace_stiffness=impedance.nullspace_stiffness,
-                nullspace_damping=impedance.nullspace_damping,
-                q_nominal=arm.q0,
-                R_OT=RotationMatrix(believed.X_OGs[index].rotation()),
-            ),
+        add_arm_controller(
+            builder,
+            cooperative,
+            index,
+            believed.controller_plants[index],
+            RotationMatrix(believed.X_OGs[index].rotation()),
+            impedance.stiffness,
+            impedance.damping,
+            scenario,
+            trajectory,
+            split.get_output_port(index),
+            outputs,
         )
-        state = cooperative.get_output_port_arm_state(index)
-        builder.Connect(state, controller.get_input_port_arm_state())
-        builder.Connect(
-            trajectory.get_output_port_grasp_pose(index),
-            controller.get_input_port_desired_tool_pose(),
-        )
-        builder.Connect(
-            trajectory.get_output_port_grasp_spatial_velocity(index),
-            controller.get_input_port_desired_tool_spatial_velocity(),
-        )
-        builder.Connect(
-            split.get_output_port(index), controller.get_input_port_desired_wrench()
-        )
-        builder.Connect(
-            controller.get_output_port_joint_torques(),
-            cooperative.get_input_port_arm_actuation(index),
-        )
-        outputs[f"{arm.name}.state"] = state
-        outputs[f"{arm.name}.desired_wrench"] = split.get_output_port(index)
         true_wrench = cooperative.get_output_port_measured_wrench(index)
         measured = add_sensor_model(builder, scenario, cooperative, index, true_wrench)
         builder.Connect(measured, measured_wrenches.get_input_port(index))
         outputs[f"{arm.name}.measured_wrench"] = measured
         if measured is not true_wrench:
             outputs[f"{arm.name}.true_wrench"] = true_wrench
-        outputs[f"{arm.name}.joint_torques"] = (
-            controller.get_output_port_joint_torques()
-        )
-        outputs[f"{arm.name}.torque_saturated"] = (
-            controller.get_output_port_torque_saturated()
-        )
 
     diagram, logs, visualizer = finish_stack(
         builder, outputs, scenario, cooperative, meshcat, "cooperative_stack"

@@ -29,11 +29,11 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from coopdrake.diagrams.cooperative_plant import (
-    TOOL_FRAME,
     CooperativePlant,
     build_cooperative_plant,
 )
 from coopdrake.diagrams.cooperative_stack import (
+    add_arm_controller,
     add_object_motion,
     create_stack_context,
     finish_stack,
@@ -45,7 +45,6 @@ from coopdrake.systems.contact_force_sensor import ContactForceSensor
 from coopdrake.systems.contact_forces import eta_from_mu, hold_force
 from coopdrake.systems.grasp import point_contact_grasp_matrix
 from coopdrake.systems.grasp_handover import GraspHandover
-from coopdrake.systems.impedance_controller import CartesianImpedanceController
 from coopdrake.systems.object_trajectory_source import (
     minimum_jerk,
 )
@@ -244,46 +243,18 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     R_WO = cooperative.X_WO.rotation().matrix()
     for index, arm in enumerate(cooperative.arms):
         normal_W = R_WO @ cooperative.normals_O[index]
-        controller = builder.AddNamedSystem(
-            f"{arm.name}.impedance",
-            CartesianImpedanceController(
-                arm.controller_plant,
-                arm.controller_plant.GetFrameByName(TOOL_FRAME),
-                stiffness=contact_stiffness(impedance.stiffness, normal_W),
-                damping=np.diag(impedance.damping),
-                nullspace_stiffness=impedance.nullspace_stiffness,
-                nullspace_damping=impedance.nullspace_damping,
-                q_nominal=arm.q0,
-                R_OT=RotationMatrix(cooperative.X_OGs[index].rotation()),
-            ),
-        )
-        state = cooperative.get_output_port_arm_state(index)
-        builder.Connect(state, controller.get_input_port_arm_state())
-        builder.Connect(
-            trajectory.get_output_port_grasp_pose(index),
-            controller.get_input_port_desired_tool_pose(),
-        )
-        builder.Connect(
-            trajectory.get_output_port_grasp_spatial_velocity(index),
-            controller.get_input_port_desired_tool_spatial_velocity(),
-        )
-        builder.Connect(
+        add_arm_controller(
+            builder,
+            cooperative,
+            index,
+            arm.controller_plant,
+            RotationMatrix(cooperative.X_OGs[index].rotation()),
+            contact_stiffness(impedance.stiffness, normal_W),
+            np.diag(impedance.damping),
+            scenario,
+            trajectory,
             handover.get_output_port_desired_wrench(index),
-            controller.get_input_port_desired_wrench(),
-        )
-        builder.Connect(
-            controller.get_output_port_joint_torques(),
-            cooperative.get_input_port_arm_actuation(index),
-        )
-        outputs[f"{arm.name}.state"] = state
-        outputs[f"{arm.name}.desired_wrench"] = handover.get_output_port_desired_wrench(
-            index
-        )
-        outputs[f"{arm.name}.joint_torques"] = (
-            controller.get_output_port_joint_torques()
-        )
-        outputs[f"{arm.name}.torque_saturated"] = (
-            controller.get_output_port_torque_saturated()
+            outputs,
         )
 
     diagram, logs, visualizer = finish_stack(
