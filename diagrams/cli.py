@@ -131,14 +131,7 @@ def make_parser() -> argparse.ArgumentParser:
         formatter_class=_HelpFormatter,
     )
     sweep.add_argument("file", type=Path, metavar="SWEEP.yaml", help="sweep file")
-    sweep.add_argument(
-        "--out",
-        type=Path,
-        default=DEFAULT_OUT / "sweep",
-        metavar="DIR",
-        help="output folder",
-    )
-    _add_engine_options(sweep)
+    _add_engine_options(sweep, DEFAULT_OUT / "sweep")
     sweep.add_argument(
         "--save-logs", action="store_true", help="also write cases/<id>.npz"
     )
@@ -170,14 +163,7 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="simulated seconds per trial (default: the scenario's, 5 s)",
     )
-    robustness.add_argument(
-        "--out",
-        type=Path,
-        default=DEFAULT_OUT / "robustness",
-        metavar="DIR",
-        help="output folder",
-    )
-    _add_engine_options(robustness)
+    _add_engine_options(robustness, DEFAULT_OUT / "robustness")
     return parser
 
 
@@ -212,8 +198,11 @@ def _add_contact_options(command) -> None:
     )
 
 
-def _add_engine_options(command) -> None:
-    """--workers, --scheduler and --resume of the commands that sweep."""
+def _add_engine_options(command, out: Path) -> None:
+    """--out, --workers, --scheduler and --resume of the commands that sweep."""
+    command.add_argument(
+        "--out", type=Path, default=out, metavar="DIR", help="output folder"
+    )
     command.add_argument(
         "--workers",
         type=int,

@@ -147,36 +147,31 @@ class InternalWrenchMonitor(LeafSystem):
             p_OGs_O, np.linalg.pinv(grasp_matrix(p_OGs_O))
         )
         self._arm_wrenches = self.DeclareVectorInputPort("arm_wrenches", size)
-        reads = {self._arm_wrenches.ticket()}
-        self._grasp_line_tensions = self.DeclareVectorOutputPort(
-            "grasp_line_tensions",
-            self._tensions.shape[0],
-            lambda context, output: output.set_value(
-                self._tensions @ self._arm_wrenches.Eval(context)
-            ),
-            prerequisites_of_calc=reads,
+        self._grasp_line_tensions = self._declare_linear_output(
+            "grasp_line_tensions", self._tensions
         )
-        self._internal_wrench = self.DeclareVectorOutputPort(
-            "internal_wrench",
-            size,
-            lambda context, output: output.set_value(
-                self._projector @ self._arm_wrenches.Eval(context)
-            ),
-            prerequisites_of_calc=reads,
+        self._internal_wrench = self._declare_linear_output(
+            "internal_wrench", self._projector
         )
-        self._internal_wrench_pinv = self.DeclareVectorOutputPort(
-            "internal_wrench_pinv",
-            size,
-            lambda context, output: output.set_value(
-                self._projector_pinv @ self._arm_wrenches.Eval(context)
-            ),
-            prerequisites_of_calc=reads,
+        self._internal_wrench_pinv = self._declare_linear_output(
+            "internal_wrench_pinv", self._projector_pinv
         )
         self._internal_wrench_norms = self.DeclareVectorOutputPort(
             "internal_wrench_norms",
             2,
             self._calc_norms,
             prerequisites_of_calc={self._internal_wrench.cache_entry().ticket()},
+        )
+
+    def _declare_linear_output(self, name: str, matrix: np.ndarray):
+        """An output port ``matrix @ arm_wrenches``."""
+        return self.DeclareVectorOutputPort(
+            name,
+            matrix.shape[0],
+            lambda context, output: output.set_value(
+                matrix @ self._arm_wrenches.Eval(context)
+            ),
+            prerequisites_of_calc={self._arm_wrenches.ticket()},
         )
 
     def get_input_port_arm_wrenches(self):
