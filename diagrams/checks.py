@@ -117,6 +117,34 @@ def _unchanged(samples, relative: float = 1e-6) -> np.ndarray:
     return np.all(np.abs(np.diff(samples, axis=0)) <= relative * scale, axis=1)
 
 
+#: An arm counts as weakening when its f_z limit ends at most this fraction
+#: of what it started at (after the first step).
+WEAKENING_RATIO = 0.9
+
+
+def weakening_arm(log: dict, stepped) -> int | None:
+    """Index of the arm whose f_z limit falls the most over the run, relative
+    to where it started, when it ends below WEAKENING_RATIO of it; else None."""
+    f_z_limits = log["wrench_limits"][stepped][:, 2::6]
+    if len(f_z_limits) < 2:
+        return None
+    ratios = f_z_limits[-1] / np.maximum(f_z_limits[0], 1e-12)
+    index = int(np.argmin(ratios))
+    return index if ratios[index] <= WEAKENING_RATIO else None
+
+
+def share_rise_while_weakening(log: dict, index: int, stepped) -> float:
+    """Largest rise of arm ``index``'s share of the allocated f_z (its f_z
+    over the sum of all arms') between consecutive samples over which its
+    f_z limit falls (beyond round-off); 0 when it never rises there."""
+    f_z = log["arm_wrenches"][stepped][:, 2::6]
+    total = f_z.sum(axis=1)
+    share = f_z[:, index] / np.where(np.abs(total) > 1e-9, total, np.nan)
+    limit = log["wrench_limits"][stepped][:, 6 * index + 2 : 6 * index + 3]
+    falling = (np.diff(limit[:, 0]) < 0.0) & ~_unchanged(limit)
+    return float(np.diff(share)[falling].max(initial=0.0))
+
+
 def limit_ratios(log: dict, arm_names, epsilon: float, settled) -> tuple[float, float]:
     """Largest |h_k| / ((1 + eps) hbar_k), allocated and measured, over
     ``settled``; 0 when no sample has settled."""
@@ -173,7 +201,7 @@ def case_checks(scenario, log: dict, arm_names, p_OGs_O, windows: Windows):
             )
         )
     if scenario.dynamic_allocation is not None:
-        checks += dynamic_allocation_checks(scenario, log, arm_names)
+        checks += dynamic_allocation_checks(scenario, log, arm_names, windows.stepped)
     return checks, arms
 
 
@@ -186,15 +214,27 @@ def limits_settle_time(scenario) -> float:
     return changes_end + scenario.checks.limit_settle_s
 
 
-def dynamic_allocation_checks(scenario, log: dict, arm_names) -> list[Check]:
+def dynamic_allocation_checks(scenario, log: dict, arm_names, stepped) -> list[Check]:
     """Limits respected after settling (allocated and measured, with the
-    margin eps of eq. (18)), and phi non-increasing while nothing changes."""
+    margin eps of eq. (18)), phi non-increasing while nothing changes, and,
+    when an arm weakens (its f_z limit falls by a tenth or more), its share
+    of the load never rising while its limit falls."""
     settled = log["time"] >= limits_settle_time(scenario)
     allocated, measured = limit_ratios(
         log, arm_names, scenario.dynamic_allocation.epsilon, settled
     )
-    return [
+    checks = [
         Check("allocated_limit_ratio", allocated, 1.0),
         Check("measured_limit_ratio", measured, 1.0),
         Check("lyapunov_rise", lyapunov_max_rise(log), scenario.checks.lyapunov_rise),
     ]
+    weakening = weakening_arm(log, stepped)
+    if weakening is not None:
+        checks.append(
+            Check(
+                f"{arm_names[weakening]}.f_z_share_rise_while_weakening",
+                share_rise_while_weakening(log, weakening, stepped),
+                0.0,
+            )
+        )
+    return checks

@@ -273,7 +273,45 @@ def write_case_files(stack, result: CaseResult, out_dir: Path) -> list[str]:
             result, path, arm_names, stack.scenario.time_step
         )
     atomic_write(out_dir / f"{result.name}.png", plot)
-    return [f"{result.name}.npz", f"{result.name}.png"]
+    files = [f"{result.name}.npz", f"{result.name}.png"]
+    if "wrench_limits" in result.log and not contact:
+        shares = f"{result.name}_shares.png"
+        atomic_write(
+            out_dir / shares,
+            lambda path: plot_shares(result, path, arm_names, stack.scenario.time_step),
+        )
+        files.append(shares)
+    return files
+
+
+def plot_shares(result: CaseResult, path: Path, arm_names, time_step: float) -> None:
+    """Each arm's share of the allocated f_z (its f_z over all arms') above
+    its f_z limit (N): how dynamic allocation follows the limits."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    log = result.log
+    stepped = log["time"] >= time_step * (1.0 - 1e-9)
+    times = log["time"][stepped]
+    f_z = log["arm_wrenches"][stepped][:, 2::6]
+    shares = f_z / f_z.sum(axis=1, keepdims=True)
+    limits = log["wrench_limits"][stepped][:, 2::6]
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for index, arm in enumerate(arm_names):
+        (line,) = top.plot(times, shares[:, index], label=arm)
+        bottom.plot(times, limits[:, index], color=line.get_color(), label=arm)
+    top.set_ylabel("share of the allocated f_z (1)")
+    top.legend(loc="best")
+    bottom.set_ylabel("f_z limit hbar_z (N)")
+    bottom.set_xlabel("time (s)")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    figure.suptitle(f"{result.name}: load shares and their limits")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110, format="png")
+    plt.close(figure)
 
 
 def plot_case(result: CaseResult, path: Path, arm_names, time_step: float) -> None:

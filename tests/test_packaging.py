@@ -10,6 +10,7 @@ import zipfile
 from pathlib import Path
 
 import coopdrake
+from tests.commands import COOPDRAKE
 
 ROOT = Path(__file__).resolve().parents[1]
 ERRATA = ROOT / "docs" / "errata.md"
@@ -45,7 +46,7 @@ def pyproject_version() -> str:
 def test_version_agrees_with_pyproject_and_the_command():
     assert coopdrake.__version__ == pyproject_version()
     printed = subprocess.run(
-        [Path(sys.executable).parent / "coopdrake", "--version"],
+        [COOPDRAKE, "--version"],
         capture_output=True,
         text=True,
         check=True,

@@ -169,3 +169,44 @@ def test_a_run_that_ends_while_moving_averages_its_last_window():
     assert windows.at_rest.sum() == 101 and windows.at_rest[-1]  # 1.0 ... 2.0 s
     windows = sample_windows(times, time_step=1e-3, motion_end=1.5, window=1.0)
     assert windows.at_rest.sum() == 51 and not windows.at_rest[149]
+
+
+def weakening_log():
+    """arm2's f_z limit falls 50 -> 20 N over 0.5-1.5 s and its share of the
+    load falls with it (arm1 takes what arm2 sheds)."""
+    log = clean_log(dynamic=True)
+    times = log["time"]
+    fall = np.clip((times - 0.5) / 1.0, 0.0, 1.0)
+    log["wrench_limits"][:, 8] = 50.0 - 30.0 * fall
+    shed = 2.0 * fall
+    log["arm_wrenches"][:, 2] += shed
+    log["arm_wrenches"][:, 8] -= shed
+    return log
+
+
+def test_a_weakening_arm_s_share_may_not_rise_while_its_limit_falls():
+    scenario = dynamic_scenario()
+    log = weakening_log()
+    checks, _ = evaluate(log, scenario)
+    assert checks["arm2.f_z_share_rise_while_weakening"].value == 0.0
+    assert checks["arm2.f_z_share_rise_while_weakening"].passed
+    log["arm_wrenches"][101:, 8] += 0.05  # 1.01 s: the share rises once
+    log["arm_wrenches"][101:, 2] -= 0.05
+    checks, _ = evaluate(log, scenario)
+    rise = checks["arm2.f_z_share_rise_while_weakening"]
+    total = log["arm_wrenches"][101, 2] + log["arm_wrenches"][101, 8]
+    # Net of that sample's shedding, 2 N/s over 0.01 s.
+    assert rise.value == pytest.approx((0.05 - 0.02) / total, rel=0.01)
+    assert not rise.passed
+
+
+def test_the_share_check_needs_a_limit_that_falls_by_a_tenth():
+    log = weakening_log()
+    log["wrench_limits"][:, 8] = 50.0 - 4.0 * np.clip(log["time"] - 0.5, 0.0, 1.0)
+    checks, _ = evaluate(log, dynamic_scenario())  # 50 -> 46 N: 8 %
+    assert not any(name.endswith("share_rise_while_weakening") for name in checks)
+    # A rise while the limit is constant is not the check's business either.
+    log = weakening_log()
+    log["arm_wrenches"][180:, 8] += 0.05  # 1.8 s: after the fall
+    checks, _ = evaluate(log, dynamic_scenario())
+    assert checks["arm2.f_z_share_rise_while_weakening"].passed

@@ -6,7 +6,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -16,17 +15,9 @@ import pytest
 from coopdrake.diagrams.cli import main, make_parser
 from coopdrake.diagrams.scenario import load_scenario
 from coopdrake.systems.static_allocation import allocate_wrench
+from tests.commands import COOPDRAKE, coopdrake
 
 BEAM = Path(__file__).resolve().parents[2] / "examples/scenarios/sec_v_beam.yaml"
-
-
-def coopdrake(*arguments, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [Path(sys.executable).parent / "coopdrake", *map(str, arguments)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-    )
 
 
 def run_main(capsys, *arguments) -> tuple[int, str, str]:
@@ -316,7 +307,7 @@ def finished_cases(out: Path) -> int:
 def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):
     process = subprocess.Popen(
         [
-            Path(sys.executable).parent / "coopdrake",
+            COOPDRAKE,
             "hold-beam",
             "--duration",
             "3",

@@ -41,7 +41,7 @@ def hold_after_one_second():
     return hold, simulator, drift
 
 
-@pytest.mark.parametrize("filename", ["arm7.sdf", "arm7_light.sdf"])
+@pytest.mark.parametrize("filename", ["arm7.sdf", "arm7_light.sdf", "arm7_derated.sdf"])
 def test_arm_models_load_offline_with_finite_limits(filename):
     plant = MultibodyPlant(0.0)
     (instance,) = configure_parser(Parser(plant)).AddModels(url=model_url(filename))
@@ -70,6 +70,38 @@ def test_effort_limits_are_the_published_ones():
         arm.GetEffortUpperLimits(), [320, 320, 176, 176, 110, 40, 40]
     )
     np.testing.assert_array_equal(light.GetEffortUpperLimits(), [87] * 4 + [12] * 3)
+
+
+def welded_arm(filename):
+    plant = MultibodyPlant(0.0)
+    configure_parser(Parser(plant)).AddModels(url=model_url(filename))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("link0"))
+    plant.Finalize()
+    return plant
+
+
+def test_arm7_derated_is_arm7_with_a_140_Nm_shoulder():
+    arm, derated = welded_arm("arm7.sdf"), welded_arm("arm7_derated.sdf")
+    np.testing.assert_array_equal(
+        derated.GetEffortUpperLimits(), [320, 140, 176, 176, 110, 40, 40]
+    )
+    q = np.array([0.3, 0.7, -0.4, -1.2, 0.5, 0.9, -0.2])
+    v = np.linspace(-0.5, 0.5, 7)
+    results = []
+    for plant in (arm, derated):
+        context = plant.CreateDefaultContext()
+        plant.SetPositionsAndVelocities(context, np.r_[q, v])
+        tool = plant.GetFrameByName("tool")
+        results.append(
+            (
+                tool.CalcPoseInWorld(context).GetAsMatrix4(),
+                plant.CalcMassMatrix(context),
+                plant.CalcBiasTerm(context),
+                plant.CalcGravityGeneralizedForces(context),
+            )
+        )
+    for mine, theirs in zip(*results, strict=True):
+        np.testing.assert_array_equal(mine, theirs)
 
 
 def test_beam_model_mass_and_grasps():

@@ -2,9 +2,6 @@
 bias and noise, and the robustness command."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +11,7 @@ from pydrake.math import RollPitchYaw
 from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig, Scenario
 from coopdrake.systems.static_allocation import allocate_wrench
+from tests.commands import coopdrake
 
 K = 1500.0  # N/m, each arm's translational impedance along every axis
 K_ROTATION = 60.0  # N·m/rad
@@ -153,21 +151,16 @@ def test_without_errors_the_internal_wrench_is_the_allocation_s_own(ideal):
 
 
 def test_robustness_runs_the_sec_v_cases_with_drawn_errors(tmp_path):
-    result = subprocess.run(
-        [
-            Path(sys.executable).parent / "coopdrake",
-            "robustness",
-            "--trials",
-            "1",
-            "--duration",
-            "1.2",
-            "--workers",
-            "1",
-            "--out",
-            tmp_path,
-        ],
-        capture_output=True,
-        text=True,
+    result = coopdrake(
+        "robustness",
+        "--trials",
+        1,
+        "--duration",
+        1.2,
+        "--workers",
+        1,
+        "--out",
+        tmp_path,
     )
     assert result.returncode in (0, 1), result.stderr
     assert "| case | quantity | median | 5 % | 95 % |" in result.stdout

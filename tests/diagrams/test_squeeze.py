@@ -1,9 +1,6 @@
 """coopdrake squeeze-box: friction grasps that hold, and ones that slip."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,21 +8,11 @@ import pytest
 from coopdrake.diagrams.experiments import ContactOptions, squeeze_box_scenario
 from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import Scenario, load_scenario
+from tests.commands import coopdrake
 
 
 def squeeze(tmp_path, *arguments):
-    result = subprocess.run(
-        [
-            Path(sys.executable).parent / "coopdrake",
-            "squeeze-box",
-            *map(str, arguments),
-            "--out",
-            tmp_path,
-            "--no-html",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    result = coopdrake("squeeze-box", *arguments, "--out", tmp_path, "--no-html")
     summary_path = tmp_path / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else None
     return result, summary

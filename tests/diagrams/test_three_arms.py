@@ -3,8 +3,6 @@ each arm's configuration-dependent payload limits in the loop."""
 
 import dataclasses
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,25 +12,16 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import DynamicAllocationConfig, load_scenario
 from coopdrake.systems.payload_limits import payload_capacity
+from tests.commands import coopdrake
 
-PLATE = Path(__file__).resolve().parents[2] / "examples/scenarios/plate_three_arms.yaml"
+SCENARIOS = Path(__file__).resolve().parents[2] / "examples/scenarios"
+PLATE = SCENARIOS / "plate_three_arms.yaml"
+REACH_OUT = SCENARIOS / "plate_reach_out.yaml"
 
 
 def test_the_plate_hold_meets_its_acceptance(tmp_path):
-    result = subprocess.run(
-        [
-            Path(sys.executable).parent / "coopdrake",
-            "hold",
-            "--scenario",
-            PLATE,
-            "--duration",
-            "1.5",
-            "--out",
-            tmp_path,
-            "--no-html",
-        ],
-        capture_output=True,
-        text=True,
+    result = coopdrake(
+        "hold", "--scenario", PLATE, "--duration", 1.5, "--out", tmp_path, "--no-html"
     )
     assert result.returncode == 0, result.stderr
     (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
@@ -110,3 +99,42 @@ def test_swapping_two_arms_models_changes_the_allocation(configuration_limited):
     after = [arm["desired"][2] for arm in swapped.summary["arms"]]
     assert after[0] < before[0] - 2.0 and after[2] > before[2] + 2.0
     assert after[0] == pytest.approx(before[2], abs=0.1)  # the light arm's share
+
+
+@pytest.fixture(scope="module")
+def reach_out(tmp_path_factory):
+    """``coopdrake carry`` of plate_reach_out.yaml: arm3 (shoulder derated)
+    stretches as the plate moves 0.4 m away from it over 1-5 s."""
+    out = tmp_path_factory.mktemp("reach_out")
+    result = coopdrake("carry", "--scenario", REACH_OUT, "--out", out, "--no-html")
+    return result, out
+
+
+def test_the_reach_out_carry_passes_its_checks(reach_out):
+    result, out = reach_out
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((out / "summary.json").read_text())["cases"]
+    checks = case["checks"]
+    assert checks["allocated_limit_ratio"]["passed"]  # (1 + eps) hbar, settled
+    assert checks["lyapunov_rise"]["value"] == 0.0
+    assert checks["arm3.f_z_share_rise_while_weakening"]["value"] == 0.0
+    assert case["max_grasp_residual"] <= 1e-9
+    assert (out / "carry_shares.png").stat().st_size > 10_000
+
+
+def test_arm3_loses_half_its_f_z_capacity_and_sheds_load(reach_out):
+    _, out = reach_out
+    log = np.load(out / "carry.npz")
+    times = log["time"]
+    start = np.searchsorted(times, 1.0 - 1e-9)  # the carry starts at 1 s
+    limits = log["wrench_limits"][:, 2::6]
+    ratio = limits[-1] / limits[start]
+    assert ratio[2] <= 0.5  # arm3: shoulder-bound, about 400 -> 187 N
+    assert np.abs(ratio[:2] - 1.0).max() <= 0.02  # arm1, arm2 keep theirs
+    f_z = log["arm_wrenches"][:, 2::6]
+    shares = f_z / f_z.sum(axis=1, keepdims=True)
+    assert shares[-1, 2] <= shares[start, 2] - 0.1  # 0.40 -> 0.26
+    # Settled before the carry: the allocation at 1 s is the allocator's
+    # equilibrium for the start limits, not the zero-offset third.
+    assert abs(shares[start, 2] - shares[start - 10, 2]) <= 2e-3
+    assert abs(shares[start, 2] - 1 / 3) >= 0.05
