@@ -36,6 +36,7 @@ from coopdrake.systems.contact_forces import (
 )
 from coopdrake.systems.dynamic_allocator import DynamicAllocator
 from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.impedance_controller import CartesianImpedanceController
 from coopdrake.systems.static_allocation import allocate_wrench, allocation_matrix
 from coopdrake.systems.static_allocator import StaticAllocator
 
@@ -324,10 +325,32 @@ def python_system_times(make_simulator, seconds: float) -> dict:
     return {key: 1e6 * value / steps for key, value in sorted(totals.items())}
 
 
+def paired_step_walls(
+    simulator, baseline_simulator, seconds: float, step=1e-3, block: int = 100
+):
+    """Wall time (s) of each plant step of ``simulator`` and of
+    ``baseline_simulator``, in alternating blocks of ``block`` steps: the
+    machine's load drifts into both alike, while each block runs with its
+    own simulator's data in the CPU caches (step by step, the baseline
+    would run about twice as slow as it does alone)."""
+    count = round(seconds / step)
+    walls = np.empty((count, 2))
+    pair = (simulator, baseline_simulator)
+    starts = [each.get_context().get_time() for each in pair]
+    for first in range(0, count, block):
+        for column, (each, now) in enumerate(zip(pair, starts, strict=True)):
+            for k in range(first, min(first + block, count)):
+                start = time.perf_counter()
+                each.AdvanceTo(now + (k + 1) * step)
+                walls[k, column] = time.perf_counter() - start
+    return walls[:, 0], walls[:, 1]
+
+
 def control_compute(quick: bool) -> dict:
-    """Control compute per 1 ms plant step: per-step wall of each stack less
-    the median step of the C++ PidController baseline on the same plant
-    (mean, P99, max, µs), and per-system Calc times.
+    """Control compute per 1 ms plant step: the wall of each stack step less
+    the wall of the C++ PidController baseline's step on the same plant,
+    in alternating blocks (``paired_step_walls``; mean, P99, max, µs), and
+    per-system Calc times.
 
     The squeeze case runs on another plant (point contacts, no welds), which
     no C++ controller holds: its control compute is the sum of its systems'
@@ -343,10 +366,12 @@ def control_compute(quick: bool) -> dict:
 
     seconds = 2.0 if quick else 5.0
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
-    baseline = build_joint_hold_diagram(hold)
-    simulator = Simulator(baseline.diagram)
-    simulator.Initialize()
-    baseline_step = float(np.median(step_walls(simulator, seconds)))
+
+    def baseline():
+        simulator = Simulator(build_joint_hold_diagram(hold).diagram)
+        simulator.Initialize()
+        return simulator
+
     builders = {
         "static": lambda: build_cooperative_stack(hold),
         "dynamic": lambda: build_cooperative_stack(capacity_drop_scenario(hold)),
@@ -354,25 +379,147 @@ def control_compute(quick: bool) -> dict:
             squeeze_box_scenario(Scenario(duration=seconds), ContactOptions())
         ),
     }
-    results = {"baseline_step_us": 1e6 * baseline_step}
+    results = {}
     for name, build in builders.items():
-        walls = step_walls(make_simulator(build()), seconds)
+        walls, baseline_walls = paired_step_walls(
+            make_simulator(build()), baseline(), seconds
+        )
         systems = python_system_times(
             lambda build=build: make_simulator(build()), min(seconds, 1.0)
         )
         if name == "squeeze":  # no baseline: the sum of its systems' times
             compute = np.array([1e-6 * sum(systems.values())])
         else:
-            compute = walls - baseline_step
+            compute = walls - baseline_walls
+            results.setdefault("baseline_step_us", 1e6 * float(baseline_walls.mean()))
         results[name] = {
             "mean_us": float(1e6 * compute.mean()),
             "p99_us": float(1e6 * np.percentile(compute, 99)),
             "max_us": float(1e6 * compute.max()),
             "step_mean_us": float(1e6 * walls.mean()),
-            "wall_ratio": float(walls.sum() / (baseline_step * len(walls))),
+            "wall_ratio": float(walls.sum() / baseline_walls.sum()),
             "systems_us": systems,
         }
     return results
+
+
+def mean_paired_difference(make_a, make_b, seconds: float) -> float:
+    """Mean per-step wall of simulator A less B (µs), paired in four segments
+    of alternating order (``paired_step_walls``)."""
+    a, b = make_a(), make_b()
+    differences = []
+    for segment in range(4):
+        first, second = (a, b) if segment % 2 == 0 else (b, a)
+        walls = paired_step_walls(first, second, seconds / 4)
+        a_walls, b_walls = walls if segment % 2 == 0 else walls[::-1]
+        differences.append(a_walls - b_walls)
+    return float(1e6 * np.concatenate(differences).mean())
+
+
+class _PostureHold(CartesianImpedanceController):
+    """The impedance controller's ports with a joint PD in place of its law:
+    what the stack costs without the controllers' arithmetic."""
+
+    def _calc_joint_torques(self, context, output):
+        x = self._arm_state.Eval(context)
+        n = self._joints
+        output.set_value(100.0 * (self._q_nominal - x[:n]) - 10.0 * x[n:])
+
+
+def control_budget(quick: bool) -> dict:
+    """Where the static stack's control compute goes (µs per 1 ms step).
+
+    - ``controller_warm_us``: one controller Calc after a state change, called
+      back to back (nothing else between calls);
+    - ``controller_in_loop_us``: the same Calc of each arm in the simulation
+      loop, where the plant's step runs between calls;
+    - ``without_controller_math_us``: the stack with each controller's law
+      replaced by a joint PD, less the C++ baseline (paired);
+    - ``logging_us``: the stack logging every 10 ms less the same stack
+      logging nothing (paired): loggers, wrist sensors and monitor.
+    """
+    from pydrake.math import RigidTransform
+
+    from coopdrake.diagrams import cooperative_stack
+    from coopdrake.diagrams.runner import make_simulator
+
+    seconds = 2.0 if quick else 4.0
+    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
+    stack = build_cooperative_stack(hold)
+    controller = stack.diagram.GetSubsystemByName("arm1.impedance")
+    context = controller.CreateDefaultContext()
+    controller.get_input_port_desired_tool_pose().FixValue(
+        context, RigidTransform([0.4, -0.3, 0.7])
+    )
+    controller.get_input_port_desired_tool_spatial_velocity().FixValue(
+        context, np.zeros(6)
+    )
+    controller.get_input_port_desired_wrench().FixValue(
+        context, np.r_[0, 0, 10.0, 0, 0, 0]
+    )
+    q = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 1.2, 0.0])
+    state = controller.get_input_port_arm_state().FixValue(context, np.r_[q, q * 0])
+    torques = controller.get_output_port_joint_torques()
+    changes = iter(range(10**9))
+
+    def change_state():
+        state.GetMutableData().set_value(np.r_[q + 1e-9 * (next(changes) % 7), q * 0])
+
+    def change_and_calc():
+        change_state()
+        torques.Eval(context)
+
+    calls = 500 if quick else 3000
+    warm = median_us(change_and_calc, calls=calls, repeats=5) - median_us(
+        change_state, calls=calls, repeats=5
+    )
+
+    in_loop = {}
+    calc = CartesianImpedanceController._calc_joint_torques
+
+    def timed(self, context, output):
+        start = time.perf_counter()
+        calc(self, context, output)
+        in_loop.setdefault(self.get_name(), []).append(time.perf_counter() - start)
+
+    CartesianImpedanceController._calc_joint_torques = timed
+    try:
+        make_simulator(build_cooperative_stack(hold)).AdvanceTo(seconds / 2)
+    finally:
+        CartesianImpedanceController._calc_joint_torques = calc
+
+    def baseline():
+        simulator = Simulator(build_joint_hold_diagram(hold).diagram)
+        simulator.Initialize()
+        return simulator
+
+    def posture_hold_stack():
+        cooperative_stack.CartesianImpedanceController = _PostureHold
+        try:
+            return make_simulator(build_cooperative_stack(hold))
+        finally:
+            cooperative_stack.CartesianImpedanceController = (
+                CartesianImpedanceController
+            )
+
+    silent = Scenario(
+        beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds, log_period=10.0
+    )
+    return {
+        "controller_warm_us": warm,
+        "controller_in_loop_us": {
+            name.split(".")[0]: float(1e6 * np.mean(times[10:]))
+            for name, times in sorted(in_loop.items())
+        },
+        "without_controller_math_us": mean_paired_difference(
+            posture_hold_stack, baseline, seconds
+        ),
+        "logging_us": mean_paired_difference(
+            lambda: make_simulator(build_cooperative_stack(hold)),
+            lambda: make_simulator(build_cooperative_stack(silent)),
+            seconds,
+        ),
+    }
 
 
 def squeeze_case(quick: bool) -> dict:
@@ -521,7 +668,7 @@ def check_targets(results: dict) -> list[dict]:
         "sweep_speedup": results["sweep"]["speedup"],
         "squeeze_real_time_factor": results["squeeze"]["real_time_factor"],
         "control_static": results["control_compute"]["static"]["mean_us"],
-        "wall_ratio_lean": results["full_stack"]["wall_ratio"],
+        "wall_ratio_lean": results["full_stack"]["wall_ratio_paired"],
         "wall_ratio_dynamic": results["full_stack"]["wall_ratio_dynamic"],
     }
     checks = []
@@ -624,6 +771,17 @@ def format_table(results: dict) -> str:
         )
         + "."
     )
+    budget = results["control_budget"]
+    in_loop = budget["controller_in_loop_us"]
+    lines.append(
+        f"Where the static stack's compute goes (µs per step): one impedance"
+        f" controller Calc {budget['controller_warm_us']:.0f} warm (back to"
+        " back), in the loop "
+        + " / ".join(f"{name} {value:.0f}" for name, value in in_loop.items())
+        + f" (the plant's step runs between); the stack with joint PDs in place"
+        f" of the controllers' law {budget['without_controller_math_us']:.0f}"
+        f" over the baseline; logging every 10 ms {budget['logging_us']:.0f}."
+    )
     lines += ["", "| target | value | met |", "|---|---|---|"]
     for check in results["targets"]:
         lines.append(
@@ -654,9 +812,12 @@ def run(quick: bool, *, profile: bool = False) -> dict:
     results["sweep"] = sweep_throughput(quick)
     results["squeeze"] = squeeze_case(quick)
     results["control_compute"] = control_compute(quick)
-    results["full_stack"]["wall_ratio_dynamic"] = results["control_compute"]["dynamic"][
-        "wall_ratio"
-    ]
+    results["control_budget"] = control_budget(quick)
+    # Paired with the baseline step by step (control_compute), less noisy
+    # than the two whole runs of ``wall_ratio``.
+    compute = results["control_compute"]
+    results["full_stack"]["wall_ratio_paired"] = compute["static"]["wall_ratio"]
+    results["full_stack"]["wall_ratio_dynamic"] = compute["dynamic"]["wall_ratio"]
     results["targets"] = check_targets(results)
     return results
 

@@ -5,8 +5,11 @@ Timings are never asserted here (that is the benchmark's own report).
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
-from benchmarks.run import SIZES, format_table, run
+from benchmarks.run import SIZES, format_table, paired_step_walls, run
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +40,13 @@ def test_the_report_has_the_issue_s_shape(results):
     assert "CartesianImpedanceController" in compute["static"]["systems_us"]
     assert "DynamicAllocator" in compute["dynamic"]["systems_us"]
     assert "wall_ratio_dynamic" in results["full_stack"]
+    assert results["full_stack"]["wall_ratio_paired"] == compute["static"]["wall_ratio"]
+    budget = results["control_budget"]
+    assert set(budget["controller_in_loop_us"]) == {"arm1", "arm2"}
+    assert min(budget["controller_in_loop_us"].values()) > 0
+    assert {"controller_warm_us", "without_controller_math_us", "logging_us"} <= set(
+        budget
+    )
     assert results["squeeze"]["real_time_factor"] > 0
     assert results["sweep"]["same_results"]
     assert "| target | value | met |" in format_table(results)
@@ -45,3 +55,23 @@ def test_the_report_has_the_issue_s_shape(results):
 def test_the_socp_never_costs_more_than_the_paper(results):
     for row in results["hold_force"].values():
         assert row["socp_cost"] <= row["paper_cost"] + 1e-6
+
+
+def ramp_simulator():
+    builder = DiagramBuilder()
+    integrator = builder.AddSystem(Integrator(1))
+    source = builder.AddSystem(ConstantVectorSource([1.0]))
+    builder.Connect(source.get_output_port(), integrator.get_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    return simulator
+
+
+def test_paired_steps_advance_both_simulators_one_step_at_a_time():
+    first, second = ramp_simulator(), ramp_simulator()
+    second.AdvanceTo(0.5)  # each continues from its own time
+    walls, other = paired_step_walls(first, second, 0.01, step=1e-3)
+    assert walls.shape == other.shape == (10,)
+    assert (walls > 0).all() and (other > 0).all()
+    assert first.get_context().get_time() == pytest.approx(0.01, abs=1e-12)
+    assert second.get_context().get_time() == pytest.approx(0.51, abs=1e-12)
