@@ -138,3 +138,24 @@ def test_arm3_loses_half_its_f_z_capacity_and_sheds_load(reach_out):
     # equilibrium for the start limits, not the zero-offset third.
     assert abs(shares[start, 2] - shares[start - 10, 2]) <= 2e-3
     assert abs(shares[start, 2] - 1 / 3) >= 0.05
+
+
+def png_size(path) -> tuple[int, int]:
+    """(width, height) in pixels from a PNG's header."""
+    header = Path(path).read_bytes()[16:24]
+    return int.from_bytes(header[:4], "big"), int.from_bytes(header[4:], "big")
+
+
+def test_the_plate_carry_runs_with_one_plot_column_per_arm(tmp_path):
+    # The default 5 s: the wrench checks average 1 s once settled (a 4 s run
+    # still settles in its last second: arm1's t_x is 0.09 N·m off, exit 1).
+    result = coopdrake("carry", "--scenario", PLATE, "--out", tmp_path, "--no-html")
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
+    assert case["object_position_error_m"] <= 5e-3
+    assert case["max_grasp_residual"] <= 1e-9
+    scenario = load_scenario(data=case["scenario"])
+    assert scenario.carry is not None and np.any(scenario.carry.displacement)
+    # plot_case draws 5 inches per arm column at 110 dpi.
+    width, _ = png_size(tmp_path / "carry.png")
+    assert width == pytest.approx(3 * 5 * 110, abs=5)
