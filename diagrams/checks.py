@@ -133,13 +133,19 @@ def weakening_arm(log: dict, stepped) -> int | None:
     return index if ratios[index] <= WEAKENING_RATIO else None
 
 
+def f_z_shares(log: dict, samples) -> np.ndarray:
+    """Each arm's share of the allocated f_z (its f_z over the sum of all
+    arms') at ``samples``, (T, N); NaN where the arms carry no f_z."""
+    f_z = log["arm_wrenches"][samples][:, 2::6]
+    total = f_z.sum(axis=1, keepdims=True)
+    return f_z / np.where(np.abs(total) > 1e-9, total, np.nan)
+
+
 def share_rise_while_weakening(log: dict, index: int, stepped) -> float:
-    """Largest rise of arm ``index``'s share of the allocated f_z (its f_z
-    over the sum of all arms') between consecutive samples over which its
-    f_z limit falls (beyond round-off); 0 when it never rises there."""
-    f_z = log["arm_wrenches"][stepped][:, 2::6]
-    total = f_z.sum(axis=1)
-    share = f_z[:, index] / np.where(np.abs(total) > 1e-9, total, np.nan)
+    """Largest rise of arm ``index``'s share of the allocated f_z
+    (``f_z_shares``) between consecutive samples over which its f_z limit
+    falls (beyond round-off); 0 when it never rises there."""
+    share = f_z_shares(log, stepped)[:, index]
     limit = log["wrench_limits"][stepped][:, 6 * index + 2 : 6 * index + 3]
     falling = (np.diff(limit[:, 0]) < 0.0) & ~_unchanged(limit)
     return float(np.diff(share)[falling].max(initial=0.0))

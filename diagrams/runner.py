@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 
-from coopdrake.diagrams.checks import case_checks, sample_windows
+from coopdrake.diagrams.checks import case_checks, f_z_shares, sample_windows
 from coopdrake.diagrams.cooperative_stack import (
     CooperativeStack,
     build_cooperative_stack,
@@ -295,8 +295,7 @@ def plot_shares(result: CaseResult, path: Path, arm_names, time_step: float) -> 
     log = result.log
     stepped = log["time"] >= time_step * (1.0 - 1e-9)
     times = log["time"][stepped]
-    f_z = log["arm_wrenches"][stepped][:, 2::6]
-    shares = f_z / f_z.sum(axis=1, keepdims=True)
+    shares = f_z_shares(log, stepped)
     limits = log["wrench_limits"][stepped][:, 2::6]
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     for index, arm in enumerate(arm_names):
