@@ -250,11 +250,9 @@ def full_stack(quick: bool, *, profile: bool = False) -> dict:
     if profiler:
         profiler.disable()
     wall = time.perf_counter() - start
-    baseline = build_joint_hold_diagram(scenario)
-    baseline_simulator = Simulator(baseline.diagram)
-    baseline_simulator.Initialize()
+    baseline = pid_hold_simulator(scenario)
     start = time.perf_counter()
-    baseline_simulator.AdvanceTo(seconds)
+    baseline.AdvanceTo(seconds)
     baseline_wall = time.perf_counter() - start
     if profiler:
         pstats.Stats(profiler, stream=sys.stdout).sort_stats("tottime").print_stats(12)
@@ -325,6 +323,13 @@ def python_system_times(make_simulator, seconds: float) -> dict:
     return {key: 1e6 * value / steps for key, value in sorted(totals.items())}
 
 
+def pid_hold_simulator(scenario: Scenario) -> Simulator:
+    """An initialized Simulator of the C++ PidController hold of ``scenario``."""
+    simulator = Simulator(build_joint_hold_diagram(scenario).diagram)
+    simulator.Initialize()
+    return simulator
+
+
 def paired_step_walls(
     simulator, baseline_simulator, seconds: float, step=1e-3, block: int = 100
 ):
@@ -332,7 +337,7 @@ def paired_step_walls(
     ``baseline_simulator``, in alternating blocks of ``block`` steps: the
     machine's load drifts into both alike, while each block runs with its
     own simulator's data in the CPU caches (step by step, the baseline
-    would run about twice as slow as it does alone)."""
+    would run about 1.5x slower than it does alone)."""
     count = round(seconds / step)
     walls = np.empty((count, 2))
     pair = (simulator, baseline_simulator)
@@ -367,11 +372,6 @@ def control_compute(quick: bool) -> dict:
     seconds = 2.0 if quick else 5.0
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
 
-    def baseline():
-        simulator = Simulator(build_joint_hold_diagram(hold).diagram)
-        simulator.Initialize()
-        return simulator
-
     builders = {
         "static": lambda: build_cooperative_stack(hold),
         "dynamic": lambda: build_cooperative_stack(capacity_drop_scenario(hold)),
@@ -382,7 +382,7 @@ def control_compute(quick: bool) -> dict:
     results = {}
     for name, build in builders.items():
         walls, baseline_walls = paired_step_walls(
-            make_simulator(build()), baseline(), seconds
+            make_simulator(build()), pid_hold_simulator(hold), seconds
         )
         systems = python_system_times(
             lambda build=build: make_simulator(build()), min(seconds, 1.0)
@@ -488,11 +488,6 @@ def control_budget(quick: bool) -> dict:
     finally:
         CartesianImpedanceController._calc_joint_torques = calc
 
-    def baseline():
-        simulator = Simulator(build_joint_hold_diagram(hold).diagram)
-        simulator.Initialize()
-        return simulator
-
     def posture_hold_stack():
         cooperative_stack.CartesianImpedanceController = _PostureHold
         try:
@@ -512,7 +507,7 @@ def control_budget(quick: bool) -> dict:
             for name, times in sorted(in_loop.items())
         },
         "without_controller_math_us": mean_paired_difference(
-            posture_hold_stack, baseline, seconds
+            posture_hold_stack, lambda: pid_hold_simulator(hold), seconds
         ),
         "logging_us": mean_paired_difference(
             lambda: make_simulator(build_cooperative_stack(hold)),
