@@ -37,14 +37,15 @@ def arm():
 
 
 def make(plant, q, nullspace=(0.0, 0.0), **kwargs):
+    """The controller of this file's arm: STIFFNESS, DAMPING and posture q
+    unless ``kwargs`` (stiffness, damping, q_nominal, R_OT) say otherwise."""
+    options = {"stiffness": STIFFNESS, "damping": DAMPING, "q_nominal": q}
     return CartesianImpedanceController(
         plant,
         plant.GetFrameByName("tool"),
-        stiffness=kwargs.get("stiffness", STIFFNESS),
-        damping=DAMPING,
         nullspace_stiffness=nullspace[0],
         nullspace_damping=nullspace[1],
-        q_nominal=kwargs.get("q_nominal", q),
+        **(options | kwargs),
     )
 
 
@@ -168,16 +169,7 @@ def test_a_tool_turned_in_o_rotates_the_wrench_by_r_wt_r_to(arm):
 
     plant, q, X_WT, J, tau_g = arm
     R_OT = rotation_about([0.2, 0.3, 1.0], 2.1)
-    dut = CartesianImpedanceController(
-        plant,
-        plant.GetFrameByName("tool"),
-        stiffness=STIFFNESS,
-        damping=DAMPING,
-        nullspace_stiffness=0.0,
-        nullspace_damping=0.0,
-        q_nominal=q,
-        R_OT=RotationMatrix(R_OT),
-    )
+    dut = make(plant, q, R_OT=RotationMatrix(R_OT))
     h_O = np.array([3.0, -1.0, 10.0, 0.4, -0.2, 0.3])
     R_WO = X_WT.rotation().matrix() @ R_OT.T
     f_W, t_W = R_WO @ h_O[:3], R_WO @ h_O[3:]
@@ -193,15 +185,7 @@ def test_full_6x6_gains_act_as_matrices_on_the_pose_error(arm):
     K = spd(1, [1500.0] * 3 + [60.0] * 3)
     D = spd(2, [80.0] * 3 + [4.0] * 3)
     assert np.abs(K - np.diag(np.diag(K))).max() > 10.0  # truly coupled
-    dut = CartesianImpedanceController(
-        plant,
-        plant.GetFrameByName("tool"),
-        stiffness=K,
-        damping=D,
-        nullspace_stiffness=0.0,
-        nullspace_damping=0.0,
-        q_nominal=q,
-    )
+    dut = make(plant, q, stiffness=K, damping=D)
     offset = RigidTransform(RollPitchYaw(0.004, -0.003, 0.01), [0.002, -0.001, 0.003])
     X_desired = RigidTransform(
         offset.rotation() @ X_WT.rotation(), X_WT.translation() + offset.translation()
@@ -226,15 +210,7 @@ def test_velocities_enter_through_the_damping_and_the_null_space(arm):
     plant, q, X_WT, J, tau_g = arm
     D = spd(3, [80.0] * 3 + [4.0] * 3)
     K_null, D_null = 10.0, 2.0
-    dut = CartesianImpedanceController(
-        plant,
-        plant.GetFrameByName("tool"),
-        stiffness=STIFFNESS,
-        damping=D,
-        nullspace_stiffness=K_null,
-        nullspace_damping=D_null,
-        q_nominal=q,
-    )
+    dut = make(plant, q, (K_null, D_null), damping=D)
     v = np.array([0.05, -0.1, 0.08, 0.12, -0.04, 0.2, -0.15])
     V_desired = np.array([0.01, -0.02, 0.03, 0.05, 0.02, -0.04])  # (w; v) in W
     context = dut.CreateDefaultContext()
