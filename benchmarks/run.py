@@ -27,7 +27,12 @@ from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 from pydrake.systems.analysis import Simulator
 
 from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
-from coopdrake.diagrams.joint_hold import build_joint_hold_diagram
+from coopdrake.diagrams.joint_hold import (
+    HOLD_KD,
+    HOLD_KP,
+    build_joint_hold_diagram,
+    holding_feedforward,
+)
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.systems.contact_forces import (
     hold_force_along_direction,
@@ -416,14 +421,37 @@ def mean_paired_difference(make_a, make_b, seconds: float) -> float:
     return float(1e6 * np.concatenate(differences).mean())
 
 
-class _PostureHold(CartesianImpedanceController):
-    """The impedance controller's ports with a joint PD in place of its law:
-    what the stack costs without the controllers' arithmetic."""
+class _BaselineLawHold(CartesianImpedanceController):
+    """The impedance controller's ports with the C++ baseline's law in place
+    of its own: the joint PD about q0 plus the holding feedforward
+    (``build_joint_hold_diagram``). The plant then moves as in the baseline,
+    so the stack's extra time is that of its Python systems and ports alone."""
+
+    feedforward = None  # tau_ff of this arm, N·m: set by baseline_law_simulator
 
     def _calc_joint_torques(self, context, output):
         x = self._arm_state.Eval(context)
         n = self._joints
-        output.set_value(100.0 * (self._q_nominal - x[:n]) - 10.0 * x[n:])
+        output.set_value(
+            self.feedforward + HOLD_KP * (self._q_nominal - x[:n]) - HOLD_KD * x[n:]
+        )
+
+
+def baseline_law_simulator(scenario: Scenario) -> Simulator:
+    """An initialized Simulator of the stack of ``scenario`` whose controllers
+    run the baseline's law (``_BaselineLawHold``)."""
+    from coopdrake.diagrams import cooperative_stack
+    from coopdrake.diagrams.runner import make_simulator
+
+    cooperative_stack.CartesianImpedanceController = _BaselineLawHold
+    try:
+        stack = build_cooperative_stack(scenario)
+    finally:
+        cooperative_stack.CartesianImpedanceController = CartesianImpedanceController
+    feedforward = holding_feedforward(stack.cooperative, stack.scenario)
+    for arm, torques in zip(stack.cooperative.arms, feedforward, strict=True):
+        stack.diagram.GetSubsystemByName(f"{arm.name}.impedance").feedforward = torques
+    return make_simulator(stack)
 
 
 def control_budget(quick: bool) -> dict:
@@ -433,14 +461,14 @@ def control_budget(quick: bool) -> dict:
       back to back (nothing else between calls);
     - ``controller_in_loop_us``: the same Calc of each arm in the simulation
       loop, where the plant's step runs between calls;
-    - ``without_controller_math_us``: the stack with each controller's law
-      replaced by a joint PD, less the C++ baseline (paired);
+    - ``ports_only_us``: the stack with the baseline's law in its
+      controllers (``baseline_law_simulator``), less the C++ baseline
+      (paired): the cost of the Python systems, ports and logging alone;
     - ``logging_us``: the stack logging every 10 ms less the same stack
       logging nothing (paired): loggers, wrist sensors and monitor.
     """
     from pydrake.math import RigidTransform
 
-    from coopdrake.diagrams import cooperative_stack
     from coopdrake.diagrams.runner import make_simulator
 
     seconds = 2.0 if quick else 4.0
@@ -488,15 +516,6 @@ def control_budget(quick: bool) -> dict:
     finally:
         CartesianImpedanceController._calc_joint_torques = calc
 
-    def posture_hold_stack():
-        cooperative_stack.CartesianImpedanceController = _PostureHold
-        try:
-            return make_simulator(build_cooperative_stack(hold))
-        finally:
-            cooperative_stack.CartesianImpedanceController = (
-                CartesianImpedanceController
-            )
-
     silent = Scenario(
         beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds, log_period=10.0
     )
@@ -506,8 +525,10 @@ def control_budget(quick: bool) -> dict:
             name.split(".")[0]: float(1e6 * np.mean(times[10:]))
             for name, times in sorted(in_loop.items())
         },
-        "without_controller_math_us": mean_paired_difference(
-            posture_hold_stack, lambda: pid_hold_simulator(hold), seconds
+        "ports_only_us": mean_paired_difference(
+            lambda: baseline_law_simulator(hold),
+            lambda: pid_hold_simulator(hold),
+            seconds,
         ),
         "logging_us": mean_paired_difference(
             lambda: make_simulator(build_cooperative_stack(hold)),
@@ -773,9 +794,10 @@ def format_table(results: dict) -> str:
         f" controller Calc {budget['controller_warm_us']:.0f} warm (back to"
         " back), in the loop "
         + " / ".join(f"{name} {value:.0f}" for name, value in in_loop.items())
-        + f" (the plant's step runs between); the stack with joint PDs in place"
-        f" of the controllers' law {budget['without_controller_math_us']:.0f}"
-        f" over the baseline; logging every 10 ms {budget['logging_us']:.0f}."
+        + " (the plant's step runs between); the stack with the baseline's law"
+        f" in its controllers {budget['ports_only_us']:.0f} over the baseline"
+        f" (Python systems, ports and logging alone); logging every 10 ms"
+        f" {budget['logging_us']:.0f}."
     )
     lines += ["", "| target | value | met |", "|---|---|---|"]
     for check in results["targets"]:

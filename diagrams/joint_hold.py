@@ -28,11 +28,31 @@ from coopdrake.systems.static_allocation import allocate_wrench
 
 #: Standard gravity (m/s^2) for the object's weight, as in the paper.
 GRAVITY = 9.81
+#: Default joint PD gains of the hold: N·m/rad and N·m·s/rad.
+HOLD_KP = 100.0
+HOLD_KD = 10.0
 
 
 def hold_at_rest_wrench(object_mass: float) -> np.ndarray:
     """h_o = (0, 0, m g, 0, 0, 0): the wrench that holds the object at rest."""
     return np.array([0.0, 0.0, object_mass * GRAVITY, 0.0, 0.0, 0.0])
+
+
+def holding_feedforward(cooperative: CooperativePlant, scenario: Scenario) -> list:
+    """tau_ff (N·m, one array per arm): each arm's gravity compensation plus
+    the static torque of its share of h_o at q0 (beta and lam of the
+    resolved ``scenario``), as ``holding_torques``."""
+    h = allocate_wrench(
+        hold_at_rest_wrench(cooperative.object_mass),
+        cooperative.p_OGs_O,
+        scenario.beta,
+        scenario.compensation_weights,
+    ).reshape(-1, 6)
+    R_WO = cooperative.X_WO.rotation().matrix()
+    return [
+        holding_torques(arm, arm.q0, h[index], R_WO)
+        for index, arm in enumerate(cooperative.arms)
+    ]
 
 
 @dataclass
@@ -43,7 +63,7 @@ class JointHoldDiagram:
 
 
 def build_joint_hold_diagram(
-    scenario: Scenario, *, kp: float = 100.0, kd: float = 10.0, meshcat=None
+    scenario: Scenario, *, kp: float = HOLD_KP, kd: float = HOLD_KD, meshcat=None
 ) -> JointHoldDiagram:
     """Builds the plant with every arm held at its grasp configuration.
 
@@ -60,13 +80,7 @@ def build_joint_hold_diagram(
     scenario = resolve_scenario(scenario)
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
-    h = allocate_wrench(
-        hold_at_rest_wrench(cooperative.object_mass),
-        cooperative.p_OGs_O,
-        scenario.beta,
-        scenario.compensation_weights,
-    ).reshape(-1, 6)
-    R_WO = cooperative.X_WO.rotation().matrix()
+    feedforward_torques = holding_feedforward(cooperative, scenario)
     for index, arm in enumerate(cooperative.arms):
         joints = arm.num_joints
         pid = builder.AddNamedSystem(
@@ -79,7 +93,7 @@ def build_joint_hold_diagram(
         )
         feedforward = builder.AddNamedSystem(
             f"{arm.name}.feedforward",
-            ConstantVectorSource(holding_torques(arm, arm.q0, h[index], R_WO)),
+            ConstantVectorSource(feedforward_torques[index]),
         )
         total = builder.AddNamedSystem(f"{arm.name}.torque", Adder(2, joints))
         builder.Connect(

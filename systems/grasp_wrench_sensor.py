@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from coopdrake.systems.grasp import skew
-from coopdrake.systems.wrench_convention import wrench_from_spatial_force
+from coopdrake.systems.wrench_convention import acting_on_drake_order
 
 
 class GraspWrenchSensor(LeafSystem):
@@ -65,12 +65,21 @@ class GraspWrenchSensor(LeafSystem):
         self._child_index = int(child.index())
         self._object_index = int(object_body.index())
         X_CJc = sensor_joint.frame_on_child().GetFixedPoseInBodyFrame()
-        self._R_CJc = X_CJc.rotation().matrix()
-        self._p_CJc = X_CJc.translation()
-        self._p_CT = tool_frame.GetFixedPoseInBodyFrame().translation()
+        R_CJc = X_CJc.rotation().matrix()
+        p_CT = tool_frame.GetFixedPoseInBodyFrame().translation()
+        p_TJc_C = X_CJc.translation() - p_CT
+        # The reaction (f; t) at Jc in Jc as a wrench at T in C:
+        # f_C = R_CJc f, t_C = R_CJc t + p_TJc_C x f_C.
+        shift_to_T = np.zeros((6, 6))
+        shift_to_T[:3, :3] = R_CJc
+        shift_to_T[3:, :3] = skew(p_TJc_C) @ R_CJc
+        shift_to_T[3:, 3:] = R_CJc
+        self._reaction_to_T = acting_on_drake_order(shift_to_T)
         inertia = child.default_spatial_inertia()
-        self._p_CCcm = inertia.get_com()
+        self._p_TCcm_C = inertia.get_com() - p_CT
         self._weight_W = inertia.get_mass() * plant.gravity_field().gravity_vector()
+        # p x weight = -weight x p.
+        self._weight_moment_W = -skew(self._weight_W)
 
         self._reaction_forces = self.DeclareAbstractInputPort(
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate()
@@ -98,21 +107,13 @@ class GraspWrenchSensor(LeafSystem):
         return self._measured_wrench
 
     def _calc_measured_wrench(self, context, output: BasicVector):
-        reaction_Jc = wrench_from_spatial_force(
-            self._reaction_forces.Eval(context)[self._joint_index]
-        )
+        F_Jc = self._reaction_forces.Eval(context)[self._joint_index].get_coeffs()
         poses = self._body_poses.Eval(context)
-        X_WC = poses[self._child_index]
-        R_WC = X_WC.rotation().matrix()
-        R_WJc = R_WC @ self._R_CJc
-        f_W = R_WJc @ reaction_Jc[:3] + self._weight_W
-        # Moments about T of the reaction (acting at Jc) and the weight.
-        p_TJc_W = R_WC @ (self._p_CJc - self._p_CT)
-        p_TCcm_W = R_WC @ (self._p_CCcm - self._p_CT)
-        t_W = (
-            R_WJc @ reaction_Jc[3:]
-            + skew(p_TJc_W) @ (R_WJc @ reaction_Jc[:3])
-            + skew(p_TCcm_W) @ self._weight_W
-        )
+        R_WC = poses[self._child_index].rotation().matrix()
         R_OW = poses[self._object_index].rotation().matrix().T
-        output.set_value(np.concatenate((R_OW @ f_W, R_OW @ t_W)))
+        # Rows f and t of the reaction at T, then rotated from C into O.
+        h_O = (self._reaction_to_T @ F_Jc).reshape(2, 3) @ (R_OW @ R_WC).T
+        # C's weight, acting at its center of mass, moved to T.
+        h_O[0] += R_OW @ self._weight_W
+        h_O[1] += R_OW @ (self._weight_moment_W @ (R_WC @ self._p_TCcm_C))
+        output.set_value(h_O.ravel())

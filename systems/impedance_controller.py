@@ -151,6 +151,7 @@ class CartesianImpedanceController(LeafSystem):
         R_TO = (R_OT or RotationMatrix()).inverse().matrix()
         self._R_TO = None if np.array_equal(R_TO, np.eye(3)) else R_TO
         self._effort_limit = effort_limits
+        self._lower_effort_limit = -effort_limits
         self._K_drake = _in_drake_order(self._K)
         self._D_drake = _in_drake_order(self._D)
         self._joints = joints
@@ -243,9 +244,8 @@ class CartesianImpedanceController(LeafSystem):
             self._K_null,
             self._D_null,
         )
-        output.set_value(
-            np.minimum(np.maximum(tau, -self._effort_limit), self._effort_limit)
-        )
+        np.maximum(tau, self._lower_effort_limit, out=tau)
+        output.set_value(np.minimum(tau, self._effort_limit, out=tau))
 
     def _calc_torque_saturated(self, context, output: BasicVector):
         # A clipped torque sits exactly at its limit.

@@ -17,9 +17,15 @@ WRENCH_AXES = ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z")
 
 def rotated_to_drake_order(R_WO, wrench_O) -> np.ndarray:
     """(t_W; f_W): the wrench (f_O; t_O) rotated by R_WO, in Drake's order."""
-    return (np.asarray(wrench_O, dtype=float).reshape(2, 3) @ np.asarray(R_WO).T)[
-        ::-1
-    ].ravel()
+    # The rows (t_O, f_O), each rotated: one product, no copy to ravel.
+    rows_in_drake_order = np.asarray(wrench_O, dtype=float).reshape(2, 3)[::-1]
+    return (rows_in_drake_order @ np.asarray(R_WO).T).ravel()
+
+
+def acting_on_drake_order(matrix) -> np.ndarray:
+    """B with B (t; f) = matrix (f; t): a map of (force; torque) wrenches made
+    to take Drake's SpatialForce coefficients (``get_coeffs()``) instead."""
+    return np.roll(np.asarray(matrix, dtype=float), 3, axis=-1)
 
 
 def wrench_from_spatial_force(F: SpatialForce) -> np.ndarray:

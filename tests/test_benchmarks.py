@@ -9,7 +9,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
-from benchmarks.run import SIZES, format_table, paired_step_walls, run
+from benchmarks.run import (
+    SIZES,
+    baseline_law_simulator,
+    format_table,
+    paired_step_walls,
+    pid_hold_simulator,
+    run,
+)
+from coopdrake.diagrams.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +52,7 @@ def test_the_report_has_the_issue_s_shape(results):
     budget = results["control_budget"]
     assert set(budget["controller_in_loop_us"]) == {"arm1", "arm2"}
     assert min(budget["controller_in_loop_us"].values()) > 0
-    assert {"controller_warm_us", "without_controller_math_us", "logging_us"} <= set(
-        budget
-    )
+    assert {"controller_warm_us", "ports_only_us", "logging_us"} <= set(budget)
     assert results["squeeze"]["real_time_factor"] > 0
     assert results["sweep"]["same_results"]
     assert "| target | value | met |" in format_table(results)
@@ -75,3 +81,21 @@ def test_paired_steps_advance_both_simulators_one_step_at_a_time():
     assert (walls > 0).all() and (other > 0).all()
     assert first.get_context().get_time() == pytest.approx(0.01, abs=1e-12)
     assert second.get_context().get_time() == pytest.approx(0.51, abs=1e-12)
+
+
+def test_the_baseline_law_stack_moves_the_plant_as_the_cpp_baseline():
+    # Its ports-only cost is a fair floor only if the plant does the same work.
+    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=0.3)
+    stack, baseline = baseline_law_simulator(hold), pid_hold_simulator(hold)
+    for simulator in (stack, baseline):
+        simulator.AdvanceTo(0.3)
+    stack_plant = stack.get_system().GetSubsystemByName("plant")
+    baseline_plant = baseline.get_system().GetSubsystemByName("plant")
+    x_stack = stack_plant.GetPositionsAndVelocities(
+        stack_plant.GetMyContextFromRoot(stack.get_context())
+    )
+    x_baseline = baseline_plant.GetPositionsAndVelocities(
+        baseline_plant.GetMyContextFromRoot(baseline.get_context())
+    )
+    # The baseline itself drifts ~1e-6 from its start in this time.
+    assert np.abs(x_baseline - x_stack).max() <= 1e-9

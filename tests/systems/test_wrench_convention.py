@@ -2,6 +2,7 @@ import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from coopdrake.systems.wrench_convention import (
+    acting_on_drake_order,
     rotated_to_drake_order,
     spatial_force_from_wrench,
     wrench_from_spatial_force,
@@ -22,4 +23,14 @@ def test_rotated_to_drake_order_rotates_both_halves():
         rotated_to_drake_order(R_WO, wrench_O),
         np.concatenate((R_WO @ wrench_O[3:], R_WO @ wrench_O[:3])),
         atol=1e-15,
+    )
+
+
+def test_acting_on_drake_order_takes_spatial_force_coefficients():
+    # A map of (f; t) wrenches, not symmetric in the halves.
+    A = np.arange(36.0).reshape(6, 6)
+    wrench = np.array([1.0, -2.0, 0.5, 0.1, 0.2, -0.3])
+    F = spatial_force_from_wrench(wrench)
+    np.testing.assert_allclose(
+        acting_on_drake_order(A) @ F.get_coeffs(), A @ wrench, rtol=1e-15
     )
