@@ -142,7 +142,9 @@ class ContactForceAllocator(LeafSystem):
         feasible = realisable and hold.feasible
         held = self._hold_margin * hold.forces if feasible else 0.0 * f_moving
         value.set_value(
-            np.r_[(f_moving + held).ravel(), held.ravel(), float(feasible), F_O]
+            np.concatenate(
+                ((f_moving + held).ravel(), held.ravel(), (float(feasible),), F_O)
+            )
         )
 
     def _calc_contact_forces(self, context, output: BasicVector):

@@ -35,6 +35,13 @@ def skew(u) -> np.ndarray:
     return S
 
 
+def cross(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """u x w of two 3-vectors (no checks: for Calc methods; np.cross costs
+    about 15 µs a call on 3-vectors, this about 0.5 µs)."""
+    (u0, u1, u2), (w0, w1, w2) = u.tolist(), w.tolist()
+    return np.array((u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0))
+
+
 def grasp_matrix(p_OGs_O) -> np.ndarray:
     """Returns the grasp matrix G, shape (6, 6N), of N rigid grasps (eq. 2).
 

@@ -17,6 +17,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from coopdrake.systems.grasp import cross
 from coopdrake.systems.object_trajectory_source import minimum_jerk
 
 
@@ -99,7 +100,7 @@ class GraspHandover(LeafSystem):
     def _calc_wrench(self, context, output: BasicVector, index: int):
         ramp = handover_ramp(context.get_time(), self._duration)
         force = ramp * self._contact_forces.Eval(context)[3 * index : 3 * index + 3]
-        output.set_value(np.r_[force, np.cross(self._levers[index], force)])
+        output.set_value(np.concatenate((force, cross(self._levers[index], force))))
 
     def _calc_support_force(self, context, value):
         ramp = handover_ramp(context.get_time(), self._duration)

@@ -17,6 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from coopdrake.systems.grasp import cross
 from coopdrake.systems.validation import as_float_array, as_square_matrix, as_vector
 
 #: The paper's gravity (m/s^2), along -z of W.
@@ -28,7 +29,7 @@ def object_wrench(mass, I_OO_O, R_WO, w_WO_W, w_dot_WO_W, a_WO_W, g_W) -> np.nda
     R_OW = np.asarray(R_WO).T
     w_O = R_OW @ w_WO_W
     force = mass * (R_OW @ (a_WO_W - g_W))
-    torque = I_OO_O @ (R_OW @ w_dot_WO_W) + np.cross(w_O, I_OO_O @ w_O)
+    torque = I_OO_O @ (R_OW @ w_dot_WO_W) + cross(w_O, I_OO_O @ w_O)
     return np.concatenate((force, torque))
 
 

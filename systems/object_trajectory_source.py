@@ -157,9 +157,15 @@ class ObjectTrajectorySource(LeafSystem):
             self._X_WO_start.translation() + s * self._displacement,
         )
 
+    def _translating(self, rate: float) -> np.ndarray:
+        """(0; rate * displacement): a spatial velocity or acceleration."""
+        motion = np.zeros(6)
+        np.multiply(rate, self._displacement, out=motion[3:])
+        return motion
+
     def _V_WO_W(self, time: float) -> np.ndarray:
         _, s_dot, _ = minimum_jerk(time, self._start, self._duration)
-        return np.r_[np.zeros(3), s_dot * self._displacement]
+        return self._translating(s_dot)
 
     def _calc_object_pose(self, context, value):
         value.set_value(self._X_WO(context.get_time()))
@@ -167,7 +173,7 @@ class ObjectTrajectorySource(LeafSystem):
     def _calc_object_pose_vector(self, context, output: BasicVector):
         X_WO = self._X_WO(context.get_time())
         output.set_value(
-            np.r_[X_WO.rotation().ToQuaternion().wxyz(), X_WO.translation()]
+            np.concatenate((X_WO.rotation().ToQuaternion().wxyz(), X_WO.translation()))
         )
 
     def _calc_object_spatial_velocity(self, context, output: BasicVector):
@@ -175,4 +181,4 @@ class ObjectTrajectorySource(LeafSystem):
 
     def _calc_object_spatial_acceleration(self, context, output: BasicVector):
         _, _, s_ddot = minimum_jerk(context.get_time(), self._start, self._duration)
-        output.set_value(np.r_[np.zeros(3), s_ddot * self._displacement])
+        output.set_value(self._translating(s_ddot))

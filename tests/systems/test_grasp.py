@@ -3,6 +3,7 @@ import pytest
 from hypothesis import given
 
 from coopdrake.systems.grasp import (
+    cross,
     grasp_matrix,
     grasp_null_space,
     point_contact_grasp_matrix,
@@ -16,6 +17,12 @@ def test_skew_is_the_cross_product():
     u, w = rng.normal(size=(2, 3))
     np.testing.assert_allclose(skew(u) @ w, np.cross(u, w), atol=1e-15)
     np.testing.assert_array_equal(skew(u), -skew(u).T)
+
+
+def test_cross_is_numpy_s_cross_product_bit_for_bit():
+    rng = np.random.default_rng(1)
+    for u, w in rng.normal(size=(100, 2, 3)):
+        np.testing.assert_array_equal(cross(u, w), np.cross(u, w))
 
 
 def test_skew_stacks():
