@@ -75,6 +75,8 @@ class ObjectTrajectorySource(LeafSystem):
     ):
         super().__init__()
         self._X_WO_start = RigidTransform(X_WO_start)
+        self._R_WO = self._X_WO_start.rotation()
+        self._p_WO_start = self._X_WO_start.translation()
         self._X_OGs = [RigidTransform(X) for X in X_OGs]
         self._displacement = as_vector(displacement, 3, "displacement")
         if not (start >= 0.0 and duration > 0.0):
@@ -111,12 +113,15 @@ class ObjectTrajectorySource(LeafSystem):
         )
         self._grasp_poses, self._grasp_velocities = [], []
         for index, X_OG in enumerate(self._X_OGs, start=1):
+            # The orientation is held: X_WG(t) is X_WG(0) translated with O.
+            X_WG_start = self._X_WO_start @ X_OG
+            R_WG, p_WG_start = X_WG_start.rotation(), X_WG_start.translation()
             self._grasp_poses.append(
                 self.DeclareAbstractOutputPort(
                     f"grasp{index}_pose",
                     lambda: AbstractValue.Make(RigidTransform()),
-                    lambda context, value, X_OG=X_OG: value.set_value(
-                        self._X_WO(context.get_time()) @ X_OG
+                    lambda context, value, R=R_WG, p=p_WG_start: value.set_value(
+                        self._translated(R, p, context.get_time())
                     ),
                     prerequisites_of_calc=depends,
                 )
@@ -150,12 +155,14 @@ class ObjectTrajectorySource(LeafSystem):
     def get_output_port_grasp_spatial_velocity(self, grasp: int):
         return self._grasp_velocities[grasp]
 
-    def _X_WO(self, time: float) -> RigidTransform:
+    def _translated(self, R_WA, p_WA_start, time: float) -> RigidTransform:
+        """X_WA at ``time`` of a frame A fixed on O, from its rotation R_WA
+        (held) and its position p_WA_start (m) at t = 0."""
         s, _, _ = minimum_jerk(time, self._start, self._duration)
-        return RigidTransform(
-            self._X_WO_start.rotation(),
-            self._X_WO_start.translation() + s * self._displacement,
-        )
+        return RigidTransform(R_WA, p_WA_start + s * self._displacement)
+
+    def _X_WO(self, time: float) -> RigidTransform:
+        return self._translated(self._R_WO, self._p_WO_start, time)
 
     def _translating(self, rate: float) -> np.ndarray:
         """(0; rate * displacement): a spatial velocity or acceleration."""

@@ -60,10 +60,15 @@ def payload_capacity(J, tau_max) -> np.ndarray:
         J: (6, n) tool Jacobian, rows (translational; rotational), m/rad and 1.
         tau_max: (n,) joint effort limits > 0, N·m.
     """
-    J, tau_max = _checked(J, tau_max)
+    return _per_axis_capacity(*_checked(J, tau_max))
+
+
+def _per_axis_capacity(J: np.ndarray, tau_max: np.ndarray) -> np.ndarray:
+    """``payload_capacity`` without its checks, for Calc methods."""
     lever = np.abs(J)
-    with np.errstate(divide="ignore"):
-        return np.min(np.where(lever > 0.0, tau_max / lever, np.inf), axis=1)
+    ratios = np.full(lever.shape, np.inf)
+    np.divide(tau_max, lever, out=ratios, where=lever > 0.0)
+    return ratios.min(axis=1)
 
 
 def eq14_capacity(J, tau_max) -> np.ndarray:
@@ -148,9 +153,9 @@ class PayloadLimits(LeafSystem):
             @ self._tool_frame.CalcRotationMatrixInWorld(plant_context).matrix().T
         )
         # (translational; rotational) rows, expressed in O.
-        J_O = np.vstack((R_OW @ J_V_WT_W[3:], R_OW @ J_V_WT_W[:3]))
-        capacity = payload_capacity(J_O, self._tau_max)
-        output.set_value(np.minimum(capacity, self._max_limit))
+        J_O = np.concatenate((R_OW @ J_V_WT_W[3:], R_OW @ J_V_WT_W[:3]))
+        capacity = _per_axis_capacity(J_O, self._tau_max)
+        output.set_value(np.minimum(capacity, self._max_limit, out=capacity))
 
 
 def scripted_wrench_limits(initial_limits, changes=(), *, end_time: float = 1e6):
