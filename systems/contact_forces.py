@@ -310,7 +310,7 @@ def optimal_hold_force(p_OCs_O, normals, eta, f_moving, R_WO=None) -> OptimalHol
     for i in range(count):
         rows = Z[3 * i : 3 * i + 3]
         A = np.vstack((normals[i] @ rows / eta[i], rows))
-        b = np.r_[normals[i] @ f_moving[i] / eta[i], f_moving[i]]
+        b = np.concatenate(((normals[i] @ f_moving[i] / eta[i],), f_moving[i]))
         prog.AddLorentzConeConstraint(A, b, y)
     result = solver.Solve(prog)
     status = result.get_solution_result().name
