@@ -9,6 +9,7 @@ the targets of issue 7 and prints which hold.
 """
 
 import argparse
+import contextlib
 import cProfile
 import importlib
 import json
@@ -437,17 +438,26 @@ class _BaselineLawHold(CartesianImpedanceController):
         )
 
 
+@contextlib.contextmanager
+def controllers_replaced_by(controller_class):
+    """Stacks built inside use ``controller_class`` for every arm's
+    ``CartesianImpedanceController`` (a subclass with the same ports)."""
+    from coopdrake.diagrams import cooperative_stack
+
+    cooperative_stack.CartesianImpedanceController = controller_class
+    try:
+        yield
+    finally:
+        cooperative_stack.CartesianImpedanceController = CartesianImpedanceController
+
+
 def baseline_law_simulator(scenario: Scenario) -> Simulator:
     """An initialized Simulator of the stack of ``scenario`` whose controllers
     run the baseline's law (``_BaselineLawHold``)."""
-    from coopdrake.diagrams import cooperative_stack
     from coopdrake.diagrams.runner import make_simulator
 
-    cooperative_stack.CartesianImpedanceController = _BaselineLawHold
-    try:
+    with controllers_replaced_by(_BaselineLawHold):
         stack = build_cooperative_stack(scenario)
-    finally:
-        cooperative_stack.CartesianImpedanceController = CartesianImpedanceController
     feedforward = holding_feedforward(stack.cooperative, stack.scenario)
     for arm, torques in zip(stack.cooperative.arms, feedforward, strict=True):
         stack.diagram.GetSubsystemByName(f"{arm.name}.impedance").feedforward = torques
@@ -536,6 +546,54 @@ def control_budget(quick: bool) -> dict:
             seconds,
         ),
     }
+
+
+class _NudgedTorques(CartesianImpedanceController):
+    """The impedance controller with every torque one unit in the last place
+    larger (times 1 + 2^-52): a change of round-off size only."""
+
+    def _calc_joint_torques(self, context, output):
+        super()._calc_joint_torques(context, output)
+        output.set_value(output.get_value() * (1.0 + np.finfo(float).eps))
+
+
+def largest_change(first, second, path: str = "") -> tuple[float, str]:
+    """(largest |difference|, its path) over the numbers of two summaries
+    of the same shape, timings left out."""
+    if isinstance(first, dict):
+        changes = [
+            largest_change(first[key], second[key], f"{path}/{key}")
+            for key in first
+            if not key.startswith(("wall", "real_time"))
+        ]
+    elif isinstance(first, list):
+        changes = [
+            largest_change(a, b, f"{path}[{index}]")
+            for index, (a, b) in enumerate(zip(first, second, strict=True))
+        ]
+    elif isinstance(first, float):
+        return abs(first - second), path
+    else:
+        return 0.0, path
+    return max(changes, default=(0.0, path))
+
+
+def roundoff_sensitivity(quick: bool) -> dict:
+    """How far round-off alone moves the results: the hold of case 2,
+    simulated as it is and with every joint torque one unit in the last
+    place larger (``_NudgedTorques``). The plant's contact solver iterates to
+    a tolerance, so a change this small still shows in the summary; it is the
+    floor below which "results unchanged" cannot be asked of a law whose
+    arithmetic is reordered."""
+    from coopdrake.diagrams.runner import simulate_case
+
+    seconds = 1.0 if quick else 2.0
+    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
+    reference = simulate_case(hold, name="reference")[1].summary
+    with controllers_replaced_by(_NudgedTorques):
+        nudged = simulate_case(hold, name="nudged")[1].summary
+    change, where = largest_change(reference, nudged)
+    return {"sim_seconds": seconds, "max_summary_change": change, "where": where}
 
 
 def squeeze_case(quick: bool) -> dict:
@@ -799,6 +857,12 @@ def format_table(results: dict) -> str:
         f" (Python systems, ports and logging alone); logging every 10 ms"
         f" {budget['logging_us']:.0f}."
     )
+    roundoff = results["roundoff_sensitivity"]
+    lines.append(
+        f"Round-off alone: every torque one unit in the last place larger moves"
+        f" the {roundoff['sim_seconds']:g} s hold's summary numbers by up to"
+        f" {roundoff['max_summary_change']:.1e} ({roundoff['where']})."
+    )
     lines += ["", "| target | value | met |", "|---|---|---|"]
     for check in results["targets"]:
         lines.append(
@@ -828,6 +892,7 @@ def run(quick: bool, *, profile: bool = False) -> dict:
     results["hold_force"] = hold_force(quick)
     results["sweep"] = sweep_throughput(quick)
     results["squeeze"] = squeeze_case(quick)
+    results["roundoff_sensitivity"] = roundoff_sensitivity(quick)
     results["control_compute"] = control_compute(quick)
     results["control_budget"] = control_budget(quick)
     # Paired with the baseline step by step (control_compute), less noisy

@@ -13,6 +13,7 @@ from benchmarks.run import (
     SIZES,
     baseline_law_simulator,
     format_table,
+    largest_change,
     paired_step_walls,
     pid_hold_simulator,
     run,
@@ -54,6 +55,9 @@ def test_the_report_has_the_issue_s_shape(results):
     assert min(budget["controller_in_loop_us"].values()) > 0
     assert {"controller_warm_us", "ports_only_us", "logging_us"} <= set(budget)
     assert results["squeeze"]["real_time_factor"] > 0
+    roundoff = results["roundoff_sensitivity"]
+    assert 0.0 < roundoff["max_summary_change"] < 1e-3
+    assert roundoff["where"].startswith(("/checks", "/arms", "/internal", "/object"))
     assert results["sweep"]["same_results"]
     assert "| target | value | met |" in format_table(results)
 
@@ -99,3 +103,9 @@ def test_the_baseline_law_stack_moves_the_plant_as_the_cpp_baseline():
     )
     # The baseline itself drifts ~1e-6 from its start in this time.
     assert np.abs(x_baseline - x_stack).max() <= 1e-9
+
+
+def test_largest_change_finds_the_number_that_moved_most_and_skips_timings():
+    first = {"a": 1.0, "b": [2.0, 3.0], "wall_seconds": 1.0, "name": "x"}
+    second = {"a": 1.5, "b": [2.0, 5.0], "wall_seconds": 9.0, "name": "x"}
+    assert largest_change(first, second) == (2.0, "/b[1]")
