@@ -549,8 +549,8 @@ def control_budget(quick: bool) -> dict:
 
 
 class _NudgedTorques(CartesianImpedanceController):
-    """The impedance controller with every torque one unit in the last place
-    larger (times 1 + 2^-52): a change of round-off size only."""
+    """The impedance controller with every torque times 1 + 2^-52 (one or
+    two units in the last place): a change of round-off size only."""
 
     def _calc_joint_torques(self, context, output):
         super()._calc_joint_torques(context, output)
@@ -580,8 +580,8 @@ def largest_change(first, second, path: str = "") -> tuple[float, str]:
 
 def roundoff_sensitivity(quick: bool) -> dict:
     """How far round-off alone moves the results: the hold of case 2,
-    simulated as it is and with every joint torque one unit in the last
-    place larger (``_NudgedTorques``). The plant's contact solver iterates to
+    simulated as it is and with every joint torque times 1 + 2^-52
+    (``_NudgedTorques``). The plant's contact solver iterates to
     a tolerance, so a change this small still shows in the summary; it is the
     floor below which "results unchanged" cannot be asked of a law whose
     arithmetic is reordered."""
@@ -859,7 +859,7 @@ def format_table(results: dict) -> str:
     )
     roundoff = results["roundoff_sensitivity"]
     lines.append(
-        f"Round-off alone: every torque one unit in the last place larger moves"
+        f"Round-off alone: every torque times 1 + 2^-52 moves"
         f" the {roundoff['sim_seconds']:g} s hold's summary numbers by up to"
         f" {roundoff['max_summary_change']:.1e} ({roundoff['where']})."
     )
