@@ -10,9 +10,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from coopdrake.systems.contact_forces import (
-    HOLD_FORCE_METHODS,
+    HoldForceSolver,
     check_contacts,
-    hold_force,
 )
 from coopdrake.systems.grasp import point_contact_grasp_matrix
 from coopdrake.systems.validation import as_points
@@ -38,7 +37,7 @@ class ContactForceAllocator(LeafSystem):
       about O, expressed in O, N and N·m.
     - ``contact_forces`` (3N): f_i = f_i^m + S f_i^h, expressed in O, N:
       f^m = W^+ F_O (precomputed pseudo-inverse), f^h the least hold force
-      for that f^m (``hold_force``: the exact SOCP of problem (7) with
+      for that f^m (``HoldForceSolver``: the exact SOCP of problem (7) with
       Clarabel, or the paper's direction method) and S the hold margin.
     - ``hold_forces`` (3N): S f^h, N, in O.
     - ``feasible`` (1): 1.0 when some hold force puts every contact force
@@ -70,13 +69,13 @@ class ContactForceAllocator(LeafSystem):
                 f" {np.shape(normals)}"
             )
         self._normals, self._eta, _ = check_contacts(normals, eta, np.zeros((count, 3)))
-        if method not in HOLD_FORCE_METHODS:
-            raise ValueError(
-                f"method must be one of {', '.join(HOLD_FORCE_METHODS)}, got {method!r}"
-            )
+        # Built once: the contacts are fixed (the solver checks ``method``).
+        self._hold_force = HoldForceSolver(
+            self._p_OCs_O, self._normals, self._eta, method
+        )
         if not (np.isfinite(hold_margin) and hold_margin >= 0.0):
             raise ValueError(f"hold_margin must be finite and >= 0, got {hold_margin}")
-        self._method, self._hold_margin = method, float(hold_margin)
+        self._hold_margin = float(hold_margin)
         self._count = count
         self._W = point_contact_grasp_matrix(self._p_OCs_O)
         self._W_pinv = np.linalg.pinv(self._W)
@@ -136,9 +135,7 @@ class ContactForceAllocator(LeafSystem):
         realisable = np.abs(self._W @ f_moving.ravel() - F_O).max() <= (
             WRENCH_RESIDUAL_TOLERANCE * max(1.0, np.abs(F_O).max())
         )
-        hold = hold_force(
-            self._p_OCs_O, self._normals, self._eta, f_moving, self._method
-        )
+        hold = self._hold_force.solve(f_moving)
         feasible = realisable and hold.feasible
         held = self._hold_margin * hold.forces if feasible else 0.0 * f_moving
         value.set_value(

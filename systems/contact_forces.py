@@ -55,6 +55,17 @@ def friction_cone_margin(f, n, eta) -> np.ndarray:
     return np.sum(n * f, axis=-1) - np.asarray(eta) * np.linalg.norm(f, axis=-1)
 
 
+def _per_contact(value, count: int, name: str, what: str = "one per normal"):
+    """``value`` as a finite (count, 3) array, or raises naming ``name``."""
+    array = as_float_array(value, name)
+    if array.shape != (count, 3):
+        raise ValueError(
+            f"{name} must have shape ({count}, 3), {what}, got {array.shape}"
+        )
+    require_finite(array, name)
+    return array
+
+
 def check_contacts(normals, eta, f_moving):
     """Checks normals (N, 3) unit, eta (N,) in (0, 1], f_moving (N, 3)."""
     normals = as_float_array(normals, "normals")
@@ -79,14 +90,7 @@ def check_contacts(normals, eta, f_moving):
     require_finite(eta, "eta")
     if not (eta.min() > 0.0 and eta.max() <= 1.0):
         raise ValueError(f"eta must lie in (0, 1], got {eta.tolist()}")
-    f_moving = as_float_array(f_moving, "f_moving")
-    if f_moving.shape != (count, 3):
-        raise ValueError(
-            f"f_moving must have shape ({count}, 3), one per normal, got"
-            f" {f_moving.shape}"
-        )
-    require_finite(f_moving, "f_moving")
-    return normals, eta, f_moving
+    return normals, eta, _per_contact(f_moving, count, "f_moving")
 
 
 def _cone_interval(n, eta, f, u) -> tuple[float, float]:
@@ -220,13 +224,9 @@ def hold_force_along_direction(
         R_WO: object orientation for those wrenches (None: identity).
     """
     normals, eta, f_moving = check_contacts(normals, eta, f_moving)
-    direction = as_float_array(direction, "direction")
-    if direction.shape != normals.shape:
-        raise ValueError(
-            f"direction must have shape {normals.shape}, one part per normal, got"
-            f" {direction.shape}"
-        )
-    require_finite(direction, "direction")
+    direction = _per_contact(
+        direction, len(normals), "direction", "one part per normal"
+    )
     intervals = [
         tuple(float(bound) for bound in _cone_interval(n, e, f, u))
         for n, e, f, u in zip(normals, eta, f_moving, direction, strict=True)
@@ -279,50 +279,86 @@ class OptimalHoldForce:
     solver: str
 
 
-def optimal_hold_force(p_OCs_O, normals, eta, f_moving, R_WO=None) -> OptimalHoldForce:
-    """Solves problem (7) exactly: min |f_h|^2, W f_h = 0, every force in its cone.
+class OptimalHoldForceProgram:
+    """Problem (7) for fixed contacts, built once and solved per moving force.
 
-    Each cone N_i.x >= eta_i |x| is the Lorentz cone (N_i.x / eta_i, x) >= 0;
-    the program is a second-order-cone program (errata item C5), solved with
+    min |f_h|^2 s.t. W f_h = 0 and every force in its cone. Each cone
+    N_i.x >= eta_i |x| is the Lorentz cone (N_i.x / eta_i, x) >= 0; the
+    program is a second-order-cone program (errata item C5), solved with
     Clarabel through Drake's MathematicalProgram. The paper's direction method
     restricts f_h to one null-space direction, so its cost can only be
     higher or equal.
+
+    With f_h = Z y, Z an orthonormal basis of ker W (|f_h| = |y|), the cost
+    and each cone's matrix depend on the contacts alone; a moving force only
+    shifts the cones, so ``solve`` updates their offsets in place.
+
+    Args:
+        p_OCs_O: contact points (N, 3), m; normals: inner unit normals (N, 3);
+        eta: scalar or (N,), in (0, 1]; R_WO: object orientation (None: I).
     """
-    p_OCs_O = as_points(p_OCs_O, "p_OCs_O")
-    normals, eta, f_moving = check_contacts(normals, eta, f_moving)
-    if normals.shape != p_OCs_O.shape:
-        raise ValueError(
-            f"normals must have shape {p_OCs_O.shape}, one per point, got"
-            f" {normals.shape}"
+
+    def __init__(self, p_OCs_O, normals, eta, R_WO=None):
+        p_OCs_O = as_points(p_OCs_O, "p_OCs_O")
+        count = p_OCs_O.shape[0]
+        normals, eta, _ = check_contacts(normals, eta, np.zeros((len(normals), 3)))
+        if normals.shape != p_OCs_O.shape:
+            raise ValueError(
+                f"normals must have shape {p_OCs_O.shape}, one per point, got"
+                f" {normals.shape}"
+            )
+        self._normals, self._eta = normals, eta
+        self._Z = grasp_null_space(point_contact_grasp_matrix(p_OCs_O, R_WO))
+        self._solver = ClarabelSolver()
+        self._program, self._cones = None, []
+        dimension = self._Z.shape[1]
+        if dimension == 0:
+            return
+        self._program = MathematicalProgram()
+        self._y = self._program.NewContinuousVariables(dimension, "y")
+        self._program.AddQuadraticCost(
+            2.0 * np.eye(dimension), np.zeros(dimension), self._y, True
         )
-    count = p_OCs_O.shape[0]
-    W = point_contact_grasp_matrix(p_OCs_O, R_WO)
-    # Parametrize f_h = Z y with Z an orthonormal basis of ker W: |f_h| = |y|.
-    Z = grasp_null_space(W)
-    solver = ClarabelSolver()
-    if Z.shape[1] == 0:
-        forces = np.zeros((count, 3))
-        inside = friction_cone_margin(f_moving, normals, eta).min() >= -1e-9
-        return OptimalHoldForce(forces, 0.0, bool(inside), "no null space", "none")
-    prog = MathematicalProgram()
-    y = prog.NewContinuousVariables(Z.shape[1], "y")
-    prog.AddQuadraticCost(2.0 * np.eye(Z.shape[1]), np.zeros(Z.shape[1]), y, True)
-    for i in range(count):
-        rows = Z[3 * i : 3 * i + 3]
-        A = np.vstack((normals[i] @ rows / eta[i], rows))
-        b = np.concatenate(((normals[i] @ f_moving[i] / eta[i],), f_moving[i]))
-        prog.AddLorentzConeConstraint(A, b, y)
-    result = solver.Solve(prog)
-    status = result.get_solution_result().name
-    if not result.is_success():
-        nan = np.full((count, 3), np.nan)
-        return OptimalHoldForce(nan, math.nan, False, status, solver.SolverName())
-    forces = (Z @ result.GetSolution(y)).reshape(count, 3)
-    margin = friction_cone_margin(f_moving + forces, normals, eta)
-    feasible = bool(margin.min() >= -SOCP_FEASIBILITY_TOLERANCE)
-    return OptimalHoldForce(
-        forces, float(np.sum(forces**2)), feasible, status, solver.SolverName()
-    )
+        for i in range(count):
+            rows = self._Z[3 * i : 3 * i + 3]
+            A = np.vstack((normals[i] @ rows / eta[i], rows))
+            cone = self._program.AddLorentzConeConstraint(A, np.zeros(4), self._y)
+            self._cones.append((cone.evaluator(), A))
+
+    def solve(self, f_moving) -> OptimalHoldForce:
+        """The optimal hold force for moving forces ``f_moving`` (N, 3), N."""
+        normals, eta = self._normals, self._eta
+        count = normals.shape[0]
+        f_moving = _per_contact(f_moving, count, "f_moving")
+        if self._program is None:
+            forces = np.zeros((count, 3))
+            inside = friction_cone_margin(f_moving, normals, eta).min() >= -1e-9
+            return OptimalHoldForce(forces, 0.0, bool(inside), "no null space", "none")
+        for i, (cone, A) in enumerate(self._cones):
+            b = np.concatenate(((normals[i] @ f_moving[i] / eta[i],), f_moving[i]))
+            cone.UpdateCoefficients(A, b)
+        result = self._solver.Solve(self._program)
+        status = result.get_solution_result().name
+        if not result.is_success():
+            nan = np.full((count, 3), np.nan)
+            return OptimalHoldForce(
+                nan, math.nan, False, status, self._solver.SolverName()
+            )
+        forces = (self._Z @ result.GetSolution(self._y)).reshape(count, 3)
+        margin = friction_cone_margin(f_moving + forces, normals, eta)
+        feasible = bool(margin.min() >= -SOCP_FEASIBILITY_TOLERANCE)
+        return OptimalHoldForce(
+            forces,
+            float(np.sum(forces**2)),
+            feasible,
+            status,
+            self._solver.SolverName(),
+        )
+
+
+def optimal_hold_force(p_OCs_O, normals, eta, f_moving, R_WO=None) -> OptimalHoldForce:
+    """Solves problem (7) exactly once (``OptimalHoldForceProgram``)."""
+    return OptimalHoldForceProgram(p_OCs_O, normals, eta, R_WO).solve(f_moving)
 
 
 def moving_force_shares(F_t, F_h, Q) -> np.ndarray:
@@ -391,29 +427,48 @@ class HoldForce:
     reason: str = ""
 
 
-def hold_force(p_OCs_O, normals, eta, f_moving, method: str = "socp") -> HoldForce:
-    """The least hold force for moving forces ``f_moving`` by ``method``.
+class HoldForceSolver:
+    """The least hold force by ``method`` for fixed contacts, prepared once.
 
-    "socp": ``optimal_hold_force``. "paper": every candidate direction of
+    "socp": ``OptimalHoldForceProgram``. "paper": every candidate direction of
     ``hold_force_directions`` by ``hold_force_along_direction``, the feasible
     one of least cost (no candidate feasible: infeasible, with the reasons).
+    What depends on the contacts alone (the program, the directions) is built
+    here; ``solve`` takes each moving force.
     """
-    if method not in HOLD_FORCE_METHODS:
-        raise ValueError(
-            f"method must be one of {', '.join(HOLD_FORCE_METHODS)}, got {method!r}"
-        )
-    if method == "socp":
-        result = optimal_hold_force(p_OCs_O, normals, eta, f_moving)
-        reason = "" if result.feasible else f"the SOCP found none ({result.status})"
-        return HoldForce(result.forces, result.feasible, reason)
-    candidates = [
-        hold_force_along_direction(normals, eta, f_moving, direction)
-        for direction in hold_force_directions(p_OCs_O, normals)
-    ]
-    feasible = [candidate for candidate in candidates if candidate.feasible]
-    if not feasible:
-        reasons = "; ".join(c.reason for c in candidates) or "no inward direction"
-        count = np.shape(f_moving)[0]
-        return HoldForce(np.full((count, 3), np.nan), False, reasons)
-    best = min(feasible, key=lambda candidate: candidate.cost)
-    return HoldForce(best.forces, True)
+
+    def __init__(self, p_OCs_O, normals, eta, method: str = "socp"):
+        if method not in HOLD_FORCE_METHODS:
+            raise ValueError(
+                f"method must be one of {', '.join(HOLD_FORCE_METHODS)}, got {method!r}"
+            )
+        self._method = method
+        if method == "socp":
+            self._program = OptimalHoldForceProgram(p_OCs_O, normals, eta)
+        else:
+            self._normals, self._eta = normals, eta
+            self._directions = hold_force_directions(p_OCs_O, normals)
+
+    def solve(self, f_moving) -> HoldForce:
+        """The hold force for moving forces ``f_moving`` (N, 3), N."""
+        if self._method == "socp":
+            result = self._program.solve(f_moving)
+            reason = "" if result.feasible else f"the SOCP found none ({result.status})"
+            return HoldForce(result.forces, result.feasible, reason)
+        candidates = [
+            hold_force_along_direction(self._normals, self._eta, f_moving, direction)
+            for direction in self._directions
+        ]
+        feasible = [candidate for candidate in candidates if candidate.feasible]
+        if not feasible:
+            reasons = "; ".join(c.reason for c in candidates) or "no inward direction"
+            count = np.shape(f_moving)[0]
+            return HoldForce(np.full((count, 3), np.nan), False, reasons)
+        best = min(feasible, key=lambda candidate: candidate.cost)
+        return HoldForce(best.forces, True)
+
+
+def hold_force(p_OCs_O, normals, eta, f_moving, method: str = "socp") -> HoldForce:
+    """The least hold force for moving forces ``f_moving`` by ``method``, once
+    (``HoldForceSolver``)."""
+    return HoldForceSolver(p_OCs_O, normals, eta, method).solve(f_moving)

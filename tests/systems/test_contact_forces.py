@@ -5,9 +5,12 @@ from hypothesis import strategies as st
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 
 from coopdrake.systems.contact_forces import (
+    HoldForceSolver,
+    OptimalHoldForceProgram,
     contact_wrenches,
     eta_from_mu,
     friction_cone_margin,
+    hold_force,
     hold_force_along_direction,
     hold_force_directions,
     moving_force_shares,
@@ -79,6 +82,24 @@ def test_socp_equals_the_paper_on_object_a():
     exact = optimal_hold_force(P_OCS_O, NORMALS, 0.5, SEC_5_1_MOVING)
     assert exact.feasible and exact.solver == "Clarabel"
     np.testing.assert_allclose(exact.forces, [[2.488, 0, 0], [-2.488, 0, 0]], atol=1e-3)
+
+
+def test_a_program_solved_again_equals_a_fresh_one_bit_for_bit():
+    # The cones of a built program are shifted in place for each moving force.
+    program = OptimalHoldForceProgram(P_OCS_O, NORMALS, 0.5)
+    first = program.solve(SEC_5_1_MOVING)
+    second = program.solve(SEC_5_2_MOVING)
+    np.testing.assert_array_equal(
+        second.forces, optimal_hold_force(P_OCS_O, NORMALS, 0.5, SEC_5_2_MOVING).forces
+    )
+    assert not np.array_equal(first.forces, second.forces)
+    for method in ("socp", "paper"):
+        solver = HoldForceSolver(P_OCS_O, NORMALS, 0.5, method)
+        solver.solve(SEC_5_1_MOVING)
+        np.testing.assert_array_equal(
+            solver.solve(SEC_5_2_MOVING).forces,
+            hold_force(P_OCS_O, NORMALS, 0.5, SEC_5_2_MOVING, method).forces,
+        )
 
 
 def test_an_inadmissible_contact_is_infeasible_for_both_methods():
