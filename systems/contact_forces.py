@@ -301,7 +301,8 @@ class OptimalHoldForceProgram:
     def __init__(self, p_OCs_O, normals, eta, R_WO=None):
         p_OCs_O = as_points(p_OCs_O, "p_OCs_O")
         count = p_OCs_O.shape[0]
-        normals, eta, _ = check_contacts(normals, eta, np.zeros((len(normals), 3)))
+        # No moving force yet: check_contacts gets a placeholder of its shape.
+        normals, eta, _ = check_contacts(normals, eta, np.zeros(np.shape(normals)))
         if normals.shape != p_OCs_O.shape:
             raise ValueError(
                 f"normals must have shape {p_OCs_O.shape}, one per point, got"

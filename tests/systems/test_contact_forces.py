@@ -102,6 +102,11 @@ def test_a_program_solved_again_equals_a_fresh_one_bit_for_bit():
         )
 
 
+def test_a_program_names_bad_normals():
+    with pytest.raises(ValueError, match=r"normals must have shape \(N, 3\)"):
+        OptimalHoldForceProgram(P_OCS_O, 5.0, 0.5)
+
+
 def test_an_inadmissible_contact_is_infeasible_for_both_methods():
     # Contact 2's normal is perpendicular to the squeeze line: no squeeze can
     # bring its force into the cone, and the null space is that line alone.
