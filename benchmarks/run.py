@@ -241,27 +241,36 @@ def system_step(quick: bool) -> dict:
     }
 
 
-def full_stack(quick: bool, *, profile: bool = False) -> dict:
-    """Case 2 of hold-beam against the C++ PidController hold, same plant."""
+def full_stack(quick: bool, *, profile: bool = False, runs: int = 3) -> dict:
+    """Case 2 of hold-beam against the C++ PidController hold, same plant.
+
+    Each of ``runs`` rounds times one whole run of the stack, then one of the
+    baseline; the report is the round of median ``wall_ratio`` (one round
+    alone swings by ~5 % with the machine's drift), with every round's ratio
+    beside it. ``profile`` profiles the first round's stack run.
+    """
     seconds = 2.0 if quick else 5.0
     scenario = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
-    stack = build_cooperative_stack(scenario)
-    simulator = Simulator(stack.diagram)
-    simulator.Initialize()
-    profiler = cProfile.Profile() if profile else None
-    start = time.perf_counter()
-    if profiler:
-        profiler.enable()
-    simulator.AdvanceTo(seconds)
-    if profiler:
-        profiler.disable()
-    wall = time.perf_counter() - start
-    baseline = pid_hold_simulator(scenario)
-    start = time.perf_counter()
-    baseline.AdvanceTo(seconds)
-    baseline_wall = time.perf_counter() - start
-    if profiler:
-        pstats.Stats(profiler, stream=sys.stdout).sort_stats("tottime").print_stats(12)
+    rounds = []
+    for round_index in range(runs):
+        simulator = Simulator(build_cooperative_stack(scenario).diagram)
+        simulator.Initialize()
+        profiler = cProfile.Profile() if profile and round_index == 0 else None
+        start = time.perf_counter()
+        if profiler:
+            profiler.enable()
+        simulator.AdvanceTo(seconds)
+        if profiler:
+            profiler.disable()
+        wall = time.perf_counter() - start
+        baseline = pid_hold_simulator(scenario)
+        start = time.perf_counter()
+        baseline.AdvanceTo(seconds)
+        rounds.append((wall, time.perf_counter() - start))
+        if profiler:
+            stats = pstats.Stats(profiler, stream=sys.stdout)
+            stats.sort_stats("tottime").print_stats(12)
+    wall, baseline_wall = median_round(rounds)
     return {
         "sim_seconds": seconds,
         "wall_seconds": wall,
@@ -269,7 +278,13 @@ def full_stack(quick: bool, *, profile: bool = False) -> dict:
         "baseline_wall_seconds": baseline_wall,
         "baseline_real_time_factor": seconds / baseline_wall,
         "wall_ratio": wall / baseline_wall,
+        "wall_ratio_rounds": [wall / baseline for wall, baseline in rounds],
     }
+
+
+def median_round(rounds):
+    """The (wall, baseline_wall) round of median wall ratio (an odd count)."""
+    return sorted(rounds, key=lambda walls: walls[0] / walls[1])[len(rounds) // 2]
 
 
 def step_walls(simulator, seconds: float, step: float = 1e-3) -> np.ndarray:
@@ -476,6 +491,9 @@ def control_budget(quick: bool) -> dict:
       (paired): the cost of the Python systems, ports and logging alone;
     - ``logging_us``: the stack logging every 10 ms less the same stack
       logging nothing (paired): loggers, wrist sensors and monitor.
+
+    ``run`` adds ``wall_ratio_floor``, 1 + ports_only_us over the baseline's
+    step: the static wall ratio with no control law beyond the baseline's.
     """
     from pydrake.math import RigidTransform
 
@@ -798,7 +816,10 @@ def format_table(results: dict) -> str:
         f" {stack['real_time_factor']:.2f}); C++ PidController baseline"
         f" {stack['baseline_wall_seconds']:.2f} s (factor"
         f" {stack['baseline_real_time_factor']:.2f}); wall ratio"
-        f" {stack['wall_ratio']:.2f}.",
+        f" {stack['wall_ratio']:.2f} (median of"
+        f" {len(stack['wall_ratio_rounds'])} rounds: "
+        + ", ".join(f"{ratio:.2f}" for ratio in stack["wall_ratio_rounds"])
+        + ").",
     ]
     for name, row in results["hold_force"].items():
         lines.append(
@@ -855,7 +876,9 @@ def format_table(results: dict) -> str:
         + " (the plant's step runs between); the stack with the baseline's law"
         f" in its controllers {budget['ports_only_us']:.0f} over the baseline"
         f" (Python systems, ports and logging alone); logging every 10 ms"
-        f" {budget['logging_us']:.0f}."
+        f" {budget['logging_us']:.0f}. With no control law beyond the"
+        " baseline's, the static wall ratio would already be"
+        f" {budget['wall_ratio_floor']:.2f}."
     )
     roundoff = results["roundoff_sensitivity"]
     lines.append(
@@ -900,6 +923,12 @@ def run(quick: bool, *, profile: bool = False) -> dict:
     compute = results["control_compute"]
     results["full_stack"]["wall_ratio_paired"] = compute["static"]["wall_ratio"]
     results["full_stack"]["wall_ratio_dynamic"] = compute["dynamic"]["wall_ratio"]
+    # The static ratio with the baseline's own law in the controllers: what
+    # the stack's Python systems and ports cost before any control law.
+    budget = results["control_budget"]
+    budget["wall_ratio_floor"] = 1.0 + (
+        budget["ports_only_us"] / compute["baseline_step_us"]
+    )
     results["targets"] = check_targets(results)
     return results
 

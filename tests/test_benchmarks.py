@@ -14,6 +14,7 @@ from benchmarks.run import (
     baseline_law_simulator,
     format_table,
     largest_change,
+    median_round,
     paired_step_walls,
     pid_hold_simulator,
     run,
@@ -41,6 +42,8 @@ def test_the_report_has_the_issue_s_shape(results):
     assert np.isclose(
         stack["wall_ratio"], stack["wall_seconds"] / stack["baseline_wall_seconds"]
     )
+    assert len(stack["wall_ratio_rounds"]) == 3
+    assert stack["wall_ratio"] == sorted(stack["wall_ratio_rounds"])[1]
     assert len(results["targets"]) == 12
     compute = results["control_compute"]
     for name in ("static", "dynamic", "squeeze"):
@@ -54,6 +57,10 @@ def test_the_report_has_the_issue_s_shape(results):
     assert set(budget["controller_in_loop_us"]) == {"arm1", "arm2"}
     assert min(budget["controller_in_loop_us"].values()) > 0
     assert {"controller_warm_us", "ports_only_us", "logging_us"} <= set(budget)
+    assert budget["wall_ratio_floor"] == pytest.approx(
+        (compute["baseline_step_us"] + budget["ports_only_us"])
+        / compute["baseline_step_us"]
+    )
     assert results["squeeze"]["real_time_factor"] > 0
     roundoff = results["roundoff_sensitivity"]
     assert 0.0 < roundoff["max_summary_change"] < 1e-3
@@ -109,3 +116,10 @@ def test_largest_change_finds_the_number_that_moved_most_and_skips_timings():
     first = {"a": 1.0, "b": [2.0, 3.0], "wall_seconds": 1.0, "name": "x"}
     second = {"a": 1.5, "b": [2.0, 5.0], "wall_seconds": 9.0, "name": "x"}
     assert largest_change(first, second) == (2.0, "/b[1]")
+
+
+def test_the_whole_run_ratio_is_that_of_the_median_round():
+    # Ratios 4, 2 and 6: the median round is the first one listed, and has
+    # neither the median wall nor the median baseline wall.
+    assert median_round([(1.0, 0.25), (2.0, 1.0), (12.0, 2.0)]) == (1.0, 0.25)
+    assert median_round([(4.0, 2.0)]) == (4.0, 2.0)
