@@ -9,6 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
+from benchmarks import instructions
 from benchmarks.run import (
     SIZES,
     baseline_law_simulator,
@@ -123,3 +124,51 @@ def test_the_whole_run_ratio_is_that_of_the_median_round():
     # neither the median wall nor the median baseline wall.
     assert median_round([(1.0, 0.25), (2.0, 1.0), (12.0, 2.0)]) == (1.0, 0.25)
     assert median_round([(4.0, 2.0)]) == (4.0, 2.0)
+
+
+SUMMARY = """==16742== Cachegrind, a cache and branch-prediction profiler
+==16742== I   refs:      4,870,373,559
+==16742== I1  misses:       18,741,203
+==16742== LLi misses:          596,338
+==16742== D   refs:      2,180,956,543  (1,383,632,836 rd   + 797,323,707 wr)
+==16742== D1  misses:       29,948,667  (   24,697,523 rd   +   5,251,144 wr)
+"""
+
+
+def test_cachegrind_summaries_are_read_exactly():
+    assert instructions.parse_summary(SUMMARY) == {
+        "instructions": 4_870_373_559,
+        "i1_misses": 18_741_203,
+        "d1_misses": 29_948_667,
+    }
+    with pytest.raises(ValueError, match="no 'D1  misses' line"):
+        instructions.parse_summary(SUMMARY.replace("D1  misses", "D1 hits"))
+
+
+def test_counts_per_step_are_net_of_the_run_with_no_steps(monkeypatch):
+    runs = {0: (1000, 10, 20), 300: (4000, 70, 50)}
+    keys = list(instructions.COUNTERS.values())
+    monkeypatch.setattr(
+        instructions,
+        "cachegrind_totals",
+        lambda case, steps: dict(zip(keys, runs[steps], strict=True)),
+    )
+    assert instructions.per_step("static", 300) == {
+        "instructions": 10.0,
+        "i1_misses": 0.2,
+        "d1_misses": 0.1,
+    }
+
+
+@pytest.mark.parametrize("case", instructions.CASES)
+def test_each_counted_case_warms_up_then_advances_its_steps(case):
+    reached = instructions.run_steps(case, 3)
+    assert reached == pytest.approx(instructions.WARM_UP_SECONDS + 3e-3, abs=1e-12)
+
+
+def test_counting_refuses_bad_cases_and_a_missing_valgrind(monkeypatch, capsys):
+    assert instructions.main(["static", "sideways"]) == 2
+    assert "['sideways']" in capsys.readouterr().err
+    monkeypatch.setattr(instructions.shutil, "which", lambda name: None)
+    assert instructions.main(["static"]) == 2
+    assert "valgrind is not on the PATH" in capsys.readouterr().err
