@@ -62,7 +62,10 @@ def run_steps(case: str, steps: int) -> float:
     # objects are frozen out of it, each step's young objects still collected.
     gc.collect()
     gc.freeze()
-    simulator.AdvanceTo(WARM_UP_SECONDS + steps * STEP_SECONDS)
+    try:
+        simulator.AdvanceTo(WARM_UP_SECONDS + steps * STEP_SECONDS)
+    finally:
+        gc.unfreeze()  # a caller in the same process keeps its collector
     return simulator.get_context().get_time()
 
 
