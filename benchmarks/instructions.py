@@ -23,8 +23,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from benchmarks.run import ROOT, machine
-from coopdrake.diagrams.runner import write_json
+from benchmarks.run import ROOT, machine, pid_hold_simulator
+from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
+from coopdrake.diagrams.experiments import capacity_drop_scenario
+from coopdrake.diagrams.runner import make_simulator, write_json
+from coopdrake.diagrams.scenario import Scenario
 
 CASES = ("static", "dynamic", "baseline")
 WARM_UP_SECONDS = 0.02
@@ -39,12 +42,6 @@ COUNTERS = {
 
 def make_case_simulator(case: str):
     """An initialized Simulator of ``case`` (see the module docstring)."""
-    from benchmarks.run import pid_hold_simulator
-    from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
-    from coopdrake.diagrams.experiments import capacity_drop_scenario
-    from coopdrake.diagrams.runner import make_simulator
-    from coopdrake.diagrams.scenario import Scenario
-
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=2.0)
     if case == "baseline":
         return pid_hold_simulator(hold)
