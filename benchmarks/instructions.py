@@ -25,9 +25,9 @@ from pathlib import Path
 
 from benchmarks.run import ROOT, machine, pid_hold_simulator
 from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
-from coopdrake.diagrams.experiments import capacity_drop_scenario
-from coopdrake.diagrams.runner import make_simulator, write_json
 from coopdrake.diagrams.scenario import Scenario
+from coopdrake.experiments.commands import capacity_drop_scenario
+from coopdrake.experiments.runner import make_simulator, write_json
 
 CASES = ("static", "dynamic", "baseline")
 WARM_UP_SECONDS = 0.02

@@ -382,13 +382,13 @@ def control_compute(quick: bool) -> dict:
     no C++ controller holds: its control compute is the sum of its systems'
     Calc times, and its per-step wall is reported beside.
     """
-    from coopdrake.diagrams.experiments import (
+    from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
+    from coopdrake.experiments.commands import (
         ContactOptions,
         capacity_drop_scenario,
         squeeze_box_scenario,
     )
-    from coopdrake.diagrams.runner import make_simulator
-    from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
+    from coopdrake.experiments.runner import make_simulator
 
     seconds = 2.0 if quick else 5.0
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
@@ -469,7 +469,7 @@ def controllers_replaced_by(controller_class):
 def baseline_law_simulator(scenario: Scenario) -> Simulator:
     """An initialized Simulator of the stack of ``scenario`` whose controllers
     run the baseline's law (``_BaselineLawHold``)."""
-    from coopdrake.diagrams.runner import make_simulator
+    from coopdrake.experiments.runner import make_simulator
 
     with controllers_replaced_by(_BaselineLawHold):
         stack = build_cooperative_stack(scenario)
@@ -497,7 +497,7 @@ def control_budget(quick: bool) -> dict:
     """
     from pydrake.math import RigidTransform
 
-    from coopdrake.diagrams.runner import make_simulator
+    from coopdrake.experiments.runner import make_simulator
 
     seconds = 2.0 if quick else 4.0
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
@@ -603,7 +603,7 @@ def roundoff_sensitivity(quick: bool) -> dict:
     a tolerance, so a change this small still shows in the summary; it is the
     floor below which "results unchanged" cannot be asked of a law whose
     arithmetic is reordered."""
-    from coopdrake.diagrams.runner import simulate_case
+    from coopdrake.experiments.runner import simulate_case
 
     seconds = 1.0 if quick else 2.0
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
@@ -616,8 +616,8 @@ def roundoff_sensitivity(quick: bool) -> dict:
 
 def squeeze_case(quick: bool) -> dict:
     """The default squeeze-box case (box, SOCP, margin 1.5): its speed."""
-    from coopdrake.diagrams.experiments import ContactOptions, squeeze_box_scenario
     from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
+    from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 
     seconds = 2.0 if quick else 4.0
     scenario = squeeze_box_scenario(Scenario(duration=seconds), ContactOptions())
@@ -645,7 +645,7 @@ def sweep_throughput(quick: bool) -> dict:
 
     from dask.distributed import Client, LocalCluster
 
-    from coopdrake.diagrams.sweep import load_sweep, run_case_task
+    from coopdrake.experiments.sweep import load_sweep, run_case_task
 
     count, seconds = (4, 1.0) if quick else (8, 2.0)
     with tempfile.TemporaryDirectory() as folder:

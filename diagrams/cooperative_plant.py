@@ -37,7 +37,7 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.solvers import SnoptSolver, SolverOptions
 
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.scenario import ArmConfig, Scenario
 from coopdrake.models import configure_parser
 from coopdrake.systems.grasp_wrench_sensor import GraspWrenchSensor
 from coopdrake.systems.wrench_convention import rotated_to_drake_order
@@ -92,6 +92,8 @@ class CooperativePlant:
     p_OGs_O: np.ndarray
     object_mass: float
     I_OO_O: np.ndarray
+    # Gravity (m/s^2, in W), read from the plant.
+    gravity_W: np.ndarray
     # Point contacts only: the contact points on the faces (N, 3), m, and
     # their inner unit normals (N, 3), in O; X_OGs are then the fingertip
     # centers' targets.
@@ -169,37 +171,22 @@ def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: st
             the joints it pins at their limits.
     """
     tool = controller_plant.GetFrameByName(TOOL_FRAME)
-    world = controller_plant.world_frame()
     q_nominal = np.asarray(q_nominal, dtype=float)
     if q_nominal.shape != (controller_plant.num_positions(),):
         raise ValueError(
             f"{name}.q_nominal must have {controller_plant.num_positions()} entries,"
             f" got {q_nominal.size}"
         )
-    ik = InverseKinematics(controller_plant, with_joint_limits=True)
-    q = ik.q()
-    p_target = X_WT_target.translation()
-    ik.AddPositionConstraint(tool, np.zeros(3), world, p_target, p_target)
-    ik.AddOrientationConstraint(
-        tool, RigidTransform().rotation(), world, X_WT_target.rotation(), 0.0
-    )
-    prog = ik.get_mutable_prog()
-    prog.AddQuadraticErrorCost(np.eye(q_nominal.size), q_nominal, q)
-    prog.SetInitialGuess(q, q_nominal)
-    solver = SnoptSolver()
-    options = SolverOptions()
-    options.SetOption(solver.solver_id(), "Major feasibility tolerance", 1e-12)
-    options.SetOption(solver.solver_id(), "Major optimality tolerance", 1e-9)
-    result = solver.Solve(prog, None, options)
+    result, q = _grasp_ik(controller_plant, tool, X_WT_target, q_nominal)
     lower = controller_plant.GetPositionLowerLimits()
     upper = controller_plant.GetPositionUpperLimits()
-    q_solution = _polish_grasp(
-        controller_plant, tool, X_WT_target, result.GetSolution(q), lower, upper
-    )
+    q_solution = _polish_grasp(controller_plant, tool, X_WT_target, q, lower, upper)
     context = controller_plant.CreateDefaultContext()
     controller_plant.SetPositions(context, q_solution)
     X_WT = tool.CalcPoseInWorld(context)
-    position_error = float(np.linalg.norm(X_WT.translation() - p_target))
+    position_error = float(
+        np.linalg.norm(X_WT.translation() - X_WT_target.translation())
+    )
     angle_error = float(
         X_WT.rotation().InvertAndCompose(X_WT_target.rotation()).ToAngleAxis().angle()
     )
@@ -216,6 +203,28 @@ def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: st
         f" best configuration misses it by {position_error:.3g} m and"
         f" {angle_error:.3g} rad{_joints_at_limits(q_solution, lower, upper)}"
     )
+
+
+def _grasp_ik(controller_plant, tool, X_WT_target, q_nominal):
+    """SNOPT on the grasp as an exact constraint with a posture cost toward
+    q_nominal, within the joint limits; (its result, its q)."""
+    world = controller_plant.world_frame()
+    ik = InverseKinematics(controller_plant, with_joint_limits=True)
+    q = ik.q()
+    p_target = X_WT_target.translation()
+    ik.AddPositionConstraint(tool, np.zeros(3), world, p_target, p_target)
+    ik.AddOrientationConstraint(
+        tool, RigidTransform().rotation(), world, X_WT_target.rotation(), 0.0
+    )
+    prog = ik.get_mutable_prog()
+    prog.AddQuadraticErrorCost(np.eye(q_nominal.size), q_nominal, q)
+    prog.SetInitialGuess(q, q_nominal)
+    solver = SnoptSolver()
+    options = SolverOptions()
+    options.SetOption(solver.solver_id(), "Major feasibility tolerance", 1e-12)
+    options.SetOption(solver.solver_id(), "Major optimality tolerance", 1e-9)
+    result = solver.Solve(prog, None, options)
+    return result, result.GetSolution(q)
 
 
 def _joints_at_limits(q, lower, upper, tolerance: float = 1e-6) -> str:
@@ -316,121 +325,32 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
     default pose is ``scenario.X_WO``, at rest. With ``scenario.object_mass``
     the plant's defaults keep the model's mass: call
     ``CooperativePlant.set_object_inertia`` on each plant context
-    (``CooperativeStack.create_context`` does).
+    (``Stack.create_context`` does).
     """
-    contact = scenario.contact
-    if contact is None:
-        config = MultibodyPlantConfig(
-            time_step=scenario.time_step, discrete_contact_approximation="lagged"
-        )
-    else:
-        config = MultibodyPlantConfig(
-            time_step=scenario.time_step,
-            discrete_contact_approximation="sap",
-            contact_model="point",
-        )
-    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant, scene_graph = AddMultibodyPlant(_plant_config(scenario), builder)
     parser = configure_parser(Parser(plant))
-    object_instance = _add_model(parser, scenario.object_model, "object_model")
-    bodies = plant.GetBodyIndices(object_instance)
-    if len(bodies) != 1:
-        raise ValueError(
-            f"object_model must hold one body, {scenario.object_model} has"
-            f" {len(bodies)}"
-        )
-    object_body = plant.get_body(bodies[0])
-    plant.RenameModelInstance(object_instance, "object")
-
-    instances = []
-    for config_arm in scenario.arms:
-        instance = _add_model(parser, config_arm.model, f"{config_arm.name}.model")
-        plant.RenameModelInstance(instance, config_arm.name)
-        plant.WeldFrames(
-            plant.world_frame(),
-            plant.GetFrameByName(BASE_LINK, instance),
-            config_arm.X_WA.GetDeterministicValue(),
-        )
-        instances.append(instance)
-
+    object_body = _add_object(plant, parser, scenario)
+    instances = [_add_arm(plant, parser, arm) for arm in scenario.arms]
     X_WO = scenario.X_WO.GetDeterministicValue()
-    X_OGs = grasp_frames(plant, object_instance, scenario)
-    p_OCs_O = normals_O = None
-    if contact is None:
-        for instance, X_OG in zip(instances, X_OGs, strict=True):
-            tool = plant.GetFrameByName(TOOL_FRAME, instance)
-            plant.AddWeldConstraint(
-                tool.body(), tool.GetFixedPoseInBodyFrame(), object_body, X_OG
-            )
+    X_OGs = grasp_frames(plant, object_body.model_instance(), scenario)
+    contacts = None
+    if scenario.contact is None:
+        _weld_grasps(plant, instances, object_body, X_OGs)
     else:
-        # Contact frames: origin on the face, z along its inner normal. The
-        # fingertip center goes one radius outside, the tool aligned with O.
-        p_OCs_O = np.array([X_OC.translation() for X_OC in X_OGs])
-        normals_O = np.array([X_OC.rotation().matrix()[:, 2] for X_OC in X_OGs])
-        X_OGs = [
-            RigidTransform(p_OC - contact.fingertip_radius * normal)
-            for p_OC, normal in zip(p_OCs_O, normals_O, strict=True)
-        ]
-        set_friction(plant, scene_graph, contact.mu)
+        contacts = _fingertip_contacts(X_OGs, scenario.contact.fingertip_radius)
+        X_OGs = contacts.X_OFs
+        set_friction(plant, scene_graph, scenario.contact.mu)
     plant.Finalize()
-    _filter_collisions(
-        plant,
-        scene_graph,
-        instances,
-        object_body,
-        DISTAL_LINKS if contact is None else FINGERTIP_DISTAL_LINKS,
-    )
-
-    inertia = object_body.default_spatial_inertia()
-    # scenario.object_mass scales the mass and the inertia alike.
-    mass_scale = (
-        1.0
-        if scenario.object_mass is None
-        else scenario.object_mass / inertia.get_mass()
-    )
-    if np.linalg.norm(inertia.get_com()) > 1e-9:
-        raise ValueError(
-            f"object_model: the body frame must be at the center of mass, it is"
-            f" {inertia.get_com().tolist()} m away"
-        )
+    distal = DISTAL_LINKS if scenario.contact is None else FINGERTIP_DISTAL_LINKS
+    _filter_collisions(plant, scene_graph, instances, object_body, distal)
+    object_mass, I_OO_O = _object_inertia(object_body, scenario)
     plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO)
-
-    arms = []
-    for index, (config_arm, instance, X_OG) in enumerate(
-        zip(scenario.arms, instances, X_OGs, strict=True)
-    ):
-        controller_plant = make_controller_plant(scenario, index)
-        q0, position_error, angle_error = solve_grasp_configuration(
-            controller_plant, X_WO @ X_OG, config_arm.q_nominal, config_arm.name
+    arms = [
+        _add_arm_handles(
+            builder, plant, scenario, index, instance, X_WO @ X_OG, object_body
         )
-        plant.SetDefaultPositions(instance, q0)
-        sensor = builder.AddNamedSystem(
-            f"{config_arm.name}.wrist_sensor",
-            GraspWrenchSensor(
-                plant,
-                plant.GetJointByName(SENSOR_JOINT, instance),
-                plant.GetFrameByName(TOOL_FRAME, instance),
-                object_body,
-            ),
-        )
-        builder.Connect(
-            plant.get_reaction_forces_output_port(),
-            sensor.get_input_port_reaction_forces(),
-        )
-        builder.Connect(
-            plant.get_body_poses_output_port(), sensor.get_input_port_body_poses()
-        )
-        arms.append(
-            ArmHandles(
-                name=config_arm.name,
-                model_instance=instance,
-                controller_plant=controller_plant,
-                tool_frame=plant.GetFrameByName(TOOL_FRAME, instance),
-                q0=q0,
-                grasp_error_m=position_error,
-                grasp_error_rad=angle_error,
-                sensor=sensor,
-            )
-        )
+        for index, (instance, X_OG) in enumerate(zip(instances, X_OGs, strict=True))
+    ]
     return CooperativePlant(
         plant=plant,
         scene_graph=scene_graph,
@@ -439,10 +359,143 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
         X_WO=X_WO,
         X_OGs=X_OGs,
         p_OGs_O=np.array([X_OG.translation() for X_OG in X_OGs]),
-        object_mass=inertia.get_mass() * mass_scale,
-        I_OO_O=inertia.CalcRotationalInertia().CopyToFullMatrix3() * mass_scale,
-        p_OCs_O=p_OCs_O,
-        normals_O=normals_O,
+        object_mass=object_mass,
+        I_OO_O=I_OO_O,
+        gravity_W=np.array(plant.gravity_field().gravity_vector()),
+        p_OCs_O=None if contacts is None else contacts.p_OCs_O,
+        normals_O=None if contacts is None else contacts.normals_O,
+    )
+
+
+def _plant_config(scenario: Scenario) -> MultibodyPlantConfig:
+    """Welded grasps: SAP's lagged approximation (weld constraints need SAP);
+    point contacts: SAP with point contact."""
+    if scenario.contact is None:
+        return MultibodyPlantConfig(
+            time_step=scenario.time_step, discrete_contact_approximation="lagged"
+        )
+    return MultibodyPlantConfig(
+        time_step=scenario.time_step,
+        discrete_contact_approximation="sap",
+        contact_model="point",
+    )
+
+
+def _add_object(plant, parser, scenario: Scenario):
+    """The object's one body, its model instance renamed ``object``."""
+    instance = _add_model(parser, scenario.object_model, "object_model")
+    bodies = plant.GetBodyIndices(instance)
+    if len(bodies) != 1:
+        raise ValueError(
+            f"object_model must hold one body, {scenario.object_model} has"
+            f" {len(bodies)}"
+        )
+    plant.RenameModelInstance(instance, "object")
+    return plant.get_body(bodies[0])
+
+
+def _add_arm(plant, parser, arm: ArmConfig):
+    """Arm ``arm``'s model instance (renamed after it), its base welded at X_WA."""
+    instance = _add_model(parser, arm.model, f"{arm.name}.model")
+    plant.RenameModelInstance(instance, arm.name)
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName(BASE_LINK, instance),
+        arm.X_WA.GetDeterministicValue(),
+    )
+    return instance
+
+
+def _weld_grasps(plant, instances, object_body, X_OGs) -> None:
+    """Each tool frame welded to its grasp frame by a SAP weld constraint."""
+    for instance, X_OG in zip(instances, X_OGs, strict=True):
+        tool = plant.GetFrameByName(TOOL_FRAME, instance)
+        plant.AddWeldConstraint(
+            tool.body(), tool.GetFixedPoseInBodyFrame(), object_body, X_OG
+        )
+
+
+@dataclass
+class FingertipContacts:
+    """Point-contact grasps, from the object's contact frames (origin on the
+    face, z along its inner normal): the contact points p_OCs_O (N, 3, m),
+    the inner unit normals normals_O (N, 3) and the fingertip centers'
+    targets X_OFs (one radius outside, the tool aligned with O)."""
+
+    p_OCs_O: np.ndarray
+    normals_O: np.ndarray
+    X_OFs: list[RigidTransform]
+
+
+def _fingertip_contacts(X_OCs, radius: float) -> FingertipContacts:
+    p_OCs_O = np.array([X_OC.translation() for X_OC in X_OCs])
+    normals_O = np.array([X_OC.rotation().matrix()[:, 2] for X_OC in X_OCs])
+    X_OFs = [
+        RigidTransform(p_OC - radius * normal)
+        for p_OC, normal in zip(p_OCs_O, normals_O, strict=True)
+    ]
+    return FingertipContacts(p_OCs_O, normals_O, X_OFs)
+
+
+def _object_inertia(object_body, scenario: Scenario) -> tuple[float, np.ndarray]:
+    """The object's true mass (kg) and rotational inertia I_OO_O (kg m^2):
+    the model's, both scaled by ``scenario.object_mass`` when it is set.
+
+    Raises:
+        ValueError: when the body frame is not at the center of mass.
+    """
+    inertia = object_body.default_spatial_inertia()
+    if np.linalg.norm(inertia.get_com()) > 1e-9:
+        raise ValueError(
+            f"object_model: the body frame must be at the center of mass, it is"
+            f" {inertia.get_com().tolist()} m away"
+        )
+    mass_scale = (
+        1.0
+        if scenario.object_mass is None
+        else scenario.object_mass / inertia.get_mass()
+    )
+    return (
+        inertia.get_mass() * mass_scale,
+        inertia.CalcRotationalInertia().CopyToFullMatrix3() * mass_scale,
+    )
+
+
+def _add_arm_handles(builder, plant, scenario, index: int, instance, X_WG, object_body):
+    """Arm ``index``'s controller plant, grasp configuration q0 (set as the
+    plant's default) and ``<arm>.wrist_sensor``, as ArmHandles."""
+    config_arm = scenario.arms[index]
+    controller_plant = make_controller_plant(scenario, index)
+    q0, position_error, angle_error = solve_grasp_configuration(
+        controller_plant, X_WG, config_arm.q_nominal, config_arm.name
+    )
+    plant.SetDefaultPositions(instance, q0)
+    tool_frame = plant.GetFrameByName(TOOL_FRAME, instance)
+    sensor = builder.AddNamedSystem(
+        f"{config_arm.name}.wrist_sensor",
+        GraspWrenchSensor(
+            plant,
+            plant.GetJointByName(SENSOR_JOINT, instance),
+            tool_frame,
+            object_body,
+        ),
+    )
+    builder.Connect(
+        plant.get_reaction_forces_output_port(),
+        sensor.get_input_port_reaction_forces(),
+    )
+    builder.Connect(
+        plant.get_body_poses_output_port(), sensor.get_input_port_body_poses()
+    )
+    return ArmHandles(
+        name=config_arm.name,
+        model_instance=instance,
+        controller_plant=controller_plant,
+        tool_frame=tool_frame,
+        q0=q0,
+        grasp_error_m=position_error,
+        grasp_error_rad=angle_error,
+        sensor=sensor,
     )
 
 

@@ -10,6 +10,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from coopdrake.diagrams.files import atomic_write, write_text
+
 RENDER_NOTE = "render it with: dot -Tsvg {dot} -o {svg} (Graphviz)"
 
 
@@ -29,20 +31,32 @@ def export_graph(system, path_stem, *, max_depth: int | None = None) -> dict:
     return _write_graph(system.GetGraphvizString(**options), Path(path_stem))
 
 
+class _RenderError(Exception):
+    """Graphviz's dot failed on a graph."""
+
+
+def _render(renderer: str, dot_path: Path, svg_path: Path) -> None:
+    result = subprocess.run(
+        [renderer, "-Tsvg", str(dot_path), "-o", str(svg_path)],
+        capture_output=True,
+        text=True,
+    )
+    if result.returncode != 0:
+        raise _RenderError(result.stderr)
+
+
 def _write_graph(dot_text: str, stem: Path) -> dict:
     stem.parent.mkdir(parents=True, exist_ok=True)
     dot_path = stem.with_suffix(".dot")
     svg_path = stem.with_suffix(".svg")
-    dot_path.write_text(dot_text)
+    write_text(dot_path, dot_text)
     renderer = shutil.which("dot")
     if renderer is not None:
-        result = subprocess.run(
-            [renderer, "-Tsvg", str(dot_path), "-o", str(svg_path)],
-            capture_output=True,
-            text=True,
-        )
-        if result.returncode == 0:
+        try:
+            atomic_write(svg_path, lambda path: _render(renderer, dot_path, path))
             return {"dot": dot_path, "svg": svg_path, "note": None}
+        except _RenderError:
+            pass
     note = RENDER_NOTE.format(dot=dot_path, svg=svg_path)
     if renderer is None:
         note = f"Graphviz's dot is not installed; {note}"

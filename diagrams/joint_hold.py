@@ -21,21 +21,21 @@ from coopdrake.diagrams.cooperative_plant import (
     build_cooperative_plant,
     holding_torques,
 )
-from coopdrake.diagrams.cooperative_stack import resolve_scenario
+from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.visualization import add_recording_visualizer
 from coopdrake.systems.static_allocation import allocate_wrench
 
-#: Standard gravity (m/s^2) for the object's weight, as in the paper.
-GRAVITY = 9.81
 #: Default joint PD gains of the hold: N·m/rad and N·m·s/rad.
 HOLD_KP = 100.0
 HOLD_KD = 10.0
 
 
-def hold_at_rest_wrench(object_mass: float) -> np.ndarray:
-    """h_o = (0, 0, m g, 0, 0, 0): the wrench that holds the object at rest."""
-    return np.array([0.0, 0.0, object_mass * GRAVITY, 0.0, 0.0, 0.0])
+def hold_at_rest_wrench(object_mass: float, gravity_W) -> np.ndarray:
+    """h_o = (-m g_W; 0): the wrench that holds the object of ``object_mass``
+    (kg) at rest against gravity ``gravity_W`` (m/s^2, in W) when O is
+    aligned with W."""
+    return np.concatenate((-object_mass * np.asarray(gravity_W), np.zeros(3)))
 
 
 def holding_feedforward(cooperative: CooperativePlant, scenario: Scenario) -> list:
@@ -43,7 +43,7 @@ def holding_feedforward(cooperative: CooperativePlant, scenario: Scenario) -> li
     the static torque of its share of h_o at q0 (beta and lam of the
     resolved ``scenario``), as ``holding_torques``."""
     h = allocate_wrench(
-        hold_at_rest_wrench(cooperative.object_mass),
+        hold_at_rest_wrench(cooperative.object_mass, cooperative.gravity_W),
         cooperative.p_OGs_O,
         scenario.beta,
         scenario.compensation_weights,
@@ -82,30 +82,7 @@ def build_joint_hold_diagram(
     cooperative = build_cooperative_plant(builder, scenario)
     feedforward_torques = holding_feedforward(cooperative, scenario)
     for index, arm in enumerate(cooperative.arms):
-        joints = arm.num_joints
-        pid = builder.AddNamedSystem(
-            f"{arm.name}.pid",
-            PidController(np.full(joints, kp), np.zeros(joints), np.full(joints, kd)),
-        )
-        desired = builder.AddNamedSystem(
-            f"{arm.name}.desired_state",
-            ConstantVectorSource(np.concatenate((arm.q0, np.zeros(joints)))),
-        )
-        feedforward = builder.AddNamedSystem(
-            f"{arm.name}.feedforward",
-            ConstantVectorSource(feedforward_torques[index]),
-        )
-        total = builder.AddNamedSystem(f"{arm.name}.torque", Adder(2, joints))
-        builder.Connect(
-            cooperative.get_output_port_arm_state(index),
-            pid.get_input_port_estimated_state(),
-        )
-        builder.Connect(desired.get_output_port(), pid.get_input_port_desired_state())
-        builder.Connect(pid.get_output_port_control(), total.get_input_port(0))
-        builder.Connect(feedforward.get_output_port(), total.get_input_port(1))
-        builder.Connect(
-            total.get_output_port(), cooperative.get_input_port_arm_actuation(index)
-        )
+        _add_joint_hold(builder, cooperative, index, kp, kd, feedforward_torques[index])
         builder.ExportOutput(
             cooperative.get_output_port_arm_state(index), f"{arm.name}.state"
         )
@@ -123,3 +100,32 @@ def build_joint_hold_diagram(
     diagram = builder.Build()
     diagram.set_name("cooperative_plant_hold")
     return JointHoldDiagram(diagram, cooperative, visualizer)
+
+
+def _add_joint_hold(builder, cooperative, index: int, kp, kd, tau_ff) -> None:
+    """Arm ``index`` driven by ``<arm>.pid`` about its q0 plus the constant
+    ``<arm>.feedforward`` tau_ff (N·m), summed in ``<arm>.torque``."""
+    arm = cooperative.arms[index]
+    joints = arm.num_joints
+    pid = builder.AddNamedSystem(
+        f"{arm.name}.pid",
+        PidController(np.full(joints, kp), np.zeros(joints), np.full(joints, kd)),
+    )
+    desired = builder.AddNamedSystem(
+        f"{arm.name}.desired_state",
+        ConstantVectorSource(np.concatenate((arm.q0, np.zeros(joints)))),
+    )
+    feedforward = builder.AddNamedSystem(
+        f"{arm.name}.feedforward", ConstantVectorSource(tau_ff)
+    )
+    total = builder.AddNamedSystem(f"{arm.name}.torque", Adder(2, joints))
+    builder.Connect(
+        cooperative.get_output_port_arm_state(index),
+        pid.get_input_port_estimated_state(),
+    )
+    builder.Connect(desired.get_output_port(), pid.get_input_port_desired_state())
+    builder.Connect(pid.get_output_port_control(), total.get_input_port(0))
+    builder.Connect(feedforward.get_output_port(), total.get_input_port(1))
+    builder.Connect(
+        total.get_output_port(), cooperative.get_input_port_arm_actuation(index)
+    )

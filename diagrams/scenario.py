@@ -17,10 +17,18 @@ from pathlib import Path
 
 import yaml
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import GetIntegrationSchemes
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from coopdrake.diagrams.config_yaml import (
+    compose,
+    load_typed,
+    mapping_get,
+    mapping_pop,
+    override_node,
+)
 from coopdrake.models import model_url
+from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
 
 
 def _transform(x: float, y: float, z: float) -> Transform:
@@ -94,18 +102,43 @@ class LimitChange:
 
 
 @dataclass
+class ConfigurationLimits:
+    """Wrench limits from each arm's configuration: its PayloadLimits
+    (Jacobian and effort limits, errata item 4) on its believed controller
+    plant. ``limits: configuration`` is shorthand for ``!ConfigurationLimits
+    {}``."""
+
+
+@dataclass
+class ScriptedLimits:
+    """Wrench limits given as a script: values at t = 0 and scheduled
+    changes. ``limits: scripted`` (with ``initial_limits`` and
+    ``limit_changes`` beside it) is the shorthand of earlier files."""
+
+    # Limits at t = 0, (6N,), N and N·m; per arm (f; t).
+    initial_limits: list[float] = field(default_factory=list)
+    limit_changes: list[LimitChange] = field(default_factory=list)
+
+    @property
+    def changes_end(self) -> float:
+        """When the last scripted change is complete (s); 0 with none."""
+        return max(
+            [change.start + change.duration for change in self.limit_changes] or [0.0]
+        )
+
+
+#: The wrench-limit models of the dynamic allocator, by YAML tag.
+LimitsConfig = ConfigurationLimits | ScriptedLimits
+
+
+@dataclass
 class DynamicAllocationConfig:
     """The dynamic allocator (eq. 20); absent means static allocation only."""
 
     # Gain K (1/s, times I) and margin epsilon of eq. (18).
     K: float = 100.0
     epsilon: float = 0.05
-    # "configuration": limits from each arm's Jacobian and effort limits
-    # (PayloadLimits); "scripted": initial_limits plus limit_changes.
-    limits: str = "configuration"
-    # Scripted limits at t = 0, (6N,), N and N·m; per arm (f; t).
-    initial_limits: list[float] = field(default_factory=list)
-    limit_changes: list[LimitChange] = field(default_factory=list)
+    limits: LimitsConfig = field(default_factory=ConfigurationLimits)
 
 
 @dataclass
@@ -133,7 +166,8 @@ class ContactConfig:
     mu: float = 0.6
     allocator_mu: float | None = None
     # Hold force: "socp" (exact, problem 7) or "paper" (Sec. 3), times the
-    # hold margin.
+    # hold margin. A plain name, as Drake's own config structs name a
+    # parameterless choice (MultibodyPlantConfig's contact approximation).
     method: str = "socp"
     hold_margin: float = 1.5
     # Radius of the fingertip spheres (m), as in the arm models.
@@ -205,7 +239,7 @@ class RobustnessConfig:
 
 @dataclass
 class ChecksConfig:
-    """Limits of the checks every case evaluates (``diagrams/checks.py``)."""
+    """Limits of the checks every case evaluates (``experiments/checks.py``)."""
 
     # Joint torques may be clipped only during this first stretch (s).
     torque_clip_grace_s: float = 0.2
@@ -225,6 +259,18 @@ class ChecksConfig:
     lyapunov_rise: float = 1e-9
 
 
+def default_simulator_config() -> SimulatorConfig:
+    """Fixed-step explicit Euler at 1 ms, publishing only at the loggers'
+    periods. (Drake's own default, error-controlled RK3, would change the
+    dynamic allocator's results and cost three derivative calls a step.)"""
+    return SimulatorConfig(
+        integration_scheme="explicit_euler",
+        max_step_size=1e-3,
+        use_error_control=False,
+        publish_every_time_step=False,
+    )
+
+
 @dataclass(eq=False)
 class Scenario:
     """The whole cooperative set-up; defaults: Sec. V (IROS'15).
@@ -239,9 +285,10 @@ class Scenario:
     X_WO: Transform = field(default_factory=lambda: _transform(0.45, 0.0, 0.4))
     # Load shares beta (sum 1, each in (0, 1)) and compensation weights
     # lambda (sum 1, each in [0, 1]; empty: lambda = beta).
-    # An empty beta means the zero-offset weights of Proposition 1 (for the
-    # Sec. V beam: 0.5, 0.5).
-    beta: list[float] = field(default_factory=list)
+    # Not set (None) or empty, beta means the zero-offset weights of
+    # Proposition 1 (for the Sec. V beam: 0.5, 0.5); hold-beam runs its
+    # three Sec. V distributions only while beta is not set.
+    beta: list[float] | None = None
     lam: list[float] = field(default_factory=list)
     # The object's true mass (kg), its inertia scaled with it; None: the
     # model's.
@@ -253,9 +300,9 @@ class Scenario:
     # Simulated time (s), plant time step (s).
     duration: float = 5.0
     time_step: float = 1e-3
-    # Integrator for continuous states (the dynamic allocator) and its step.
-    integrator: str = "explicit_euler"
-    integrator_step: float = 1e-3
+    # Drake's simulator settings (ApplySimulatorConfig); the integrator
+    # advances the continuous states (the dynamic allocator).
+    simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
     # Sampling period of the loggers (s).
     log_period: float = 0.01
     checks: ChecksConfig = field(default_factory=ChecksConfig)
@@ -290,12 +337,13 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
     """Loads and validates a Scenario from a YAML file (or string).
 
     Defaults fill what the YAML leaves out. A model given as a file path
-    (not a URL) becomes a file:// URL, relative to the file's folder.
+    (not a URL) becomes a file:// URL, relative to the file's folder. Files
+    written for earlier schemas load too (``upgrade_legacy_keys``).
 
     Raises:
         ValueError: one line naming the file and the problem: a missing file,
-            malformed YAML, unknown keys, wrong types, or a value that
-            ``validate_scenario`` rejects.
+            malformed YAML, an unknown key or tag (with its dotted path), a
+            wrong type, or a value that ``validate_scenario`` rejects.
     """
     source = "scenario data" if filename is None else f"scenario file {filename}"
     try:
@@ -303,10 +351,12 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
             path = Path(filename)
             if not path.is_file():
                 raise ValueError("no such file")
-            scenario = yaml_load_typed(schema=Scenario, filename=str(path))
+            data = path.read_text()
+        node = compose(data or "")
+        upgrade_legacy_keys(node)
+        scenario = load_typed(Scenario, node)
+        if filename is not None:
             _resolve_model_paths(scenario, path.resolve().parent)
-        else:
-            scenario = yaml_load_typed(schema=Scenario, data=data or "{}")
         validate_scenario(scenario)
     except yaml.YAMLError as error:
         raise ValueError(f"{source}: {yaml_error_message(error)}") from error
@@ -314,6 +364,80 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
         message = " ".join(str(error).split())
         raise ValueError(f"{source}: {message}") from error
     return scenario
+
+
+def with_overrides(base: Scenario, overrides: dict) -> Scenario:
+    """``base`` with each dotted path of ``overrides`` set (path -> plain
+    value: ``{"duration": 2.0, "arms.1.X_WA.translation": [0, 0.4, 0]}``),
+    layered by ``yaml_load_typed(..., defaults=base)`` and validated.
+
+    An optional block that ``base`` lacks (``carry``) starts from its
+    defaults; a tagged one keeps its tag.
+
+    Raises:
+        ValueError: naming the path and the problem.
+    """
+    if not overrides:
+        return base
+    node = override_node(base, overrides)
+    upgrade_legacy_keys(node)
+    scenario = load_typed(Scenario, node, defaults=base)
+    validate_scenario(scenario)
+    return scenario
+
+
+#: Keys of earlier schemas that no longer load, and what replaced them.
+REMOVED_KEYS = {
+    "integrator": "simulator_config: {integration_scheme: ..., max_step_size: ...}",
+    "integrator_step": "simulator_config: {max_step_size: ...}",
+}
+#: Shorthand names of the limit models (earlier files: ``limits: scripted``).
+LIMITS_SHORTHANDS = {
+    "configuration": "!ConfigurationLimits",
+    "scripted": "!ScriptedLimits",
+}
+
+
+def upgrade_legacy_keys(node) -> None:
+    """Rewrites, in place, a composed scenario written for an earlier schema.
+
+    ``dynamic_allocation.limits: configuration`` becomes ``!ConfigurationLimits
+    {}``; ``limits: scripted`` with ``initial_limits`` and ``limit_changes``
+    beside it becomes ``!ScriptedLimits {initial_limits, limit_changes}``.
+
+    Raises:
+        ValueError: for a removed key (``integrator``: one line naming
+            ``simulator_config``), or an unknown limits shorthand.
+    """
+    for key, replacement in REMOVED_KEYS.items():
+        if mapping_get(node, key) is not None:
+            raise ValueError(f"{key}: removed; use Drake's {replacement}")
+    allocation = mapping_get(node, "dynamic_allocation")
+    if not isinstance(allocation, yaml.MappingNode):
+        return
+    limits = mapping_get(allocation, "limits")
+    if not isinstance(limits, yaml.ScalarNode) or limits.tag.startswith("!"):
+        return
+    tag = LIMITS_SHORTHANDS.get(limits.value)
+    if tag is None:
+        raise ValueError(
+            f"dynamic_allocation.limits must be one of {', '.join(LIMITS_SHORTHANDS)}"
+            f" or a tagged block ({', '.join(LIMITS_SHORTHANDS.values())}), got"
+            f" {limits.value!r}"
+        )
+    moved = []
+    for key in ("initial_limits", "limit_changes"):
+        value = mapping_pop(allocation, key)
+        if value is not None:
+            moved.append((yaml.ScalarNode("tag:yaml.org,2002:str", key), value))
+    if moved and tag != "!ScriptedLimits":
+        raise ValueError(
+            "dynamic_allocation: initial_limits and limit_changes belong to"
+            " limits: !ScriptedLimits"
+        )
+    limits_index = [key.value for key, _ in allocation.value].index("limits")
+    key_node = allocation.value[limits_index][0]
+    allocation.value[limits_index] = (key_node, yaml.MappingNode(tag, moved))
 
 
 def _resolve_model_paths(scenario: Scenario, folder: Path) -> None:
@@ -353,19 +477,14 @@ def validate_scenario(scenario: Scenario) -> None:
         f"duration ({scenario.duration:g} s) must be at least one time_step"
         f" ({scenario.time_step:g} s): the plant never steps otherwise",
     )
-    _positive_finite(scenario.integrator_step, "integrator_step")
     _positive_finite(scenario.log_period, "log_period")
-    schemes = GetIntegrationSchemes()
-    _require(
-        scenario.integrator in schemes,
-        f"integrator must be one of {', '.join(schemes)}, got {scenario.integrator!r}",
-    )
+    _validate_simulator_config(scenario.simulator_config)
     count = len(scenario.arms)
     _require(count >= 2, f"arms: a cooperative grasp needs >= 2 arms, got {count}")
     names = [arm.name for arm in scenario.arms]
     _require(len(set(names)) == count, f"arms: names must be distinct, got {names}")
     for key in ("beta", "lam"):
-        values = getattr(scenario, key)
+        values = getattr(scenario, key) or []
         _require(
             len(values) in (0, count),
             f"{key} must have one entry per arm ({count}) or none, got {len(values)}",
@@ -390,6 +509,27 @@ def validate_scenario(scenario: Scenario) -> None:
             math.isfinite(value) and value >= 0.0,
             f"checks.{name} must be finite and >= 0, got {value}",
         )
+
+
+def _validate_simulator_config(config: SimulatorConfig) -> None:
+    schemes = GetIntegrationSchemes()
+    _require(
+        config.integration_scheme in schemes,
+        f"simulator_config.integration_scheme must be one of {', '.join(schemes)},"
+        f" got {config.integration_scheme!r}",
+    )
+    _positive_finite(config.max_step_size, "simulator_config.max_step_size")
+    _positive_finite(config.accuracy, "simulator_config.accuracy", "")
+    _require(
+        config.start_time == 0.0,
+        f"simulator_config.start_time must be 0 (every run starts at t = 0), got"
+        f" {config.start_time}",
+    )
+    _require(
+        math.isfinite(config.target_realtime_rate) and config.target_realtime_rate >= 0,
+        "simulator_config.target_realtime_rate must be finite and >= 0, got"
+        f" {config.target_realtime_rate}",
+    )
 
 
 def _finite_vector(values, size: int, name: str, *, non_negative=False) -> None:
@@ -432,8 +572,9 @@ def _validate_contact(contact: ContactConfig) -> None:
     if contact.allocator_mu is not None:
         _positive_finite(contact.allocator_mu, "contact.allocator_mu", "")
     _require(
-        contact.method in ("socp", "paper"),
-        f"contact.method must be socp or paper, got {contact.method!r}",
+        contact.method in HOLD_FORCE_METHODS,
+        f"contact.method must be one of {', '.join(HOLD_FORCE_METHODS)}, got"
+        f" {contact.method!r}",
     )
     _require(
         math.isfinite(contact.hold_margin) and contact.hold_margin >= 0.0,

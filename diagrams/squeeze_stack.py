@@ -32,24 +32,26 @@ from coopdrake.diagrams.cooperative_plant import (
     CooperativePlant,
     build_cooperative_plant,
 )
-from coopdrake.diagrams.cooperative_stack import (
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.stack import (
+    XYZ,
+    ArmControl,
+    ObjectModel,
     add_arm_controller,
     add_object_motion,
+    arm_columns,
     create_stack_context,
     finish_stack,
-    resolve_scenario,
+    object_columns,
+    wrench_columns,
 )
-from coopdrake.diagrams.scenario import Scenario
 from coopdrake.systems.contact_force_allocator import ContactForceAllocator
 from coopdrake.systems.contact_force_sensor import ContactForceSensor
 from coopdrake.systems.contact_forces import eta_from_mu, hold_force
 from coopdrake.systems.grasp import point_contact_grasp_matrix
 from coopdrake.systems.grasp_handover import GraspHandover
-from coopdrake.systems.object_trajectory_source import (
-    minimum_jerk,
-)
-
-GRAVITY = 9.81  # m/s^2
+from coopdrake.systems.object_trajectory_source import minimum_jerk
 
 
 @dataclass
@@ -66,6 +68,34 @@ class SqueezeStack:
         """A default context with the scenario's object mass."""
         return create_stack_context(self.diagram, self.scenario, self.cooperative)
 
+    def graphs(self) -> dict:
+        return {"diagram": (self.diagram, 1)}
+
+    def signal_columns(self) -> dict[str, list[str]]:
+        count = len(self.cooperative.arms)
+
+        def per_contact(what: str, unit: str) -> list[str]:
+            return [
+                f"contact{i + 1}.{what}_{c} ({unit}, in O)"
+                for i in range(count)
+                for c in XYZ
+            ]
+
+        return {
+            **object_columns(),
+            "desired_object_wrench": wrench_columns("", "at O, in O"),
+            "allocated_forces": per_contact("f", "N"),
+            "hold_forces": per_contact("f_hold", "N"),
+            "allocator.feasible": ["feasible (0/1)"],
+            "contact.forces": per_contact("f", "N"),
+            "contact.normal_forces": [f"contact{i + 1}.f_n (N)" for i in range(count)],
+            "contact.tangential_forces": [
+                f"contact{i + 1}.|f_t| (N)" for i in range(count)
+            ],
+            "contact.fingertip_positions": per_contact("p_OF", "m"),
+            **arm_columns(self.cooperative, "at the fingertip, in O"),
+        }
+
 
 def contact_stiffness(stiffness, normal_W) -> np.ndarray:
     """The 6x6 (translation; rotation) stiffness with no normal part."""
@@ -78,8 +108,11 @@ def contact_stiffness(stiffness, normal_W) -> np.ndarray:
     return K
 
 
-def object_wrenches_to_hold(scenario: Scenario, mass: float) -> list[np.ndarray]:
-    """F_O at rest and at the carry's largest up and down accelerations."""
+def object_wrenches_to_hold(
+    scenario: Scenario, mass: float, gravity_W
+) -> list[np.ndarray]:
+    """F_O at rest and at the carry's largest up and down accelerations, for
+    an object of ``mass`` (kg) under gravity ``gravity_W`` (m/s^2, in W)."""
     accelerations = [0.0]
     carry = scenario.carry
     if carry is not None:
@@ -89,7 +122,7 @@ def object_wrenches_to_hold(scenario: Scenario, mass: float) -> list[np.ndarray]
     R_OW = scenario.X_WO.GetDeterministicValue().rotation().inverse().matrix()
     displacement = np.zeros(3) if carry is None else np.asarray(carry.displacement)
     return [
-        np.r_[mass * R_OW @ (a * displacement + [0.0, 0.0, GRAVITY]), np.zeros(3)]
+        np.r_[mass * R_OW @ (a * displacement - gravity_W), np.zeros(3)]
         for a in accelerations
     ]
 
@@ -103,7 +136,9 @@ def check_holdable(scenario: Scenario, cooperative: CooperativePlant) -> dict:
     eta = eta_from_mu(contact.believed_mu)
     W_pinv = np.linalg.pinv(point_contact_grasp_matrix(cooperative.p_OCs_O))
     squeeze = {}
-    for F_O in object_wrenches_to_hold(scenario, cooperative.object_mass):
+    for F_O in object_wrenches_to_hold(
+        scenario, cooperative.object_mass, cooperative.gravity_W
+    ):
         f_moving = (W_pinv @ F_O).reshape(-1, 3)
         for method in ("socp", "paper"):
             result = hold_force(
@@ -175,21 +210,65 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     if scenario.contact is None:
         raise ValueError("build_squeeze_stack needs a scenario with contact")
     scenario = resolve_scenario(scenario)
-    contact = scenario.contact
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
     check_holdable(scenario, cooperative)
-    plant = cooperative.plant
-    count = len(cooperative.arms)
-
     trajectory, inverse_dynamics = add_object_motion(
         builder,
         scenario,
-        cooperative.X_WO,
-        cooperative.X_OGs,
-        cooperative.object_mass,
-        cooperative.I_OO_O,
+        ObjectModel(
+            cooperative.X_WO,
+            cooperative.X_OGs,
+            cooperative.object_mass,
+            cooperative.I_OO_O,
+            cooperative.gravity_W,
+        ),
     )
+    handover, outputs = _add_contact_allocation(
+        builder, scenario, cooperative, inverse_dynamics
+    )
+    plant = cooperative.plant
+    outputs["object.state"] = plant.get_state_output_port(
+        cooperative.object_body.model_instance()
+    )
+    outputs["object.desired_pose"] = trajectory.get_output_port_object_pose_vector()
+    sensor = add_contact_sensor(builder, cooperative)
+    outputs |= {
+        "contact.forces": sensor.get_output_port_contact_forces(),
+        "contact.normal_forces": sensor.get_output_port_normal_forces(),
+        "contact.tangential_forces": sensor.get_output_port_tangential_forces(),
+        "contact.fingertip_positions": sensor.get_output_port_fingertip_positions(),
+    }
+    R_WO = cooperative.X_WO.rotation().matrix()
+    for index, arm in enumerate(cooperative.arms):
+        control = ArmControl(
+            arm.controller_plant,
+            RotationMatrix(cooperative.X_OGs[index].rotation()),
+            contact_stiffness(
+                scenario.impedance.stiffness, R_WO @ cooperative.normals_O[index]
+            ),
+            np.diag(scenario.impedance.damping),
+        )
+        outputs |= add_arm_controller(
+            builder,
+            cooperative,
+            index,
+            control,
+            scenario=scenario,
+            trajectory=trajectory,
+            desired_wrench_port=handover.get_output_port_desired_wrench(index),
+        )
+    diagram, logs, visualizer = finish_stack(
+        builder, outputs, scenario, cooperative, meshcat, "squeeze_stack"
+    )
+    return SqueezeStack(diagram, cooperative, visualizer, scenario, logs)
+
+
+def _add_contact_allocation(builder, scenario, cooperative, inverse_dynamics):
+    """The ``contact_allocator`` fed by the inverse dynamics and the
+    ``handover`` it feeds (which also drives the support force on the
+    object); (handover, ports to log)."""
+    contact = scenario.contact
     allocator = builder.AddNamedSystem(
         "contact_allocator",
         ContactForceAllocator(
@@ -200,17 +279,15 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
             hold_margin=contact.hold_margin,
         ),
     )
-    builder.Connect(
-        inverse_dynamics.get_output_port_desired_object_wrench(),
-        allocator.get_input_port_desired_object_wrench(),
-    )
+    wrench = inverse_dynamics.get_output_port_desired_object_wrench()
+    builder.Connect(wrench, allocator.get_input_port_desired_object_wrench())
     handover = builder.AddNamedSystem(
         "handover",
         GraspHandover(
-            count,
+            len(cooperative.arms),
             contact.fingertip_radius * cooperative.normals_O,
             cooperative.object_body.index(),
-            cooperative.object_mass * GRAVITY,
+            -cooperative.object_mass * cooperative.gravity_W[2],
             contact.handover_s,
         ),
     )
@@ -220,50 +297,11 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     )
     builder.Connect(
         handover.get_output_port_support_force(),
-        plant.get_applied_spatial_force_input_port(),
+        cooperative.plant.get_applied_spatial_force_input_port(),
     )
-    sensor = add_contact_sensor(builder, cooperative)
-
-    wrench = inverse_dynamics.get_output_port_desired_object_wrench()
-    outputs = {
+    return handover, {
         "desired_object_wrench": wrench,
         "allocated_forces": allocator.get_output_port_contact_forces(),
         "hold_forces": allocator.get_output_port_hold_forces(),
         "allocator.feasible": allocator.get_output_port_feasible(),
-        "object.state": plant.get_state_output_port(
-            cooperative.object_body.model_instance()
-        ),
-        "object.desired_pose": trajectory.get_output_port_object_pose_vector(),
-        "contact.forces": sensor.get_output_port_contact_forces(),
-        "contact.normal_forces": sensor.get_output_port_normal_forces(),
-        "contact.tangential_forces": sensor.get_output_port_tangential_forces(),
-        "contact.fingertip_positions": sensor.get_output_port_fingertip_positions(),
     }
-    impedance = scenario.impedance
-    R_WO = cooperative.X_WO.rotation().matrix()
-    for index, arm in enumerate(cooperative.arms):
-        normal_W = R_WO @ cooperative.normals_O[index]
-        add_arm_controller(
-            builder,
-            cooperative,
-            index,
-            arm.controller_plant,
-            RotationMatrix(cooperative.X_OGs[index].rotation()),
-            contact_stiffness(impedance.stiffness, normal_W),
-            np.diag(impedance.damping),
-            scenario,
-            trajectory,
-            handover.get_output_port_desired_wrench(index),
-            outputs,
-        )
-
-    diagram, logs, visualizer = finish_stack(
-        builder, outputs, scenario, cooperative, meshcat, "squeeze_stack"
-    )
-    return SqueezeStack(
-        diagram=diagram,
-        cooperative=cooperative,
-        visualizer=visualizer,
-        scenario=scenario,
-        logs=logs,
-    )

@@ -15,6 +15,8 @@ from pydrake.geometry import (
     Role,
 )
 
+from coopdrake.diagrams.files import write_text
+
 
 def start_meshcat() -> Meshcat:
     """A Meshcat server on localhost (the machines have no other network)."""
@@ -28,11 +30,12 @@ def add_recording_visualizer(builder, scene_graph, meshcat: Meshcat):
 
 
 def write_replay(visualizer, meshcat: Meshcat, path) -> Path:
-    """Publishes the visualizer's recording and writes it as one HTML file."""
+    """Publishes the visualizer's recording and writes it as one HTML file
+    (atomically)."""
     visualizer.StopRecording()
     visualizer.PublishRecording()
     path = Path(path)
-    path.write_text(meshcat.StaticHtml())
+    write_text(path, meshcat.StaticHtml())
     return path
 
 

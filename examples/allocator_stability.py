@@ -11,7 +11,7 @@ Run: python examples/allocator_stability.py
 
 import numpy as np
 
-from coopdrake.diagrams.stability import check_stability
+from coopdrake.analysis.stability import check_stability
 from coopdrake.systems.static_allocation import zero_offset_weights
 
 GRAVITY = 9.81  # m/s^2

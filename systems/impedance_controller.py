@@ -72,10 +72,12 @@ def _apply_gain(gain: np.ndarray, vector: np.ndarray) -> np.ndarray:
 
 
 def impedance_torques(
-    J, tau_g, q, v, q_nominal, F_W, error, error_rate, K, D, K_null, D_null
+    J, tau_g, F_W, error, error_rate, *, q, v, q_nominal, K, D, K_null, D_null
 ) -> np.ndarray:
     """The unsaturated control law of this module (see its docstring).
 
+    The task (J, tau_g, F_W, error, error_rate) comes first; the posture
+    (q, v, q_nominal) and the gains (K, D, K_null, D_null) are named.
     Everything 6-D is in Drake's order, rotational first: J (6, n) is
     J_V_WT_W; F_W = (t; f), error = (angle-axis; position) and error_rate =
     (w; v) errors, all in W; K and D are (6,) diagonals or (6, 6) in that
@@ -233,16 +235,16 @@ class CartesianImpedanceController(LeafSystem):
         tau = impedance_torques(
             J,
             plant.CalcGravityGeneralizedForces(plant_context),
-            q,
-            v,
-            self._q_nominal,
             F_W,
             error,
             error_rate,
-            self._K_drake,
-            self._D_drake,
-            self._K_null,
-            self._D_null,
+            q=q,
+            v=v,
+            q_nominal=self._q_nominal,
+            K=self._K_drake,
+            D=self._D_drake,
+            K_null=self._K_null,
+            D_null=self._D_null,
         )
         np.maximum(tau, self._lower_effort_limit, out=tau)
         output.set_value(np.minimum(tau, self._effort_limit, out=tau))

@@ -145,7 +145,7 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
     imported = run(
         python,
         "-c",
-        "import diagrams, diagrams.aws, coopdrake.diagrams.cli, coopdrake.systems;"
+        "import diagrams, diagrams.aws, coopdrake.experiments.cli, coopdrake.systems;"
         "import coopdrake; print(diagrams.__file__); print(coopdrake.__file__);"
         "print(coopdrake.__version__)",
     ).split()

@@ -37,7 +37,7 @@ beta: []
 dynamic_allocation:
   K: 1000.0
   epsilon: 0.05
-  limits: configuration
+  limits: !ConfigurationLimits {}
 # 0.4 m along arm3's line of approach, (cos -30 deg, sin -30 deg, 0).
 carry:
   displacement: [0.34641, -0.2, 0.0]

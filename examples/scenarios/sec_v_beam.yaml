@@ -20,9 +20,8 @@ object_model: package://coopdrake_models/beam.sdf
 X_WO:
   translation: [0.45, 0.0, 0.4]
   rotation: {}
-# Empty beta: the zero-offset weights of Proposition 1 (here 0.5, 0.5).
-beta: []
-lam: []
+# beta is not set: hold-beam runs the three distributions of Sec. V, hold
+# the zero-offset weights of Proposition 1 (here 0.5, 0.5).
 impedance:
   stiffness: [1500.0, 1500.0, 1500.0, 60.0, 60.0, 60.0]
   damping: [80.0, 80.0, 80.0, 4.0, 4.0, 4.0]
@@ -30,5 +29,10 @@ impedance:
   nullspace_damping: 2.0
 duration: 5.0
 time_step: 0.001
-integrator: explicit_euler
-integrator_step: 0.001
+# Drake's SimulatorConfig: fixed-step explicit Euler for the continuous
+# state of the dynamic allocator.
+simulator_config:
+  integration_scheme: explicit_euler
+  max_step_size: 0.001
+  use_error_control: false
+  publish_every_time_step: false

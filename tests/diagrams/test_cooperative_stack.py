@@ -5,9 +5,9 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
-from coopdrake.diagrams.experiments import capacity_drop_scenario, carry_scenario
-from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import CarryConfig, Scenario
+from coopdrake.experiments.commands import capacity_drop_scenario, carry_scenario
+from coopdrake.experiments.runner import simulate_case
 from coopdrake.systems.internal_wrench_monitor import (
     force_torque_norms,
     internal_wrench,

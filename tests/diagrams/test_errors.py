@@ -8,8 +8,8 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw
 
-from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig, Scenario
+from coopdrake.experiments.runner import simulate_case
 from coopdrake.systems.static_allocation import allocate_wrench
 from tests.commands import coopdrake
 

@@ -5,13 +5,13 @@ import dataclasses
 import pytest
 
 from coopdrake.diagrams.cooperative_stack import resolve_scenario
-from coopdrake.diagrams.experiments import capacity_drop_scenario, carry_scenario
 from coopdrake.diagrams.scenario import (
     ArmConfig,
     Scenario,
     load_scenario,
     scenario_to_yaml,
 )
+from coopdrake.experiments.commands import capacity_drop_scenario, carry_scenario
 from coopdrake.systems.static_allocation import zero_offset_weights
 
 

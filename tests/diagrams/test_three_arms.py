@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import DynamicAllocationConfig, load_scenario
+from coopdrake.experiments.runner import simulate_case
 from coopdrake.systems.payload_limits import payload_capacity
 from tests.commands import coopdrake
 

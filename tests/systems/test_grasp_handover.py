@@ -7,9 +7,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
-from coopdrake.diagrams.experiments import ContactOptions, squeeze_box_scenario
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.squeeze_stack import add_contact_sensor
+from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 from coopdrake.systems.contact_force_sensor import split_force
 from coopdrake.systems.grasp_handover import GraspHandover, handover_ramp
 

@@ -1,4 +1,4 @@
-"""Each check of diagrams/checks.py passes on a clean log and fails on the
+"""Each check of experiments/checks.py passes on a clean log and fails on the
 fault it is there to catch (synthetic logs: no simulation needed)."""
 
 import dataclasses
@@ -6,9 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.checks import Check, case_checks, sample_windows
-from coopdrake.diagrams.experiments import capacity_drop_scenario
 from coopdrake.diagrams.scenario import Scenario
+from coopdrake.experiments.checks import Check, case_checks, sample_windows
+from coopdrake.experiments.commands import capacity_drop_scenario
 from coopdrake.systems.static_allocation import allocate_wrench
 
 P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])

@@ -16,12 +16,35 @@ Units: N and N·m.
 """
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 
-from coopdrake.diagrams.experiments import SECTION_V_CASES, case_name
-from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig, Scenario
-from coopdrake.diagrams.sweep import Sweep, add_case
+from coopdrake.diagrams.scenario import (
+    ArmErrorsConfig,
+    ErrorsConfig,
+    Scenario,
+    load_scenario,
+    with_overrides,
+)
+from coopdrake.experiments.commands import SECTION_V_CASES, case_name
+from coopdrake.experiments.outputs import (
+    atomic_write,
+    check_writable,
+    write_json,
+    write_text,
+)
+from coopdrake.experiments.runner import DEFAULT_OUT
+from coopdrake.experiments.sweep import (
+    Sweep,
+    add_case,
+    add_engine_arguments,
+    check_engine_arguments,
+    derived_seed,
+    finished_records,
+    report_sweep,
+    run_sweep,
+)
 
 
 def draw_errors(scenario: Scenario, rng: np.random.Generator, seed: int):
@@ -62,9 +85,7 @@ def robustness_sweep(base: Scenario, *, trials: int, seed: int) -> Sweep:
     sweep.grid_paths = ["case"]
     for case_index, (beta, lam) in enumerate(SECTION_V_CASES):
         for trial in range(trials):
-            trial_seed = int(
-                np.random.SeedSequence([seed, case_index, trial]).generate_state(1)[0]
-            )
+            trial_seed = derived_seed(seed, case_index, trial)
             rng = np.random.default_rng(trial_seed)
             scenario = dataclasses.replace(
                 base,
@@ -168,15 +189,68 @@ def plot_robustness(records: list[dict], path) -> None:
 
 def write_report(records: list[dict], out_dir) -> str:
     """robustness.png, .md and .json; returns the markdown table."""
-    from coopdrake.diagrams.runner import atomic_write, write_json
-
     table = robustness_table(records)
     text = format_table(table)
     write_json(out_dir / "robustness.json", table)
-    atomic_write(out_dir / "robustness.md", lambda p: p.write_text(text + "\n"))
+    write_text(out_dir / "robustness.md", text + "\n")
     if any(record["summary"] for record in records):
         atomic_write(
             out_dir / "robustness.png",
             lambda p: plot_robustness(records, p),
         )
     return text
+
+
+def add_robustness_arguments(commands, *, formatter_class):
+    """The ``robustness`` subcommand; returns its parser."""
+    robustness = commands.add_parser(
+        "robustness",
+        help="the Sec. V cases under drawn calibration, model and sensor errors",
+        description="Runs the three Sec. V cases with K draws each from the"
+        " scenario's robustness error distribution, on the sweep engine.",
+        formatter_class=formatter_class,
+    )
+    robustness.add_argument(
+        "--trials", type=int, default=8, metavar="K", help="error draws per case"
+    )
+    robustness.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="seed of the draws"
+    )
+    robustness.add_argument(
+        "--scenario",
+        type=Path,
+        metavar="FILE",
+        help="scenario YAML file; its robustness block sets the standard"
+        " deviations (default: the Sec. V beam, 2 mm / 0.5 deg grasps, 1 mm /"
+        " 0.2 deg bases, 2 %% mass, 0.3 N / 0.03 N·m bias, 0.2 N / 0.02 N·m"
+        " noise, 50 Hz)",
+    )
+    robustness.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulated seconds per trial (default: the scenario's, 5 s)",
+    )
+    add_engine_arguments(robustness, DEFAULT_OUT / "robustness")
+    return robustness
+
+
+def run_robustness_command(arguments) -> int:
+    """The robustness command: draw, run on the sweep engine, report."""
+    check_engine_arguments(arguments)
+    base = (
+        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
+    )
+    if arguments.duration is not None:
+        base = with_overrides(base, {"duration": arguments.duration})
+    sweep = robustness_sweep(base, trials=arguments.trials, seed=arguments.seed)
+    check_writable(arguments.out)
+    summary = run_sweep(
+        sweep,
+        arguments.out,
+        workers=arguments.workers,
+        scheduler=arguments.scheduler,
+        resume=arguments.resume,
+    )
+    print(write_report(finished_records(sweep, arguments.out), arguments.out))
+    return report_sweep(summary, arguments.out)

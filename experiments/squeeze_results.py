@@ -13,8 +13,8 @@ fingertip centers; forces in N, lengths in m.
 
 import numpy as np
 
-from coopdrake.diagrams.checks import Check, non_finite_count, position_errors
 from coopdrake.diagrams.squeeze_stack import check_holdable
+from coopdrake.experiments.checks import Check, non_finite_count, position_errors
 
 #: A fingertip presses on its face when its normal force exceeds this (N).
 CONTACT_FORCE_N = 0.5
@@ -41,7 +41,7 @@ def friction_usage(log: dict, mu: float, after) -> np.ndarray:
     return np.where(pressing.any(axis=0), usage.max(axis=0), np.nan)
 
 
-def squeeze_summary(stack, log: dict, windows) -> tuple[list[Check], dict]:
+def evaluate_squeeze_case(stack, log: dict, windows) -> tuple[list[Check], dict]:
     """The squeeze case's checks and its summary fields (module docstring)."""
     scenario, cooperative = stack.scenario, stack.cooperative
     contact = scenario.contact
@@ -55,26 +55,17 @@ def squeeze_summary(stack, log: dict, windows) -> tuple[list[Check], dict]:
     measured_normal = log["contact.normal_forces"][rest].mean(axis=0)
     hold = log["hold_forces"][rest].mean(axis=0).reshape(count, 3)
     usage = friction_usage(log, contact.mu, after_grasp)
+    position_error = float(position_errors(log)[windows.stepped].max())
     checks = [
         Check("finite", non_finite_count(log), 0),
         Check("held.max_slip_m", float(slip.max()), contact.slip_limit_m),
         Check(
             "held.object_position_error_m",
-            float(position_errors(log)[windows.stepped].max()),
+            position_error,
             scenario.checks.position_error_m,
         ),
+        *normal_force_checks(measured_normal, desired_normal, contact),
     ]
-    for index in range(count):
-        error = abs(measured_normal[index] - desired_normal[index]) / max(
-            desired_normal[index], 1e-9
-        )
-        checks.append(
-            Check(
-                f"contact{index + 1}.normal_force_rel_error",
-                float(error),
-                contact.normal_force_tolerance,
-            )
-        )
     fields = {
         "method": contact.method,
         "mu": contact.mu,
@@ -83,6 +74,7 @@ def squeeze_summary(stack, log: dict, windows) -> tuple[list[Check], dict]:
         "max_slip_m": float(slip.max()),
         "squeeze_N": float(np.einsum("ij,ij->", hold, normals)),
         "least_squeeze_by_method_N": check_holdable(scenario, cooperative),
+        "object_position_error_m": position_error,
         "contacts": [
             {
                 "desired_normal_N": float(desired_normal[i]),
@@ -96,62 +88,22 @@ def squeeze_summary(stack, log: dict, windows) -> tuple[list[Check], dict]:
     return checks, fields
 
 
-def squeeze_columns(stack) -> dict:
-    """Column names with units and frames of the squeeze stack's logs."""
-    arms = stack.cooperative.arms
-    count = len(arms)
-    xyz = "xyz"
-
-    def per_contact(what: str, unit: str) -> list[str]:
-        return [
-            f"contact{i + 1}.{what}_{c} ({unit}, in O)"
-            for i in range(count)
-            for c in xyz
-        ]
-
-    pose = [f"q_WO_{c} (quaternion)" for c in "wxyz"] + [
-        f"p_WO_{c} (m, in W)" for c in xyz
-    ]
-    columns = {
-        "time": ["t (s)"],
-        "desired_object_wrench": [
-            f"{axis} ({unit}, at O, in O)"
-            for axis, unit in zip(
-                ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z"),
-                ["N"] * 3 + ["N·m"] * 3,
-                strict=True,
+def normal_force_checks(measured_normal, desired_normal, contact) -> list[Check]:
+    """``contact<i>.normal_force_rel_error``: |measured - desired| / desired
+    of each contact's mean normal force at rest (N / N)."""
+    checks = []
+    for index, (measured, desired) in enumerate(
+        zip(measured_normal, desired_normal, strict=True)
+    ):
+        error = abs(measured - desired) / max(desired, 1e-9)
+        checks.append(
+            Check(
+                f"contact{index + 1}.normal_force_rel_error",
+                float(error),
+                contact.normal_force_tolerance,
             )
-        ],
-        "allocated_forces": per_contact("f", "N"),
-        "hold_forces": per_contact("f_hold", "N"),
-        "allocator.feasible": ["feasible (0/1)"],
-        "object.state": pose
-        + [f"w_WO_{c} (rad/s, in W)" for c in xyz]
-        + [f"v_WO_{c} (m/s, in W)" for c in xyz],
-        "object.desired_pose": pose,
-        "contact.forces": per_contact("f", "N"),
-        "contact.normal_forces": [f"contact{i + 1}.f_n (N)" for i in range(count)],
-        "contact.tangential_forces": [
-            f"contact{i + 1}.|f_t| (N)" for i in range(count)
-        ],
-        "contact.fingertip_positions": per_contact("p_OF", "m"),
-    }
-    for arm in arms:
-        joints = range(1, arm.num_joints + 1)
-        columns[f"{arm.name}.state"] = [f"q{j} (rad)" for j in joints] + [
-            f"v{j} (rad/s)" for j in joints
-        ]
-        columns[f"{arm.name}.desired_wrench"] = [
-            f"{axis} ({unit}, at the fingertip, in O)"
-            for axis, unit in zip(
-                ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z"),
-                ["N"] * 3 + ["N·m"] * 3,
-                strict=True,
-            )
-        ]
-        columns[f"{arm.name}.joint_torques"] = [f"tau{j} (N·m)" for j in joints]
-        columns[f"{arm.name}.torque_saturated"] = [f"clipped{j} (0/1)" for j in joints]
-    return columns
+        )
+    return checks
 
 
 def plot_squeeze(result, path, stack) -> None:
@@ -208,3 +160,8 @@ def plot_squeeze(result, path, stack) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=110, format="png")
     plt.close(figure)
+
+
+def squeeze_plots(stack, result) -> dict:
+    """{file suffix: write(path)}: the normal-force, usage and slip plot."""
+    return {"": lambda path: plot_squeeze(result, path, stack)}

@@ -36,7 +36,6 @@ needs a folder every worker can write), ``results.parquet`` and
 counts) and ``plots/``.
 """
 
-import copy
 import csv
 import hashlib
 import io
@@ -44,31 +43,39 @@ import itertools
 import json
 import logging
 import math
+import os
 import sys
 import time
 import traceback
-import typing
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from coopdrake.diagrams.cooperative_stack import resolve_scenario
-from coopdrake.diagrams.experiments import EXPERIMENTS, Weights
-from coopdrake.diagrams.runner import (
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    EXIT_PASSED,
-    simulate_case,
-    versions,
-    write_json,
-)
+from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     Scenario,
     load_scenario,
     scenario_to_yaml,
+    with_overrides,
     yaml_error_message,
+)
+from coopdrake.experiments.commands import EXPERIMENTS
+from coopdrake.experiments.outputs import (
+    atomic_write,
+    check_writable,
+    save_log_npz,
+    versions,
+    write_json,
+    write_text,
+)
+from coopdrake.experiments.runner import (
+    DEFAULT_OUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_PASSED,
+    simulate_case,
 )
 
 #: Commands a sweep can run: those that make one case from a scenario.
@@ -94,53 +101,6 @@ class Sweep:
     grid_paths: list[str]
     random_paths: list[str]
     cases: list[SweepCase] = field(default_factory=list)
-
-
-# Dotted paths into a Scenario.
-
-
-def _optional_dataclass(owner, name: str):
-    """The dataclass type of an optional field ``owner.name``, or None."""
-    hints = typing.get_type_hints(type(owner))
-    for option in typing.get_args(hints.get(name)):
-        if is_dataclass(option):
-            return option
-    return None
-
-
-def set_path(scenario: Scenario, path: str, value) -> None:
-    """Sets the field at dotted ``path`` (attributes and list indices)."""
-    parts = path.split(".")
-    target = scenario
-    for depth, part in enumerate(parts):
-        last = depth == len(parts) - 1
-        where = ".".join(parts[: depth + 1])
-        if isinstance(target, list):
-            if not (part.isdigit() and int(part) < len(target)):
-                raise ValueError(
-                    f"{where}: no list entry {part} (it has {len(target)})"
-                )
-            if last:
-                target[int(part)] = value
-                return
-            target = target[int(part)]
-            continue
-        known = [f.name for f in fields(target)] if is_dataclass(target) else None
-        if known is not None and part not in known:
-            raise ValueError(f"{where}: no such field (one of {', '.join(known)})")
-        if known is None and not hasattr(target, part):
-            raise ValueError(f"{where}: no such field")
-        if last:
-            setattr(target, part, copy.deepcopy(value))
-            return
-        child = getattr(target, part)
-        if child is None:
-            kind = _optional_dataclass(target, part)
-            if kind is None:
-                raise ValueError(f"{where}: is not set and has no defaults")
-            child = kind()
-            setattr(target, part, child)
-        target = child
 
 
 # The sweep file.
@@ -183,6 +143,12 @@ def draw(distribution: dict, rng: np.random.Generator, path: str):
     if np.any(second < 0.0):
         raise ValueError(f"random.{path}: std must be >= 0")
     return _plain(rng.normal(first, second))
+
+
+def derived_seed(*keys: int) -> int:
+    """A seed for one case, derived from the study's seed and the case's
+    place in it (numpy's SeedSequence: independent streams per key)."""
+    return int(np.random.SeedSequence(list(keys)).generate_state(1)[0])
 
 
 def case_id_of(command: str, scenario_yaml: str) -> str:
@@ -245,30 +211,30 @@ def _expand(data, text: str, folder: Path) -> Sweep:
         base = load_scenario(folder / str(data["scenario"]))
     else:
         base = Scenario()
-    (_, base), *more = EXPERIMENTS[command].cases(base, Weights(), True)
+    (_, base), *more = EXPERIMENTS[command].cases(base, None)
     if more:
         raise ValueError(f"command {command} makes {len(more) + 1} cases")
-    base_yaml = scenario_to_yaml(base)
-    base = _with_values(base_yaml, overrides, "overrides")
-    base_yaml = scenario_to_yaml(base)
-
+    base = _with_values(base, overrides, "overrides")
     sweep = Sweep(command, text, list(grid), list(random))
     points = list(itertools.product(*grid.values())) if grid else [()]
     for point_index, point in enumerate(points):
         for sample in range(max(samples, 1)):
-            case_seed = int(
-                np.random.SeedSequence([seed, point_index, sample]).generate_state(1)[0]
-            )
-            rng = np.random.default_rng(case_seed)
+            case_seed = derived_seed(seed, point_index, sample)
             values = dict(zip(grid, point, strict=True))
-            for random_path, distribution in random.items():
-                if not isinstance(distribution, dict):
-                    raise ValueError(f"random.{random_path} must be a mapping")
-                values[random_path] = draw(distribution, rng, random_path)
+            values |= _draws(random, np.random.default_rng(case_seed))
             where = f"case {len(sweep.cases) + 1} ({_describe(values)})"
-            scenario = _with_values(base_yaml, values, where)
-            add_case(sweep, scenario, values, case_seed, where)
+            add_case(sweep, _with_values(base, values, where), values, case_seed, where)
     return sweep
+
+
+def _draws(random: dict, rng: np.random.Generator) -> dict:
+    """One draw of each random path (path -> distribution)."""
+    values = {}
+    for random_path, distribution in random.items():
+        if not isinstance(distribution, dict):
+            raise ValueError(f"random.{random_path} must be a mapping")
+        values[random_path] = draw(distribution, rng, random_path)
+    return values
 
 
 def add_case(sweep: Sweep, scenario: Scenario, values: dict, seed: int, where: str):
@@ -294,17 +260,12 @@ def _describe(values: dict) -> str:
     return ", ".join(f"{key} = {json.dumps(value)}" for key, value in values.items())
 
 
-def _with_values(base_yaml: str, values: dict, where: str) -> Scenario:
-    """The base scenario with ``values`` set, type-checked by a YAML round trip."""
-    scenario = load_scenario(data=base_yaml)
-    for path, value in values.items():
-        try:
-            set_path(scenario, str(path), value)
-        except ValueError as error:
-            raise ValueError(f"{where}: {error}") from error
+def _with_values(base: Scenario, values: dict, where: str) -> Scenario:
+    """The base scenario with ``values`` (dotted path -> value) layered on
+    it (``with_overrides``), type-checked and validated."""
     try:
-        return load_scenario(data=scenario_to_yaml(scenario))
-    except Exception as error:  # noqa: BLE001 - any type error is the file's
+        return with_overrides(base, values)
+    except (RuntimeError, TypeError, ValueError) as error:
         message = " ".join(str(error).split())
         raise ValueError(f"{where}: {_describe(values)}: {message}") from error
 
@@ -326,16 +287,7 @@ def run_case_task(
         scenario = load_scenario(data=scenario_yaml)
         stack, result = simulate_case(scenario, name=case_id)
         if log_path is not None:
-            from coopdrake.diagrams.runner import atomic_write, signal_columns
-
-            arrays = {k.replace(".", "__"): v for k, v in result.log.items()}
-            columns = json.dumps(signal_columns(stack))
-
-            def save(path):
-                with open(path, "wb") as file:
-                    np.savez_compressed(file, columns=columns, **arrays)
-
-            atomic_write(Path(log_path), save)
+            save_log_npz(Path(log_path), result.log, stack.signal_columns())
         return {
             "case_id": case_id,
             "error": "",
@@ -433,18 +385,7 @@ def run_sweep(
     from tqdm import tqdm
 
     cases_dir = out_dir / "cases"
-    cases_dir.mkdir(parents=True, exist_ok=True)
-    done = {
-        case.case_id
-        for case in sweep.cases
-        if (cases_dir / f"{case.case_id}.json").exists()
-    }
-    if not resume:
-        for case in sweep.cases:
-            for suffix in (".json", ".npz"):
-                (cases_dir / f"{case.case_id}{suffix}").unlink(missing_ok=True)
-        done = set()
-    todo = [case for case in sweep.cases if case.case_id not in done]
+    todo = _cases_to_run(sweep, cases_dir, resume=resume)
     tasks = [
         (
             case.scenario_yaml,
@@ -477,9 +418,23 @@ def run_sweep(
     return finish_sweep(sweep, out_dir, interrupted=interrupted)
 
 
-def _default_workers() -> int:
-    import os
+def _cases_to_run(sweep: Sweep, cases_dir: Path, *, resume: bool) -> list:
+    """The cases without a result (with ``resume``), or all of them after
+    removing the results of an earlier run."""
+    cases_dir.mkdir(parents=True, exist_ok=True)
+    if resume:
+        return [
+            case
+            for case in sweep.cases
+            if not (cases_dir / f"{case.case_id}.json").exists()
+        ]
+    for case in sweep.cases:
+        for suffix in (".json", ".npz"):
+            (cases_dir / f"{case.case_id}{suffix}").unlink(missing_ok=True)
+    return list(sweep.cases)
 
+
+def _default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)))
 
 
@@ -499,7 +454,7 @@ def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: bool) -> dict:
     rows = result_rows(sweep, records)
     write_tables(rows, out_dir)
     if records:
-        from coopdrake.diagrams.sweep_plots import plot_sweep
+        from coopdrake.experiments.sweep_plots import plot_sweep
 
         plot_sweep(sweep, records, out_dir / "plots")
     failed = [record for record in records if not record["passed"]]
@@ -549,8 +504,6 @@ def write_tables(rows: list[dict], out_dir: Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from coopdrake.diagrams.runner import atomic_write
-
     columns = list(rows[0]) if rows else ["case_id", "passed", "wall_seconds", "error"]
     try:
         table = (
@@ -574,10 +527,94 @@ def write_tables(rows: list[dict], out_dir: Path) -> None:
                 for k, v in row.items()
             }
         )
-    atomic_write(out_dir / "results.csv", lambda path: path.write_text(text.getvalue()))
+    write_text(out_dir / "results.csv", text.getvalue())
 
 
 def exit_code(summary: dict) -> int:
     if summary["interrupted"]:
         return EXIT_INTERRUPTED
     return EXIT_PASSED if summary["passed"] else EXIT_FAILED
+
+
+# The commands that run on the sweep engine.
+
+
+def add_engine_arguments(command, out: Path) -> None:
+    """--out, --workers, --scheduler and --resume of the commands that sweep."""
+    command.add_argument(
+        "--out", type=Path, default=out, metavar="DIR", help="output folder"
+    )
+    command.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local worker processes (default: one per core; 1: in this"
+        " process, without Dask)",
+    )
+    command.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="an existing Dask scheduler, e.g. tcp://HOST:8786 (default: a"
+        " local cluster)",
+    )
+    command.add_argument(
+        "--resume", action="store_true", help="run only the cases with no result"
+    )
+
+
+def add_sweep_arguments(commands, *, formatter_class):
+    """The ``sweep`` subcommand; returns its parser."""
+    sweep = commands.add_parser(
+        "sweep",
+        help="many cases of one command, in parallel (Dask), resumable",
+        description="Runs the cases of a sweep file (see experiments/sweep.py) on"
+        " a local Dask cluster, an existing one, or in this process.",
+        formatter_class=formatter_class,
+    )
+    sweep.add_argument("file", type=Path, metavar="SWEEP.yaml", help="sweep file")
+    add_engine_arguments(sweep, DEFAULT_OUT / "sweep")
+    sweep.add_argument(
+        "--save-logs", action="store_true", help="also write cases/<id>.npz"
+    )
+    return sweep
+
+
+def check_engine_arguments(arguments) -> None:
+    if arguments.workers is not None and arguments.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {arguments.workers}")
+    if arguments.workers is not None and arguments.scheduler is not None:
+        raise ValueError("--workers and --scheduler exclude each other")
+
+
+def report_sweep(summary: dict, out: Path) -> int:
+    """Prints the sweep's counts (and failures on stderr); its exit code."""
+    print(
+        f"{summary['finished']} of {summary['cases']} cases finished,"
+        f" {summary['failed']} failed ({summary['errors']} raised);"
+        f" wrote {out}/results.parquet"
+    )
+    if summary["failed"]:
+        print(
+            f"coopdrake: {summary['failed']} of {summary['finished']} cases failed"
+            f" ({summary['errors']} raised)",
+            file=sys.stderr,
+        )
+    if summary["interrupted"]:
+        print("coopdrake: interrupted; the finished cases are written", file=sys.stderr)
+    return exit_code(summary)
+
+
+def run_sweep_command(arguments) -> int:
+    """The sweep command: load, run, report; the exit code."""
+    check_engine_arguments(arguments)
+    sweep = load_sweep(arguments.file)
+    check_writable(arguments.out)
+    summary = run_sweep(
+        sweep,
+        arguments.out,
+        workers=arguments.workers,
+        scheduler=arguments.scheduler,
+        resume=arguments.resume,
+        save_logs=arguments.save_logs,
+    )
+    return report_sweep(summary, arguments.out)

@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from coopdrake.diagrams.scenario import Scenario, load_scenario
-from coopdrake.diagrams.sweep import load_sweep, set_path
+from coopdrake.experiments.sweep import load_sweep, set_path
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.stability import (
+from coopdrake.analysis.stability import (
     check_stability,
     find_equilibrium,
     flow_jacobian,

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.experiments import ContactOptions, squeeze_box_scenario
-from coopdrake.diagrams.runner import simulate_case
 from coopdrake.diagrams.scenario import Scenario, load_scenario
+from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
+from coopdrake.experiments.runner import simulate_case
 from tests.commands import coopdrake
 
 

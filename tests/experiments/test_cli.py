@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.cli import main, make_parser
 from coopdrake.diagrams.scenario import load_scenario
+from coopdrake.experiments.cli import main, make_parser
 from coopdrake.systems.static_allocation import allocate_wrench
 from tests.commands import COOPDRAKE, coopdrake
 

@@ -212,11 +212,11 @@ def case_checks(scenario, log: dict, arm_names, p_OGs_O, windows: Windows):
 
 
 def limits_settle_time(scenario) -> float:
-    """When the allocated wrenches must be within their limits again (s)."""
-    config = scenario.dynamic_allocation
-    changes_end = max(
-        [change.start + change.duration for change in config.limit_changes] or [0.0]
-    )
+    """When the allocated wrenches must be within their limits again (s):
+    ``limit_settle_s`` after the last scripted limit change (after t = 0
+    for limits from the configuration)."""
+    limits = scenario.dynamic_allocation.limits
+    changes_end = getattr(limits, "changes_end", 0.0)
     return changes_end + scenario.checks.limit_settle_s
 
 
@@ -244,3 +244,40 @@ def dynamic_allocation_checks(scenario, log: dict, arm_names, stepped) -> list[C
             )
         )
     return checks
+
+
+def internal_wrench_summary(log: dict, windows: Windows) -> dict:
+    """Means at rest and maxima after the first step of the monitor's
+    outputs (grasp-line tensions in pair order (1,2), (1,3), ..., (2,3))."""
+    tensions = log["internal.grasp_line_tensions"]
+    norms = log["internal.norms"]
+    return {
+        "grasp_line_tensions_N": tensions[windows.at_rest].mean(axis=0).tolist(),
+        "force_norm_N": float(norms[windows.at_rest, 0].mean()),
+        "torque_norm_Nm": float(norms[windows.at_rest, 1].mean()),
+        "max_force_norm_N": float(norms[windows.stepped, 0].max()),
+        "max_torque_norm_Nm": float(norms[windows.stepped, 1].max()),
+    }
+
+
+def evaluate_welded_case(stack, log: dict, windows: Windows):
+    """The checks of a welded-grasp case and its summary fields: beta and
+    lambda, each arm's rest means, the internal wrench, the largest |G h -
+    h_o| and the object position error.
+
+    G h = h_o is checked for the allocator's own (believed) grasp points.
+    """
+    scenario = stack.scenario
+    arm_names = [arm.name for arm in stack.cooperative.arms]
+    checks, arms = case_checks(
+        scenario, log, arm_names, stack.believed.p_OGs_O, windows
+    )
+    values = {check.name: check.value for check in checks}
+    return checks, {
+        "beta": list(scenario.beta),
+        "lam": list(scenario.compensation_weights or scenario.beta),
+        "arms": arms,
+        "internal_wrench": internal_wrench_summary(log, windows),
+        "max_grasp_residual": values["grasp_residual"],
+        "object_position_error_m": values["object_position_error_m"],
+    }

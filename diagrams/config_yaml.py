@@ -1,0 +1,226 @@
+"""Typed YAML configuration, the way Drake loads it, with one-line errors.
+
+``pydrake.common.yaml.yaml_load_typed`` does the loading: dataclasses (and
+Drake's own config structs such as ``SimulatorConfig``), lists, optional
+fields and tagged unions (``limits: !ScriptedLimits {...}``). Before it runs,
+``check_schema`` walks the composed YAML against the schema so that an
+unknown key or tag is reported with its dotted path (``dynamic_allocation.
+limits: unknown tag !NoSuchLimits (one of !ConfigurationLimits,
+!ScriptedLimits)``); ``override_node`` turns dotted-path overrides into a
+YAML tree that ``yaml_load_typed(..., defaults=base)`` layers onto a loaded
+configuration.
+
+Everything here works on ``yaml.Node`` trees (``yaml.compose``), so Drake's
+tags (``!Rpy``) pass through untouched.
+"""
+
+import dataclasses
+import io
+import types
+import typing
+
+import yaml
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+#: A composed YAML document larger than this many nodes is refused: aliases
+#: make a few bytes of text expand into any number of values.
+MAX_NODES = 200_000
+
+_MAP = "tag:yaml.org,2002:map"
+
+
+def compose(text: str) -> yaml.MappingNode:
+    """The YAML text as a node tree (an empty text is an empty mapping).
+
+    Raises:
+        yaml.YAMLError: malformed YAML.
+        ValueError: a document that is not a mapping.
+    """
+    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    if node is None:
+        return yaml.MappingNode(_MAP, [])
+    if not isinstance(node, yaml.MappingNode):
+        raise ValueError("must be a mapping of keys to values")
+    return node
+
+
+def node_size(node: yaml.Node, limit: int = MAX_NODES) -> int:
+    """How many values ``node`` expands into, aliases counted every time they
+    are used; stops counting past ``limit``."""
+    count, stack = 0, [node]
+    while stack and count <= limit:
+        current = stack.pop()
+        count += 1
+        if isinstance(current, yaml.SequenceNode):
+            stack.extend(current.value)
+        elif isinstance(current, yaml.MappingNode):
+            for key, value in current.value:
+                stack.extend((key, value))
+    return count
+
+
+def to_text(node: yaml.Node) -> str:
+    return yaml.serialize(node, Dumper=yaml.SafeDumper)
+
+
+def value_node(value) -> yaml.Node:
+    """Plain Python data (numbers, strings, lists, dicts) as a YAML node."""
+    return yaml.SafeDumper(io.StringIO()).represent_data(value)
+
+
+def mapping_get(node: yaml.MappingNode, key: str) -> yaml.Node | None:
+    for key_node, value in node.value:
+        if key_node.value == key:
+            return value
+    return None
+
+
+def mapping_set(node: yaml.MappingNode, key: str, value: yaml.Node) -> None:
+    for index, (key_node, _) in enumerate(node.value):
+        if key_node.value == key:
+            node.value[index] = (key_node, value)
+            return
+    node.value.append((value_node(key), value))
+
+
+def mapping_pop(node: yaml.MappingNode, key: str) -> yaml.Node | None:
+    for index, (key_node, value) in enumerate(node.value):
+        if key_node.value == key:
+            del node.value[index]
+            return value
+    return None
+
+
+def _field_types(schema) -> dict | None:
+    """{field name: type} of a dataclass or a Drake config struct, else None."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    drake_fields = getattr(schema, "__fields__", None)
+    if drake_fields is not None and isinstance(schema, type):
+        return {f.name: None for f in drake_fields}  # their values: Drake's check
+    return None
+
+
+def _options(kind) -> tuple:
+    """The alternatives of a union (None left out), or (kind,)."""
+    if typing.get_origin(kind) in (typing.Union, types.UnionType):
+        return tuple(option for option in typing.get_args(kind) if option is not None)
+    return (kind,)
+
+
+def _tag_name(option) -> str:
+    return f"!{option.__name__}"
+
+
+def check_schema(node: yaml.Node, schema, where: str = "") -> None:
+    """Raises ValueError naming the dotted path of the first unknown key or
+    unknown tag in ``node`` for ``schema``; types and values are left to
+    ``yaml_load_typed`` and to the validators."""
+    options = [option for option in _options(schema) if option is not type(None)]
+    structs = [option for option in options if _field_types(option) is not None]
+    if isinstance(node, yaml.SequenceNode):
+        if typing.get_origin(schema) is list:
+            (item,) = typing.get_args(schema) or (None,)
+            for index, child in enumerate(node.value):
+                check_schema(child, item, f"{where}[{index}]")
+        return
+    if not isinstance(node, yaml.MappingNode) or not structs:
+        return
+    chosen = structs[0]
+    if len(structs) > 1 or node.tag != _MAP:
+        tags = {_tag_name(option): option for option in structs}
+        if node.tag != _MAP:
+            if node.tag not in tags:
+                raise ValueError(
+                    f"{where or 'the file'}: unknown tag {node.tag} (one of"
+                    f" {', '.join(tags)})"
+                )
+            chosen = tags[node.tag]
+    fields = _field_types(chosen)
+    for key_node, child in node.value:
+        key = key_node.value
+        path = f"{where}.{key}" if where else key
+        if key not in fields:
+            raise ValueError(
+                f"{path}: unknown key (the keys of {where or 'the file'} are"
+                f" {', '.join(fields)})"
+            )
+        if fields[key] is not None:
+            check_schema(child, fields[key], path)
+
+
+def load_typed(schema, node: yaml.MappingNode, *, defaults=None):
+    """``yaml_load_typed`` of a checked node tree, layered onto ``defaults``.
+
+    Raises:
+        ValueError: one line naming the key (``check_schema``) or Drake's
+            message for a value of the wrong type.
+    """
+    if node_size(node) > MAX_NODES:
+        raise ValueError(
+            f"expands into more than {MAX_NODES} values (YAML aliases?); refused"
+        )
+    check_schema(node, schema)
+    try:
+        if defaults is None:
+            return yaml_load_typed(schema=schema, data=to_text(node))
+        return yaml_load_typed(schema=schema, data=to_text(node), defaults=defaults)
+    except (RuntimeError, TypeError) as error:
+        raise ValueError(" ".join(str(error).split())) from error
+
+
+def override_node(base, overrides: dict) -> yaml.MappingNode:
+    """A YAML tree that sets each dotted path of ``overrides`` (path -> plain
+    value) and nothing else, for ``load_typed(..., defaults=base)``.
+
+    Paths go through fields and list indices (``arms.1.X_WA.translation``).
+    A list is replaced whole when loaded, so a path through a list index
+    carries the base's other entries along.
+
+    Raises:
+        ValueError: naming a path that indexes past the end of a list or
+            into something that is not a list.
+    """
+    base_tree = compose(yaml_dump_typed(base))
+    tree = yaml.MappingNode(_MAP, [])
+    for path, value in overrides.items():
+        _set_path(tree, base_tree, str(path).split("."), value_node(value), str(path))
+    return tree
+
+
+def _set_path(tree, base_tree, parts, leaf, path) -> None:
+    """Sets ``leaf`` at ``parts`` below ``tree``, copying lists from
+    ``base_tree`` (the same place in the base) where a part is an index."""
+    head, rest = parts[0], parts[1:]
+    if isinstance(tree, yaml.SequenceNode):
+        if not (head.isdigit() and int(head) < len(tree.value)):
+            raise ValueError(f"{path}: no list entry {head} (it has {len(tree.value)})")
+        index = int(head)
+        if not rest:
+            tree.value[index] = leaf
+            return
+        base_child = base_tree.value[index] if base_tree is not None else None
+        _set_path(tree.value[index], base_child, rest, leaf, path)
+        return
+    if not isinstance(tree, yaml.MappingNode):
+        raise ValueError(f"{path}: {head} is below a value that has no fields")
+    if not rest:
+        mapping_set(tree, head, leaf)
+        return
+    base_child = (
+        mapping_get(base_tree, head)
+        if isinstance(base_tree, yaml.MappingNode)
+        else None
+    )
+    child = mapping_get(tree, head)
+    if child is None:
+        if isinstance(base_child, yaml.SequenceNode):
+            child = yaml.compose(to_text(base_child), Loader=yaml.SafeLoader)
+        elif rest[0].isdigit():
+            raise ValueError(f"{path}: {head} is not a list")
+        else:
+            tag = base_child.tag if isinstance(base_child, yaml.MappingNode) else _MAP
+            child = yaml.MappingNode(tag, [])
+        mapping_set(tree, head, child)
+    _set_path(child, base_child, rest, leaf, path)

@@ -1,0 +1,123 @@
+"""The ``coopdrake`` command: parse, dispatch, exit.
+
+    coopdrake hold [--scenario FILE.yaml] [--beta B1 ... BN] [--lam L1 ... LN]
+    coopdrake carry | hold-beam | carry-beam | capacity-drop [same options]
+    coopdrake squeeze-box [--object box|wedge] [--method socp|paper] ...
+    coopdrake sweep SWEEP.yaml [--out DIR] [--workers N] [--scheduler ADDRESS]
+                    [--resume] [--save-logs]
+    coopdrake robustness [--trials K] [--seed S] [--workers N] ...
+
+Every simulating command also takes --scenario FILE, --duration S, --out DIR,
+--log-period S and --no-html (``coopdrake <command> --help`` lists them with
+their defaults).
+
+Exit codes: 0 every check passed; 1 a check failed (one stderr line per
+failed check); 2 bad input (one stderr line, nothing simulated); 130 Ctrl-C
+(the finished cases are written and summary.json says "interrupted": true).
+A sweep exits 1 when some case failed a check or raised.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import coopdrake
+from coopdrake.experiments.commands import EXPERIMENTS
+from coopdrake.experiments.robustness import (
+    add_robustness_arguments,
+    run_robustness_command,
+)
+from coopdrake.experiments.runner import (
+    DEFAULT_OUT,
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    run_experiment,
+)
+from coopdrake.experiments.sweep import add_sweep_arguments, run_sweep_command
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2), as for every other bad input."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"coopdrake: error: {message}\n")
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds "(default: ...)" to each option whose help does not say it."""
+
+    def _get_help_string(self, action):
+        if "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _add_case_arguments(command, out: Path) -> None:
+    """The options every simulating command takes."""
+    command.add_argument(
+        "--scenario",
+        type=Path,
+        metavar="FILE",
+        help="scenario YAML file (default: the Sec. V beam of"
+        " examples/scenarios/sec_v_beam.yaml)",
+    )
+    command.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulated seconds per case (default: the scenario's, 5 s)",
+    )
+    command.add_argument(
+        "--out", type=Path, default=out, metavar="DIR", help="output folder"
+    )
+    command.add_argument(
+        "--log-period",
+        type=float,
+        metavar="S",
+        help="logger sampling period (default: the scenario's, 0.01 s)",
+    )
+    command.add_argument(
+        "--no-html", action="store_true", help="write no Meshcat replay (.html)"
+    )
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="coopdrake", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--version", action="version", version=f"coopdrake {coopdrake.__version__}"
+    )
+    commands = parser.add_subparsers(
+        dest="command", required=True, parser_class=_Parser
+    )
+    for experiment in EXPERIMENTS.values():
+        command = commands.add_parser(
+            experiment.name,
+            help=experiment.description,
+            description=experiment.description,
+            formatter_class=_HelpFormatter,
+        )
+        _add_case_arguments(command, DEFAULT_OUT / experiment.out_subfolder)
+        experiment.add_arguments(command)
+        command.set_defaults(run=run_experiment)
+    for add_arguments, run in (
+        (add_sweep_arguments, run_sweep_command),
+        (add_robustness_arguments, run_robustness_command),
+    ):
+        add_arguments(commands, formatter_class=_HelpFormatter).set_defaults(run=run)
+    return parser
+
+
+def main(argv=None) -> int:
+    arguments = make_parser().parse_args(argv)
+    try:
+        return arguments.run(arguments)
+    except (OSError, ValueError) as error:
+        print(f"coopdrake: error: {' '.join(str(error).split())}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("coopdrake: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

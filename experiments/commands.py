@@ -1,0 +1,379 @@
+"""The commands as small experiment definitions.
+
+An experiment says how it turns the base scenario into cases; the runner
+(``experiments/runner.py``) builds, simulates, checks and writes them, and
+``experiments/cli.py`` only parses and dispatches.
+
+Layers, each on top of the one before: the scenario's defaults (Sec. V),
+the scenario file, the command line's ``--beta``/``--lam`` (they choose the
+cases), the experiment's own changes, and last ``--duration`` and
+``--log-period`` on every case (``with_overrides``).
+
+- ``hold``: hold the object at rest with the scenario's arms (two or more);
+  beta from ``--beta`` or the scenario (not set or empty: Proposition 1's
+  zero-offset weights).
+- ``carry``: the same, moving the object along the scenario's ``carry``
+  (default: 0.2 m up and 0.2 m sideways in 3 s).
+- ``hold-beam``: the Sec. V presets (Figs. 5-7): the three load distributions
+  of the IROS'15 paper, unless ``--beta`` or the scenario file sets beta.
+- ``carry-beam``: ``carry`` under the Sec. V name.
+- ``capacity-drop``: dynamic allocation with scripted limits; arm 2's f_z
+  limit falls from 40 N to 12 N at t = 1 s (errata item 5b).
+- ``squeeze-box``: two fingertips squeeze a box (or a wedge) with friction
+  and lift it (point contacts).
+"""
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import (
+    CarryConfig,
+    ContactConfig,
+    DynamicAllocationConfig,
+    ImpedanceConfig,
+    LimitChange,
+    Scenario,
+    ScriptedLimits,
+    load_scenario,
+    validate_scenario,
+    with_overrides,
+)
+from coopdrake.diagrams.squeeze_stack import object_name
+from coopdrake.models import model_url
+from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
+from coopdrake.systems.validation import as_compensation_weights, as_load_shares
+
+#: The three load distributions of Sec. V (Figs. 5-7): (beta, lambda).
+SECTION_V_CASES = (
+    ((0.5, 0.5), (0.5, 0.5)),
+    ((0.7, 0.3), (0.7, 0.3)),
+    ((0.7, 0.3), (1.0, 0.0)),
+)
+#: Capacity drop: limits 50 N / 10 N·m per axis, arm 2's f_z 40 -> 12 N at 1 s.
+CAPACITY_DROP_TIME = 1.0
+#: squeeze-box's objects: model file and fingertip contact frames.
+SQUEEZE_OBJECTS = ("box", "wedge")
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """squeeze-box's choices (None: the scenario's or the default)."""
+
+    object: str = "box"
+    method: str | None = None
+    hold_margin: float | None = None
+    mu: float | None = None
+    allocator_mu: float | None = None
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A command: what it does to the base scenario.
+
+    ``cases(base, arguments)`` returns the (name, scenario) pairs to run
+    (``arguments``: the parsed command line, or None for a sweep);
+    ``add_arguments(parser)`` declares the command's own options.
+    """
+
+    name: str
+    description: str
+    cases: Callable
+    # Output folder below ./coopdrake-out ("" for the folder itself).
+    out_subfolder: str
+    add_arguments: Callable
+
+
+def case_name(beta, lam) -> str:
+    def text(values):
+        return "-".join(f"{value:g}" for value in values)
+
+    return f"beta_{text(beta)}_lam_{text(lam)}"
+
+
+def carry_scenario(base: Scenario) -> Scenario:
+    """Lift the object 0.2 m and move it 0.2 m sideways in 3 s, then hold
+    (the scenario's own ``carry`` when it has one)."""
+    return dataclasses.replace(
+        base, carry=base.carry or CarryConfig([0.0, 0.2, 0.2], start=0.5, duration=3.0)
+    )
+
+
+def capacity_drop_scenario(base: Scenario) -> Scenario:
+    """Dynamic allocation with scripted limits; arm 2's f_z limit drops at 1 s
+    (the scenario's own ``dynamic_allocation`` when it has one)."""
+    if base.dynamic_allocation is not None:
+        return base
+    per_arm = [50.0, 50.0, 50.0, 10.0, 10.0, 10.0]
+    initial = per_arm * len(base.arms)
+    initial[6 + 2] = 40.0
+    drop = LimitChange(
+        start=CAPACITY_DROP_TIME, duration=0.0, arm=2, axis="f_z", value=12.0
+    )
+    config = DynamicAllocationConfig(
+        K=100.0,
+        epsilon=0.05,
+        limits=ScriptedLimits(initial_limits=initial, limit_changes=[drop]),
+    )
+    return dataclasses.replace(base, dynamic_allocation=config)
+
+
+#: Impedance of a fingertip (translation; rotation). A free fingertip leaves
+#: the wrist roll with only the tool's inertia (about 1e-3 kg m^2), so the
+#: welded grasp's 4 N·m·s/rad would be unstable at the 1 ms control step
+#: (h D / I >> 2); a point contact carries no torque, so the orientation
+#: gains only keep the finger upright, and the normal stiffness is removed
+#: by the stack (see diagrams/squeeze_stack.py).
+FINGERTIP_IMPEDANCE = ImpedanceConfig(
+    stiffness=[1000.0, 1000.0, 1000.0, 10.0, 10.0, 2.0],
+    damping=[60.0, 60.0, 60.0, 0.5, 0.5, 0.1],
+    nullspace_stiffness=10.0,
+    nullspace_damping=2.0,
+)
+
+
+def fingertip_model(model: str) -> str:
+    """The fingertip variant of an arm model URL (``arm7.sdf`` ->
+    ``arm7_fingertip.sdf``)."""
+    if model.endswith("_fingertip.sdf"):
+        return model
+    return model.removesuffix(".sdf") + "_fingertip.sdf"
+
+
+def squeeze_box_scenario(base: Scenario, options: ContactOptions) -> Scenario:
+    """Two fingertips squeeze the box (or the wedge): held 1 s, lifted 0.1 m
+    in 2 s, then held to 4 s; the base's arms with fingertip tools.
+
+    A base that already has ``contact`` keeps its object, settings and
+    duration unless an option names them.
+    """
+    if options.object not in SQUEEZE_OBJECTS:
+        raise ValueError(
+            f"--object must be one of {', '.join(SQUEEZE_OBJECTS)}, got"
+            f" {options.object!r}"
+        )
+    if len(base.arms) != 2:
+        raise ValueError(
+            f"squeeze-box uses two arms, the scenario has {len(base.arms)}"
+        )
+    changes = {
+        key: value
+        for key, value in (
+            ("method", options.method),
+            ("hold_margin", options.hold_margin),
+            ("mu", options.mu),
+            ("allocator_mu", options.allocator_mu),
+        )
+        if value is not None
+    }
+    contact = dataclasses.replace(base.contact or ContactConfig(), **changes)
+    if base.contact is not None and options.object == "box":
+        return dataclasses.replace(base, contact=contact)
+    arms = [
+        dataclasses.replace(
+            arm, model=fingertip_model(arm.model), grasp_frame=f"contact{index}"
+        )
+        for index, arm in enumerate(base.arms, start=1)
+    ]
+    return dataclasses.replace(
+        base,
+        arms=arms,
+        object_model=model_url(f"{options.object}.sdf"),
+        beta=None,
+        lam=[],
+        carry=CarryConfig([0.0, 0.0, 0.1], start=1.0, duration=2.0),
+        duration=4.0,
+        impedance=FINGERTIP_IMPEDANCE,
+        contact=contact,
+    )
+
+
+def _hold_cases(base, arguments):
+    return [("hold", base)]
+
+
+def _carry_cases(base, arguments):
+    return [("carry", carry_scenario(base))]
+
+
+def _hold_beam_cases(base, arguments):
+    if base.beta is not None:
+        if not base.beta:
+            return [("zero_offset_beta", base)]
+        return [(case_name(base.beta, base.lam or base.beta), base)]
+    if len(base.arms) != 2:
+        raise ValueError(
+            f"hold-beam's Sec. V cases are for two arms, the scenario has"
+            f" {len(base.arms)}: give --beta, set beta in the scenario, or use hold"
+        )
+    return [
+        (
+            case_name(beta, lam),
+            dataclasses.replace(base, beta=list(beta), lam=list(lam)),
+        )
+        for beta, lam in SECTION_V_CASES
+    ]
+
+
+def _carry_beam_cases(base, arguments):
+    return [("carry-beam", carry_scenario(base))]
+
+
+def _capacity_drop_cases(base, arguments):
+    return [("capacity-drop", capacity_drop_scenario(base))]
+
+
+def _squeeze_box_cases(base, arguments):
+    options = ContactOptions()
+    if arguments is not None:
+        options = ContactOptions(
+            object=arguments.object,
+            method=arguments.method,
+            hold_margin=arguments.hold_margin,
+            mu=arguments.mu,
+            allocator_mu=arguments.allocator_mu,
+        )
+    scenario = squeeze_box_scenario(base, options)
+    return [(f"squeeze-{object_name(scenario)}", scenario)]
+
+
+def add_weight_arguments(command) -> None:
+    """--beta and --lam (the welded-grasp commands)."""
+    command.add_argument(
+        "--beta",
+        type=float,
+        nargs="+",
+        metavar="B",
+        help="load shares, one per arm, summing to 1 (default: the scenario's;"
+        " empty there: zero-offset weights)",
+    )
+    command.add_argument(
+        "--lam",
+        type=float,
+        nargs="+",
+        metavar="L",
+        help="compensation weights, one per arm, summing to 1; needs --beta"
+        " (default: lambda = beta)",
+    )
+
+
+def add_contact_arguments(command) -> None:
+    """squeeze-box's options (defaults: ContactConfig's)."""
+    command.add_argument(
+        "--object", choices=SQUEEZE_OBJECTS, default="box", help="the object"
+    )
+    command.add_argument(
+        "--method",
+        choices=HOLD_FORCE_METHODS,
+        help="hold force: the exact SOCP or the paper's direction method"
+        " (default: socp)",
+    )
+    command.add_argument(
+        "--hold-margin",
+        type=float,
+        metavar="S",
+        help="factor on the least hold force (default: 1.5)",
+    )
+    command.add_argument(
+        "--mu", type=float, metavar="MU", help="the plant's friction (default: 0.6)"
+    )
+    command.add_argument(
+        "--allocator-mu",
+        type=float,
+        metavar="MU",
+        help="the friction coefficient the allocator believes (default: --mu)",
+    )
+
+
+EXPERIMENTS = {
+    experiment.name: experiment
+    for experiment in (
+        Experiment(
+            "hold",
+            "hold the object at rest with two or more arms",
+            _hold_cases,
+            "hold",
+            add_weight_arguments,
+        ),
+        Experiment(
+            "carry",
+            "carry the object along the scenario's carry motion, then hold it",
+            _carry_cases,
+            "carry",
+            add_weight_arguments,
+        ),
+        Experiment(
+            "hold-beam",
+            "hold the beam at rest: the three load distributions of Sec. V",
+            _hold_beam_cases,
+            "",
+            add_weight_arguments,
+        ),
+        Experiment(
+            "carry-beam",
+            "lift the beam 0.2 m and move it 0.2 m sideways in 3 s",
+            _carry_beam_cases,
+            "carry-beam",
+            add_weight_arguments,
+        ),
+        Experiment(
+            "squeeze-box",
+            "two fingertips squeeze the box (or the wedge) with friction and lift"
+            " it 0.1 m; slip measured",
+            _squeeze_box_cases,
+            "squeeze-box",
+            add_contact_arguments,
+        ),
+        Experiment(
+            "capacity-drop",
+            "arm 2's f_z limit falls from 40 N to 12 N at 1 s; dynamic allocation",
+            _capacity_drop_cases,
+            "capacity-drop",
+            add_weight_arguments,
+        ),
+    )
+}
+
+
+def weight_overrides(arguments, arm_count: int) -> dict:
+    """``--beta``/``--lam`` as scenario overrides, checked and named after
+    their flags."""
+    beta, lam = getattr(arguments, "beta", None), getattr(arguments, "lam", None)
+    if lam is not None and beta is None:
+        raise ValueError("--lam needs --beta")
+    overrides = {}
+    if beta is not None:
+        overrides["beta"] = as_load_shares(beta, arm_count, "--beta").tolist()
+        overrides["lam"] = []
+    if lam is not None:
+        overrides["lam"] = as_compensation_weights(lam, arm_count, "--lam").tolist()
+    return overrides
+
+
+def run_overrides(arguments) -> dict:
+    """``--duration`` and ``--log-period`` as overrides of every case."""
+    overrides = {}
+    for key in ("duration", "log_period"):
+        value = getattr(arguments, key, None)
+        if value is None:
+            continue
+        if not value > 0.0:
+            raise ValueError(f"--{key.replace('_', '-')} must be > 0 s, got {value}")
+        overrides[key] = value
+    return overrides
+
+
+def plan_cases(arguments) -> list[tuple[str, Scenario]]:
+    """The (name, resolved scenario) cases of a command; ValueError if bad."""
+    base = (
+        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
+    )
+    validate_scenario(base)
+    run = run_overrides(arguments)
+    base = with_overrides(base, weight_overrides(arguments, len(base.arms)))
+    experiment = EXPERIMENTS[arguments.command]
+    return [
+        (name, resolve_scenario(with_overrides(scenario, run)))
+        for name, scenario in experiment.cases(base, arguments)
+    ]

@@ -1,0 +1,298 @@
+"""The one runner: build, simulate, check and write the cases of a command.
+
+A case is one simulation of a stack (``case_kinds.case_kind`` picks which).
+Its summary holds its named checks (``experiments/checks.py``), whether they
+passed, how many samples were at rest (the last
+``checks.averaging_window_s`` after the plant's first step and after the
+commanded motion), the fields of its kind of stack (for welded grasps: the
+mean desired and measured wrench of each arm at rest, (f; t) on the object
+at its grasp, in the object frame, N and N·m), the real-time factor and the
+resolved scenario as YAML text.
+
+Files per case (prefix = case name): ``.png`` plots, ``.npz`` (every logged
+signal, plus ``columns``: JSON naming each signal's columns with units and
+frames), ``.html`` (Meshcat replay, unless ``html=False``). Per run: the
+stack's graphs (``diagram.svg``, ``allocator.svg``, ...) and
+``control_diagram.svg`` (and ``.dot``), and ``summary.json``, rewritten
+atomically after every case so that an interrupted run keeps what finished.
+"""
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from coopdrake.diagrams.graphviz import export_control_graph, export_graph
+from coopdrake.diagrams.scenario import Scenario, scenario_to_yaml
+from coopdrake.diagrams.stack import Stack, make_simulator
+from coopdrake.diagrams.visualization import (
+    set_three_quarter_view,
+    start_meshcat,
+    write_replay,
+)
+from coopdrake.experiments.case_kinds import CaseKind, case_kind, format_cases
+from coopdrake.experiments.checks import sample_windows
+from coopdrake.experiments.commands import plan_cases
+from coopdrake.experiments.outputs import (
+    atomic_write,
+    check_writable,
+    interrupts_deferred,
+    remove_previous_outputs,
+    save_log_npz,
+    versions,
+    write_json,
+)
+
+#: Exit codes of every command.
+EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Every command writes below this folder unless told otherwise.
+DEFAULT_OUT = Path("coopdrake-out")
+
+
+@dataclass
+class CaseResult:
+    """One simulated case: its name, summary and logged signals (name ->
+    samples (T, n); ``time`` -> (T,), s)."""
+
+    name: str
+    summary: dict
+    log: dict
+
+
+def motion_end(scenario: Scenario) -> float:
+    """When the commanded motion ends (s); 0 for a hold."""
+    carry = scenario.carry
+    return 0.0 if carry is None else carry.start + carry.duration
+
+
+def simulate_case(
+    scenario: Scenario, *, name: str, meshcat=None, progress=None
+) -> tuple[Stack, CaseResult]:
+    """Builds and simulates one case; returns the stack and its result.
+
+    Args:
+        progress: called as progress(simulated_s, duration_s) every 0.1 s of
+            simulated time.
+    """
+    kind = case_kind(scenario)
+    stack = kind.build(scenario, meshcat=meshcat)
+    scenario = stack.scenario
+    simulator = make_simulator(stack)
+    if stack.visualizer is not None:
+        stack.visualizer.StartRecording()
+    duration = scenario.duration
+    start = time.perf_counter()
+    for now in np.linspace(0.0, duration, max(2, int(duration / 0.1) + 1))[1:]:
+        simulator.AdvanceTo(now)
+        if progress is not None:
+            progress(now, duration)
+    wall = time.perf_counter() - start
+    context = simulator.get_context()
+    log = {"time": stack.logs["object.state"].FindLog(context).sample_times()}
+    for key, sink in stack.logs.items():
+        log[key] = sink.FindLog(context).data().T
+    summary = summarize(kind, stack, log, name=name, wall_seconds=wall)
+    return stack, CaseResult(name, summary, log)
+
+
+def summarize(kind: CaseKind, stack, log: dict, *, name: str, wall_seconds: float):
+    """The summary of one case (see the module docstring)."""
+    scenario = stack.scenario
+    windows = sample_windows(
+        log["time"],
+        time_step=scenario.time_step,
+        motion_end=motion_end(scenario),
+        window=scenario.checks.averaging_window_s,
+    )
+    checks, fields = kind.evaluate(stack, log, windows)
+    return {
+        "name": name,
+        "stack": kind.name,
+        "passed": all(check.passed for check in checks),
+        "checks": {check.name: check.to_json() for check in checks},
+        "rest_samples": int(windows.at_rest.sum()),
+        **fields,
+        "real_time_factor": scenario.duration / wall_seconds,
+        "wall_seconds": wall_seconds,
+        "scenario": scenario_to_yaml(scenario),
+    }
+
+
+def write_case_files(stack, result: CaseResult, out_dir: Path) -> list[str]:
+    """``<name>.npz`` and the case's plots ``<name>*.png``; their names."""
+    save_log_npz(out_dir / f"{result.name}.npz", result.log, stack.signal_columns())
+    files = [f"{result.name}.npz"]
+    kind = case_kind(stack.scenario)
+    for suffix, plot in kind.plots(stack, result).items():
+        atomic_write(out_dir / f"{result.name}{suffix}.png", plot)
+        files.append(f"{result.name}{suffix}.png")
+    return files
+
+
+def export_diagrams(stack: Stack, out_dir: Path) -> tuple[list, list]:
+    """The stack's graphs (``Stack.graphs``) and ``control_diagram``.
+
+    Returns:
+        (file names written, notes on rendering where Graphviz is missing).
+    """
+    files, notes = [], []
+    exports = [
+        export_graph(system, out_dir / name, max_depth=depth)
+        for name, (system, depth) in stack.graphs().items()
+    ]
+    exports.append(export_control_graph(stack.diagram, out_dir / "control_diagram"))
+    for written in exports:
+        files += [path.name for path in (written["dot"], written["svg"]) if path]
+        if written["note"]:
+            notes.append(written["note"])
+    return files, notes
+
+
+def scene_points(stack: Stack) -> np.ndarray:
+    """The arm bases and the object's start, (N + 1, 3), m, in W."""
+    scenario = stack.scenario
+    bases = [arm.X_WA.GetDeterministicValue().translation() for arm in scenario.arms]
+    return np.array([*bases, stack.cooperative.X_WO.translation()])
+
+
+def _write_case(stack, result, out_dir: Path, meshcat, *, first: bool):
+    """A finished case's files (and, for the first, the graphs); (file
+    names, notes)."""
+    files = write_case_files(stack, result, out_dir)
+    if meshcat is not None:
+        set_three_quarter_view(meshcat, scene_points(stack))
+        write_replay(stack.visualizer, meshcat, out_dir / f"{result.name}.html")
+        files.append(f"{result.name}.html")
+    notes = []
+    if first:
+        graph_files, notes = export_diagrams(stack, out_dir)
+        files += graph_files
+    return files, notes
+
+
+def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress=None):
+    """Runs (name, scenario) cases into out_dir; returns the run summary.
+
+    The run summary has ``command``, ``versions``, ``cases`` (their
+    summaries), ``files``, ``passed`` (every case passed), ``complete`` and
+    ``interrupted``. Ctrl-C stops the run after writing what finished
+    (``interrupted: true``).
+
+    Args:
+        progress: a factory progress(label) -> callable(simulated, duration).
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    remove_previous_outputs(out_dir)
+    meshcat = start_meshcat() if html else None
+    summary = {
+        "command": command,
+        "versions": versions(),
+        "passed": False,
+        "complete": False,
+        "interrupted": False,
+        "cases": [],
+        "files": [],
+        "notes": [],
+    }
+
+    def save(**changes):
+        summary.update(changes)
+        summary["passed"] = summary["complete"] and all(
+            case["passed"] for case in summary["cases"]
+        )
+        write_json(out_dir / "summary.json", summary)
+
+    try:
+        for index, (name, scenario) in enumerate(cases, start=1):
+            if meshcat is not None:
+                meshcat.Delete()
+            label = f"{command} case {index}/{len(cases)} {name}"
+            stack, result = simulate_case(
+                scenario,
+                name=name,
+                meshcat=meshcat,
+                progress=progress(label) if progress else None,
+            )
+            with interrupts_deferred():
+                files, notes = _write_case(
+                    stack, result, out_dir, meshcat, first=index == 1
+                )
+                summary["notes"] += notes
+                summary["cases"].append(result.summary)
+                save(files=summary["files"] + files)
+    except KeyboardInterrupt:
+        save(interrupted=True)
+        return summary
+    save(complete=True)
+    return summary
+
+
+def failed_checks(summary: dict) -> list[str]:
+    """One line per failed check: case, check, value, limit."""
+
+    def number(value) -> str:
+        return f"{value:.4g}" if isinstance(value, float | int) else str(value)
+
+    return [
+        f"check failed: case {case['name']}: {name} = {number(check['value'])}"
+        f" (limit {number(check['limit'])})"
+        for case in summary["cases"]
+        for name, check in case["checks"].items()
+        if not check["passed"]
+    ]
+
+
+def exit_code(summary: dict) -> int:
+    """0 passed, 1 a check failed, 130 interrupted."""
+    if summary["interrupted"]:
+        return EXIT_INTERRUPTED
+    return EXIT_PASSED if summary["passed"] else EXIT_FAILED
+
+
+class Progress:
+    """One status line on stderr, rewritten in place on a terminal."""
+
+    def __init__(self, label: str):
+        self._label = label
+        self._tty = sys.stderr.isatty()
+        self._next = 0.0
+
+    def __call__(self, simulated: float, duration: float) -> None:
+        done = simulated >= duration - 1e-9
+        if self._tty:
+            end = "\n" if done else ""
+            print(
+                f"\r{self._label}: {simulated:5.1f} / {duration:g} s",
+                end=end,
+                file=sys.stderr,
+                flush=True,
+            )
+        elif simulated >= self._next or done:
+            print(f"{self._label}: {simulated:.1f} / {duration:g} s", file=sys.stderr)
+            self._next = simulated + max(1.0, duration / 4)
+
+
+def run_experiment(arguments) -> int:
+    """A simulating command from its parsed arguments: plan (exit 2 on bad
+    input before anything is simulated), run, print; the exit code."""
+    cases = plan_cases(arguments)
+    check_writable(arguments.out)
+    summary = run_cases(
+        arguments.command,
+        cases,
+        arguments.out,
+        html=not arguments.no_html,
+        progress=Progress,
+    )
+    if summary["cases"]:
+        print(format_cases(summary["cases"]))
+    for note in summary["notes"]:
+        print(note)
+    print(f"wrote {arguments.out}/summary.json")
+    for line in failed_checks(summary):
+        print(f"coopdrake: {line}", file=sys.stderr)
+    if summary["interrupted"]:
+        print("coopdrake: interrupted; the finished cases are written", file=sys.stderr)
+    return exit_code(summary)

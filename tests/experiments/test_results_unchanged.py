@@ -1,0 +1,79 @@
+"""Five commands give the summaries recorded before the architecture moved
+(tests/data/pinned_summaries.json): every number equal to 1e-9 relative.
+
+Values that are themselves round-off (|G h - h_o| ~ 1e-15, phi's rise) get
+an absolute floor of 1e-14; wall time, real-time factor and the scenario
+text are not compared.
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.commands import coopdrake
+
+ROOT = Path(__file__).resolve().parents[2]
+PINNED = json.loads((ROOT / "tests/data/pinned_summaries.json").read_text())
+NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor", "stack"}
+RELATIVE, ABSOLUTE = 1e-9, 1e-14
+
+COMMANDS = {
+    "hold-beam": ["hold-beam", "--duration", "1"],
+    "capacity-drop": ["capacity-drop", "--duration", "2"],
+    "carry-beam": ["carry-beam", "--duration", "2"],
+    "squeeze-box": ["squeeze-box", "--duration", "1.5"],
+    "reach-out": [
+        "carry",
+        "--scenario",
+        ROOT / "examples/scenarios/plate_reach_out.yaml",
+        "--duration",
+        "2",
+    ],
+}
+
+
+def differences(pinned, found, path="") -> list[str]:
+    """Where ``found`` differs from ``pinned`` (numbers beyond the
+    tolerances, anything else at all)."""
+    if isinstance(pinned, dict):
+        keys = (set(pinned) | set(found)) - NOT_COMPARED
+        return [
+            line
+            for key in sorted(keys)
+            for line in (
+                [f"{path}/{key}: missing"]
+                if key not in pinned or key not in found
+                else differences(pinned[key], found[key], f"{path}/{key}")
+            )
+        ]
+    if isinstance(pinned, list):
+        if len(pinned) != len(found):
+            return [f"{path}: {len(found)} entries, pinned {len(pinned)}"]
+        return [
+            line
+            for index, (a, b) in enumerate(zip(pinned, found, strict=True))
+            for line in differences(a, b, f"{path}[{index}]")
+        ]
+    if isinstance(pinned, bool) or not isinstance(pinned, int | float):
+        return [] if pinned == found else [f"{path}: {found!r}, pinned {pinned!r}"]
+    tolerance = RELATIVE * max(abs(pinned), abs(found)) + ABSOLUTE
+    return [] if abs(found - pinned) <= tolerance else [f"{path}: {found}, pinned {pinned}"]
+
+
+def test_the_comparison_sees_a_change_of_one_part_in_a_billion():
+    case = PINNED["hold-beam"][0]
+    changed = json.loads(json.dumps(case))
+    changed["arms"][0]["measured"][2] *= 1 + 3e-9
+    assert differences(case, case) == []
+    assert differences(case, changed) == ["/arms[0]/measured[2]: " + (
+        f"{changed['arms'][0]['measured'][2]}, pinned {case['arms'][0]['measured'][2]}"
+    )]
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_summaries_equal_the_pinned_ones(tmp_path, name):
+    result = coopdrake(*COMMANDS[name], "--no-html", "--out", tmp_path)
+    assert result.returncode in (0, 1), result.stderr
+    found = json.loads((tmp_path / "summary.json").read_text())["cases"]
+    assert differences(PINNED[name], found) == []
