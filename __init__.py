@@ -1,8 +1,11 @@
 """coopdrake: cooperative multi-arm manipulation control on Drake.
 
-Subpackages: ``coopdrake.systems`` (LeafSystems and the numpy math they wrap),
-``coopdrake.diagrams`` (diagram builders, experiments, the ``coopdrake``
-command) and ``coopdrake.models`` (the ``coopdrake_models`` Drake package).
+Subpackages, each importing only those before it: ``coopdrake.systems``
+(LeafSystems and the numpy math they wrap), ``coopdrake.diagrams`` (the
+scenario schema and the diagram builders), ``coopdrake.analysis`` (the
+allocator's stability), ``coopdrake.experiments`` (the application: the
+``coopdrake`` commands, runner, checks, sweeps) and ``coopdrake.models``
+(the ``coopdrake_models`` Drake package).
 """
 
 from importlib.metadata import PackageNotFoundError, version

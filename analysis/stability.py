@@ -152,92 +152,145 @@ def _denominator(h_tilde, hbar, epsilon):
     return (1.0 + epsilon) * hbar - np.minimum(np.abs(h_tilde), hbar)
 
 
+@dataclass(frozen=True)
+class RampCheck:
+    """Check (d): the most loaded limit ramps to ``factor`` times its value
+    over ``duration`` s, starting at ``transient`` s (when it is checked)."""
+
+    transient: float = 0.5
+    duration: float = 2.0
+    factor: float = 0.8
+
+
 def check_stability(
-    p_OGs_O,
-    beta,
-    F_O,
-    wrench_limits,
-    *,
-    lam=None,
-    K=100.0,
-    epsilon=0.05,
-    duration: float = 2.0,
-    transient: float = 0.5,
-    ramp_duration: float = 2.0,
-    ramp_factor: float = 0.8,
-) -> StabilityReport:
+    p_OGs_O, beta, F_O, wrench_limits, *, lam=None, K=100.0, epsilon=0.05,
+    duration: float = 2.0, ramp: RampCheck = RampCheck(),
+) -> StabilityReport:  # fmt: skip
     """Runs checks (a)-(d) on the allocator subsystem; returns a report.
 
-    Args:
-        p_OGs_O, beta, lam: the static allocation (see StaticAllocator).
-        F_O: desired object wrench (6,), N and N·m.
-        wrench_limits: hbar (6N,), N and N·m.
-        K, epsilon: the dynamic allocator's gain and margin.
-        duration: simulated time for (a) and (c), s.
-        transient: time after which (d) is checked, s.
-        ramp_duration, ramp_factor: (d) ramps the most loaded limit to
-            ramp_factor times its value over ramp_duration seconds.
+    p_OGs_O, beta, lam: the static allocation (see StaticAllocator); F_O:
+    the desired object wrench (6,), N and N·m; wrench_limits: hbar (6N,);
+    K, epsilon: the dynamic allocator's gain and margin; duration: simulated
+    time of (a) and (c), s; ramp: check (d).
     """
 
     def make_allocator():
         return build_allocator_diagram(p_OGs_O, beta, lam=lam, K=K, epsilon=epsilon)
 
     allocator = make_allocator().GetSubsystemByName("dynamic_allocator")
-    G_perp, K_matrix, eps = allocator.G_perp, allocator.K, allocator.epsilon
     h = allocate_wrench(F_O, p_OGs_O, beta, lam)
-    hbar = check_limits(wrench_limits, h.size)
-
-    w_star = find_equilibrium(h, hbar, G_perp, K_matrix, eps)
-    h_star = h + G_perp @ w_star
-    residual = np.abs(allocator_flow(w_star, h, hbar, G_perp, K_matrix, eps)).max()
-
-    jacobian = flow_jacobian(w_star, h, hbar, G_perp, K_matrix, eps)
-    fd_error = np.abs(
-        jacobian - _finite_difference_jacobian(w_star, h, hbar, G_perp, K_matrix, eps)
-    ).max() / max(1.0, np.abs(jacobian).max())
-    Q = free_directions(G_perp, K_matrix)
-    A = Q.T @ jacobian @ Q
-    P = RealContinuousLyapunovEquation(A, np.eye(A.shape[0]))
-
-    times, w_final, phis, arm_wrenches = _simulate(
-        make_allocator(), F_O, wrench_limit_profile(hbar), duration
+    flow = _Flow(
+        h,
+        check_limits(wrench_limits, h.size),
+        allocator.G_perp,
+        allocator.K,
+        allocator.epsilon,
     )
-    G = grasp_matrix(p_OGs_O)
+    w_star = find_equilibrium(flow.h, flow.hbar, flow.G_perp, flow.K, flow.epsilon)
+    h_star = flow.h + flow.G_perp @ w_star
+    eigenvalues, lyapunov_min, fd_error = _linearization(flow, w_star)
+    trajectory = _trajectory_check(
+        make_allocator(), F_O, grasp_matrix(p_OGs_O), flow.hbar, h_star, duration
+    )
+    ramp_ratio, ramp_note = _ramp_check(make_allocator(), F_O, flow, h_star, ramp)
+    return StabilityReport(
+        static_arm_wrenches=flow.h,
+        equilibrium_state=w_star,
+        equilibrium_arm_wrenches=h_star,
+        equilibrium_flow_residual=float(
+            np.abs(allocator_flow(w_star, *flow.arguments)).max()
+        ),
+        simulated_equilibrium_error=float(np.abs(trajectory.w_final - w_star).max()),
+        jacobian_finite_difference_error=float(fd_error),
+        eigenvalues=eigenvalues,
+        lyapunov_min_eigenvalue=lyapunov_min,
+        settling_time=trajectory.settling_time,
+        phi_max_increase=float(np.max(np.diff(trajectory.phi), initial=0.0)),
+        phi_initial=float(trajectory.phi[0]),
+        max_grasp_residual=trajectory.grasp_residual,
+        ramp_max_limit_ratio=ramp_ratio,
+        notes=[ramp_note],
+    )
+
+
+@dataclass(frozen=True)
+class _Flow:
+    """The flow (20a) at one operating point: h (6N, the static allocation),
+    hbar (6N), G_perp (6N, 6N), K (6N, 6N) and epsilon."""
+
+    h: np.ndarray
+    hbar: np.ndarray
+    G_perp: np.ndarray
+    K: np.ndarray
+    epsilon: float
+
+    @property
+    def arguments(self) -> tuple:
+        """(h, hbar, G_perp, K, epsilon), as ``allocator_flow`` takes them."""
+        return self.h, self.hbar, self.G_perp, self.K, self.epsilon
+
+
+@dataclass(frozen=True)
+class _Trajectory:
+    """Check (c): w at the end (6N), phi at every sample, when h_tilde came
+    within 1 % of its move from h_star (s) and the largest |G h_tilde - F_O|
+    (N and N·m)."""
+
+    w_final: np.ndarray
+    phi: np.ndarray
+    settling_time: float
+    grasp_residual: float
+
+
+def _trajectory_check(allocator, F_O, G, hbar, h_star, duration) -> _Trajectory:
+    times, w_final, phis, arm_wrenches = _simulate(
+        allocator, F_O, wrench_limit_profile(hbar), duration
+    )
     grasp_residual = np.abs(G @ arm_wrenches - np.asarray(F_O)[:, None]).max()
     distance = np.abs(arm_wrenches - h_star[:, None]).max(axis=0)
     settled = distance <= 0.01 * max(distance[0], 1e-12)
     settling_time = float(times[np.argmax(settled)]) if settled.any() else np.inf
+    return _Trajectory(w_final, phis, settling_time, float(grasp_residual))
 
+
+def _linearization(flow: _Flow, w_star):
+    """Check (b): eigenvalues of the Jacobian on the free directions, the
+    smallest eigenvalue of its Lyapunov matrix P (s), and the Jacobian's
+    relative difference from central finite differences."""
+    jacobian = flow_jacobian(w_star, *flow.arguments)
+    fd_error = np.abs(
+        jacobian - _finite_difference_jacobian(w_star, *flow.arguments)
+    ).max() / max(1.0, np.abs(jacobian).max())
+    Q = free_directions(flow.G_perp, flow.K)
+    A = Q.T @ jacobian @ Q
+    P = RealContinuousLyapunovEquation(A, np.eye(A.shape[0]))
+    lyapunov_min = float(np.linalg.eigvalsh((P + P.T) / 2)[0])
+    return np.linalg.eigvals(A), lyapunov_min, fd_error
+
+
+def _ramp_check(allocator, F_O, flow: _Flow, h_star, check: RampCheck):
+    """Check (d): the largest |h_tilde| / ((1 + eps) hbar) after the
+    transient while the most loaded limit ramps; (ratio, a note saying which
+    limit ramped)."""
+    hbar = flow.hbar
+    transient, ramp_duration, factor = check.transient, check.duration, check.factor
     most_loaded = int(np.argmax(np.abs(h_star) / hbar))
     ramp = wrench_limit_profile(
-        hbar, [(transient, ramp_duration, most_loaded, ramp_factor * hbar[most_loaded])]
+        hbar, [(transient, ramp_duration, most_loaded, factor * hbar[most_loaded])]
     )
     ramp_times, _, _, ramp_wrenches = _simulate(
-        make_allocator(), F_O, ramp, transient + ramp_duration + 1.0
+        allocator, F_O, ramp, transient + ramp_duration + 1.0
     )
     ramp_limits = ramp.vector_values(ramp_times)
     after = ramp_times >= transient
-    ratio = np.abs(ramp_wrenches[:, after]) / ((1.0 + eps) * ramp_limits[:, after])
-
-    return StabilityReport(
-        static_arm_wrenches=h,
-        equilibrium_state=w_star,
-        equilibrium_arm_wrenches=h_star,
-        equilibrium_flow_residual=float(residual),
-        simulated_equilibrium_error=float(np.abs(w_final - w_star).max()),
-        jacobian_finite_difference_error=float(fd_error),
-        eigenvalues=np.linalg.eigvals(A),
-        lyapunov_min_eigenvalue=float(np.linalg.eigvalsh((P + P.T) / 2)[0]),
-        settling_time=settling_time,
-        phi_max_increase=float(np.max(np.diff(phis), initial=0.0)),
-        phi_initial=float(phis[0]),
-        max_grasp_residual=float(grasp_residual),
-        ramp_max_limit_ratio=float(ratio.max()),
-        notes=[
-            f"ramp: limit {most_loaded} ({hbar[most_loaded]:.3g}) to"
-            f" {ramp_factor:g}x over {ramp_duration:g} s from t = {transient:g} s"
-        ],
+    ratio = np.abs(ramp_wrenches[:, after]) / (
+        (1.0 + flow.epsilon) * ramp_limits[:, after]
     )
+    note = (
+        f"ramp: limit {most_loaded} ({hbar[most_loaded]:.3g}) to"
+        f" {factor:g}x over {ramp_duration:g} s from t = {transient:g} s"
+    )
+    return float(ratio.max()), note
 
 
 def _finite_difference_jacobian(w, h, hbar, G_perp, K, epsilon, step=1e-6):

@@ -26,8 +26,9 @@ from pathlib import Path
 from benchmarks.run import ROOT, machine, pid_hold_simulator
 from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
 from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.stack import make_simulator
 from coopdrake.experiments.commands import capacity_drop_scenario
-from coopdrake.experiments.runner import make_simulator, write_json
+from coopdrake.experiments.outputs import write_json
 
 CASES = ("static", "dynamic", "baseline")
 WARM_UP_SECONDS = 0.02

@@ -34,7 +34,7 @@ from coopdrake.diagrams.joint_hold import (
     build_joint_hold_diagram,
     holding_feedforward,
 )
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.scenario import Scenario, with_overrides
 from coopdrake.systems.contact_forces import (
     hold_force_along_direction,
     hold_force_directions,
@@ -383,12 +383,12 @@ def control_compute(quick: bool) -> dict:
     Calc times, and its per-step wall is reported beside.
     """
     from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
+    from coopdrake.diagrams.stack import make_simulator
     from coopdrake.experiments.commands import (
         ContactOptions,
         capacity_drop_scenario,
         squeeze_box_scenario,
     )
-    from coopdrake.experiments.runner import make_simulator
 
     seconds = 2.0 if quick else 5.0
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
@@ -397,7 +397,10 @@ def control_compute(quick: bool) -> dict:
         "static": lambda: build_cooperative_stack(hold),
         "dynamic": lambda: build_cooperative_stack(capacity_drop_scenario(hold)),
         "squeeze": lambda: build_squeeze_stack(
-            squeeze_box_scenario(Scenario(duration=seconds), ContactOptions())
+            with_overrides(
+                squeeze_box_scenario(Scenario(), ContactOptions()),
+                {"duration": seconds},
+            )
         ),
     }
     results = {}
@@ -457,19 +460,19 @@ class _BaselineLawHold(CartesianImpedanceController):
 def controllers_replaced_by(controller_class):
     """Stacks built inside use ``controller_class`` for every arm's
     ``CartesianImpedanceController`` (a subclass with the same ports)."""
-    from coopdrake.diagrams import cooperative_stack
+    from coopdrake.diagrams import stack
 
-    cooperative_stack.CartesianImpedanceController = controller_class
+    stack.CartesianImpedanceController = controller_class
     try:
         yield
     finally:
-        cooperative_stack.CartesianImpedanceController = CartesianImpedanceController
+        stack.CartesianImpedanceController = CartesianImpedanceController
 
 
 def baseline_law_simulator(scenario: Scenario) -> Simulator:
     """An initialized Simulator of the stack of ``scenario`` whose controllers
     run the baseline's law (``_BaselineLawHold``)."""
-    from coopdrake.experiments.runner import make_simulator
+    from coopdrake.diagrams.stack import make_simulator
 
     with controllers_replaced_by(_BaselineLawHold):
         stack = build_cooperative_stack(scenario)
@@ -497,7 +500,7 @@ def control_budget(quick: bool) -> dict:
     """
     from pydrake.math import RigidTransform
 
-    from coopdrake.experiments.runner import make_simulator
+    from coopdrake.diagrams.stack import make_simulator
 
     seconds = 2.0 if quick else 4.0
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
@@ -620,7 +623,10 @@ def squeeze_case(quick: bool) -> dict:
     from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 
     seconds = 2.0 if quick else 4.0
-    scenario = squeeze_box_scenario(Scenario(duration=seconds), ContactOptions())
+    scenario = with_overrides(
+        squeeze_box_scenario(Scenario(), ContactOptions()),
+        {"duration": seconds},
+    )
     stack = build_squeeze_stack(scenario)
     simulator = Simulator(stack.diagram, stack.create_context())
     simulator.Initialize()

@@ -53,7 +53,24 @@ from coopdrake.systems.wrench_convention import WRENCH_AXES
 @dataclass
 class CooperativeStack:
     """The built welded-grasp stack: its diagram, plant, what the
-    controllers believe, the allocator subsystem, and its loggers by name."""
+    controllers believe, the allocator subsystem, and its loggers by name.
+
+    Named subsystems: ``trajectory``, ``object_inverse_dynamics``,
+    ``allocator`` (a diagram: ``static_allocator`` [, ``dynamic_allocator``]),
+    ``arm_wrench_split``, ``<arm>.impedance``, ``<arm>.payload_limits`` (with
+    configuration limits), ``wrench_limits``, the plant and the
+    ``<arm>.wrist_sensor`` systems.
+
+    Exported outputs: ``desired_object_wrench``, ``arm_wrenches`` (sent to the
+    controllers), ``static_arm_wrenches``, ``object.state``,
+    ``object.desired_pose`` (quaternion w, x, y, z; position, m), and per arm
+    ``<arm>.state``, ``<arm>.desired_wrench``, ``<arm>.measured_wrench``,
+    ``<arm>.joint_torques``, ``<arm>.torque_saturated``; with dynamic
+    allocation also ``allocator.state`` (w), ``allocator.lyapunov_value``,
+    ``allocator.saturation`` and ``wrench_limits``. ``logs`` (loggers named
+    ``log.<signal>``) record the same signals every ``scenario.log_period``
+    seconds.
+    """
 
     diagram: object
     cooperative: CooperativePlant
@@ -160,26 +177,9 @@ def _check_euler_step(scenario: Scenario, p_OGs_O) -> None:
 
 
 def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeStack:
-    """Builds the whole stack for ``resolve_scenario(scenario)``.
-
-    Named subsystems: ``trajectory``, ``object_inverse_dynamics``,
-    ``allocator`` (a diagram: ``static_allocator`` [, ``dynamic_allocator``]),
-    ``arm_wrench_split``, ``<arm>.impedance``, ``<arm>.payload_limits`` (with
-    configuration limits), ``wrench_limits``, the plant and the
-    ``<arm>.wrist_sensor`` systems.
-
-    Exported outputs: ``desired_object_wrench``, ``arm_wrenches`` (sent to the
-    controllers), ``static_arm_wrenches``, ``object.state``,
-    ``object.desired_pose`` (quaternion w, x, y, z; position, m), and per arm
-    ``<arm>.state``, ``<arm>.desired_wrench``, ``<arm>.measured_wrench``,
-    ``<arm>.joint_torques``, ``<arm>.torque_saturated``; with dynamic
-    allocation also ``allocator.state`` (w), ``allocator.lyapunov_value``,
-    ``allocator.saturation`` and ``wrench_limits``.
-
-    Loggers (``CooperativeStack.logs``, named ``log.<signal>``) record the
-    same signals every ``scenario.log_period`` seconds. Simulate from
-    ``CooperativeStack.create_context()`` (it applies ``object_mass``).
-    """
+    """Builds the whole stack (``CooperativeStack`` lists its systems and
+    ports) for ``resolve_scenario(scenario)``. Simulate from
+    ``CooperativeStack.create_context()`` (it applies ``object_mass``)."""
     scenario = resolve_scenario(scenario)
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)

@@ -56,7 +56,19 @@ from coopdrake.systems.object_trajectory_source import minimum_jerk
 
 @dataclass
 class SqueezeStack:
-    """The built point-contact stack (see ``build_squeeze_stack``)."""
+    """The built point-contact stack.
+
+    Named subsystems: ``trajectory``, ``object_inverse_dynamics``,
+    ``contact_allocator``, ``handover``, ``<arm>.impedance``,
+    ``contact_sensor``, the plant. Loggers (``logs``, every
+    ``scenario.log_period``): ``desired_object_wrench``, ``allocated_forces``
+    and ``hold_forces`` (3N, O), ``allocator.feasible``, ``object.state``,
+    ``object.desired_pose``, ``contact.forces`` (3N, O),
+    ``contact.normal_forces``, ``contact.tangential_forces`` (N),
+    ``contact.fingertip_positions`` (3N, O) and per arm ``<arm>.state``,
+    ``<arm>.desired_wrench``, ``<arm>.joint_torques``,
+    ``<arm>.torque_saturated``.
+    """
 
     diagram: object
     cooperative: CooperativePlant
@@ -190,18 +202,8 @@ def add_contact_sensor(builder, cooperative: CooperativePlant) -> ContactForceSe
 
 
 def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
-    """Builds the point-contact stack of ``scenario`` (``scenario.contact``).
-
-    Named subsystems: ``trajectory``, ``object_inverse_dynamics``,
-    ``contact_allocator``, ``handover``, ``<arm>.impedance``,
-    ``contact_sensor``, the plant. Loggers (``SqueezeStack.logs``, every
-    ``scenario.log_period``): ``desired_object_wrench``, ``allocated_forces``
-    and ``hold_forces`` (3N, O), ``allocator.feasible``, ``object.state``,
-    ``object.desired_pose``, ``contact.forces`` (3N, O),
-    ``contact.normal_forces``, ``contact.tangential_forces`` (N),
-    ``contact.fingertip_positions`` (3N, O) and per arm ``<arm>.state``,
-    ``<arm>.desired_wrench``, ``<arm>.joint_torques``,
-    ``<arm>.torque_saturated``.
+    """Builds the point-contact stack (``SqueezeStack`` lists its systems
+    and loggers) of ``scenario`` (``scenario.contact``).
 
     Raises:
         ValueError: for a scenario without ``contact``, or when no squeeze
@@ -239,6 +241,19 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
         "contact.tangential_forces": sensor.get_output_port_tangential_forces(),
         "contact.fingertip_positions": sensor.get_output_port_fingertip_positions(),
     }
+    outputs |= _add_fingertip_controllers(
+        builder, scenario, cooperative, trajectory, handover
+    )
+    diagram, logs, visualizer = finish_stack(
+        builder, outputs, scenario, cooperative, meshcat, "squeeze_stack"
+    )
+    return SqueezeStack(diagram, cooperative, visualizer, scenario, logs)
+
+
+def _add_fingertip_controllers(builder, scenario, cooperative, trajectory, handover):
+    """Each arm's impedance controller, without stiffness along its contact
+    normal (``contact_stiffness``), fed by the handover; the ports to log."""
+    outputs = {}
     R_WO = cooperative.X_WO.rotation().matrix()
     for index, arm in enumerate(cooperative.arms):
         control = ArmControl(
@@ -258,10 +273,7 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
             trajectory=trajectory,
             desired_wrench_port=handover.get_output_port_desired_wrench(index),
         )
-    diagram, logs, visualizer = finish_stack(
-        builder, outputs, scenario, cooperative, meshcat, "squeeze_stack"
-    )
-    return SqueezeStack(diagram, cooperative, visualizer, scenario, logs)
+    return outputs
 
 
 def _add_contact_allocation(builder, scenario, cooperative, inverse_dynamics):

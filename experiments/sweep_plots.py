@@ -9,6 +9,8 @@ of each grid point. Units: N and N·m.
 import json
 from pathlib import Path
 
+from coopdrake.experiments.outputs import atomic_write
+
 AXES = ((2, "f_z error (N)"), (3, "t_x error (N·m)"))
 
 
@@ -26,64 +28,85 @@ def _label(value) -> str:
     return value if isinstance(value, str) else json.dumps(value)
 
 
-def plot_sweep(sweep, records: list[dict], folder: Path) -> list[Path]:
-    """Writes the sweep's figures into ``folder``; returns their paths."""
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
+    return plt
+
+
+def _save(plt, figure, path: Path) -> Path:
+    figure.tight_layout()
+    atomic_write(
+        path, lambda temporary: figure.savefig(temporary, dpi=100, format="png")
+    )
+    plt.close(figure)
+    return path
+
+
+def plot_sweep(sweep, records: list[dict], folder: Path) -> list[Path]:
+    """Writes the sweep's figures into ``folder``; returns their paths."""
     finished = [record for record in records if record["summary"]]
     if not finished:
         return []
     folder.mkdir(parents=True, exist_ok=True)
     errors = [rest_errors(record) for record in finished]
-    arms = list(errors[0])
-    written = []
-    for path in sweep.grid_paths:
-        labels = list(dict.fromkeys(_label(r["values"][path]) for r in finished))
-        figure, axes = plt.subplots(
-            len(AXES), len(arms), figsize=(4.5 * len(arms), 6), squeeze=False
-        )
-        for column, arm in enumerate(arms):
-            for row, (_, name) in enumerate(AXES):
-                ax = axes[row, column]
-                x = [labels.index(_label(r["values"][path])) for r in finished]
-                y = [error[arm][row] for error in errors]
-                ax.plot(x, y, "o", alpha=0.7)
-                ax.set_xticks(range(len(labels)), labels, rotation=30, fontsize=8)
-                ax.set_title(f"{arm}: {name}")
-                ax.axhline(0.0, color="gray", lw=0.8)
-                ax.grid(True, alpha=0.3)
-                ax.set_xlabel(path)
-        figure.suptitle(f"{sweep.command} sweep: measured - desired at rest vs {path}")
-        figure.tight_layout()
-        written.append(folder / f"grid_{path.replace('.', '_')}.png")
-        figure.savefig(written[-1], dpi=100)
-        plt.close(figure)
+    written = [
+        _plot_grid_path(sweep, finished, errors, path, folder)
+        for path in sweep.grid_paths
+    ]
     if sweep.random_paths:
-        groups = {}
-        for record, error in zip(finished, errors, strict=True):
-            key = ", ".join(_label(record["values"][p]) for p in sweep.grid_paths)
-            groups.setdefault(key or "all", []).append(error)
-        figure, axes = plt.subplots(
-            len(AXES), len(arms), figsize=(4.5 * len(arms), 6), squeeze=False
-        )
-        for column, arm in enumerate(arms):
-            for row, (_, name) in enumerate(AXES):
-                ax = axes[row, column]
-                data = [[e[arm][row] for e in group] for group in groups.values()]
-                ax.boxplot(data)
-                ax.set_xticks(
-                    range(1, len(groups) + 1), list(groups), rotation=30, fontsize=8
-                )
-                ax.set_title(f"{arm}: {name}")
-                ax.grid(True, alpha=0.3)
-        figure.suptitle(
-            f"{sweep.command} sweep: random draws ({', '.join(sweep.random_paths)})"
-        )
-        figure.tight_layout()
-        written.append(folder / "random_draws.png")
-        figure.savefig(written[-1], dpi=100)
-        plt.close(figure)
+        written.append(_plot_random_draws(sweep, finished, errors, folder))
     return written
+
+
+def _plot_grid_path(sweep, finished, errors, path: str, folder: Path) -> Path:
+    """Every case's errors against the value of grid parameter ``path``."""
+    plt = _pyplot()
+    arms = list(errors[0])
+    labels = list(dict.fromkeys(_label(r["values"][path]) for r in finished))
+    figure, axes = plt.subplots(
+        len(AXES), len(arms), figsize=(4.5 * len(arms), 6), squeeze=False
+    )
+    for column, arm in enumerate(arms):
+        for row, (_, name) in enumerate(AXES):
+            ax = axes[row, column]
+            x = [labels.index(_label(r["values"][path])) for r in finished]
+            ax.plot(x, [error[arm][row] for error in errors], "o", alpha=0.7)
+            ax.set_xticks(range(len(labels)), labels, rotation=30, fontsize=8)
+            ax.set_title(f"{arm}: {name}")
+            ax.set_ylabel(name)
+            ax.axhline(0.0, color="gray", lw=0.8)
+            ax.grid(True, alpha=0.3)
+            ax.set_xlabel(path)
+    figure.suptitle(f"{sweep.command} sweep: measured - desired at rest vs {path}")
+    return _save(plt, figure, folder / f"grid_{path.replace('.', '_')}.png")
+
+
+def _plot_random_draws(sweep, finished, errors, folder: Path) -> Path:
+    """Box plots of the errors over the random draws of each grid point."""
+    plt = _pyplot()
+    arms = list(errors[0])
+    groups = {}
+    for record, error in zip(finished, errors, strict=True):
+        key = ", ".join(_label(record["values"][p]) for p in sweep.grid_paths)
+        groups.setdefault(key or "all", []).append(error)
+    figure, axes = plt.subplots(
+        len(AXES), len(arms), figsize=(4.5 * len(arms), 6), squeeze=False
+    )
+    for column, arm in enumerate(arms):
+        for row, (_, name) in enumerate(AXES):
+            ax = axes[row, column]
+            ax.boxplot([[e[arm][row] for e in group] for group in groups.values()])
+            ax.set_xticks(
+                range(1, len(groups) + 1), list(groups), rotation=30, fontsize=8
+            )
+            ax.set_title(f"{arm}: {name}")
+            ax.set_ylabel(name)
+            ax.grid(True, alpha=0.3)
+    figure.suptitle(
+        f"{sweep.command} sweep: random draws ({', '.join(sweep.random_paths)})"
+    )
+    return _save(plt, figure, folder / "random_draws.png")

@@ -16,12 +16,15 @@ from coopdrake.diagrams.cooperative_plant import (
     build_cooperative_plant,
     make_controller_plant,
 )
-from coopdrake.diagrams.joint_hold import GRAVITY, build_joint_hold_diagram
+from coopdrake.diagrams.joint_hold import build_joint_hold_diagram
 from coopdrake.diagrams.scenario import Scenario, load_scenario
 from coopdrake.models import configure_parser, model_url
 from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.object_inverse_dynamics import STANDARD_GRAVITY_W
 from coopdrake.systems.payload_limits import PayloadLimits, payload_capacity
 from coopdrake.systems.wrench_convention import spatial_force_from_wrench
+
+GRAVITY = -STANDARD_GRAVITY_W[2]  # m/s^2
 
 
 @pytest.fixture(scope="module")

@@ -3,13 +3,18 @@
 import dataclasses
 
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 
-from coopdrake.diagrams.cooperative_stack import resolve_scenario
+from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
+from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     ArmConfig,
+    ConfigurationLimits,
     Scenario,
+    ScriptedLimits,
     load_scenario,
     scenario_to_yaml,
+    with_overrides,
 )
 from coopdrake.experiments.commands import capacity_drop_scenario, carry_scenario
 from coopdrake.systems.static_allocation import zero_offset_weights
@@ -24,9 +29,37 @@ from coopdrake.systems.static_allocation import zero_offset_weights
         ("duration: 0.0005\n", "must be at least one time_step"),
         ("time_step: 0\n", "time_step must be finite and > 0 s, got 0.0"),
         ("time_step: -0.001\n", "time_step must be finite and > 0 s, got -0.001"),
-        ("integrator_step: 0\n", "integrator_step must be finite and > 0 s"),
+        (
+            "simulator_config: {max_step_size: 0}\n",
+            "simulator_config.max_step_size must be finite and > 0 s",
+        ),
+        (
+            "simulator_config: {integration_scheme: bogus}\n",
+            "simulator_config.integration_scheme must be one of",
+        ),
+        ("simulator_config: {speed: 1}\n", "simulator_config.speed: unknown key"),
+        ("integrator_step: 0.001\n", "integrator_step: removed; use Drake's"),
+        ("integrator: radau3\n", "integrator: removed; use Drake's simulator_config"),
+        (
+            "dynamic_allocation: {limits: !NoSuchLimits {}}\n",
+            "dynamic_allocation.limits: unknown tag !NoSuchLimits (one of"
+            " !ConfigurationLimits, !ScriptedLimits)",
+        ),
+        (
+            "dynamic_allocation: {limits: !ScriptedLimits {initial: [1]}}\n",
+            "dynamic_allocation.limits.initial: unknown key",
+        ),
+        (
+            "dynamic_allocation: {limits: sometimes}\n",
+            "dynamic_allocation.limits must be one of configuration, scripted",
+        ),
+        (
+            "dynamic_allocation: {limits: configuration, initial_limits: [1]}\n",
+            "initial_limits and limit_changes belong to limits: !ScriptedLimits",
+        ),
+        ("carry: {distance: 1}\n", "carry.distance: unknown key"),
+        ("arms: [{name: a, reach: 1}]\n", "arms[0].reach: unknown key"),
         ("log_period: 0\n", "log_period must be finite and > 0 s"),
-        ("integrator: bogus\n", "integrator must be one of"),
         ("beta: [0.2, 0.3, 0.5]\n", "beta must have one entry per arm (2) or none"),
         ("lam: [1.0]\n", "lam must have one entry per arm (2) or none"),
         ("object_mass: -2.0\n", "object_mass must be finite and > 0 kg"),
@@ -111,3 +144,54 @@ def test_resolving_checks_the_object_model_and_weights(change, message):
 def test_resolving_keeps_everything_else():
     scenario = dataclasses.replace(Scenario(beta=[0.6, 0.4]), duration=1.0)
     assert resolve_scenario(scenario) == scenario
+
+
+def test_files_of_the_earlier_schema_load_with_their_shorthands():
+    legacy = load_scenario(
+        data="dynamic_allocation:\n"
+        "  limits: scripted\n"
+        "  initial_limits: [50, 50, 50, 10, 10, 10, 50, 50, 40, 10, 10, 10]\n"
+        "  limit_changes: [{start: 1.0, arm: 2, axis: f_z, value: 12.0}]\n"
+    )
+    assert legacy == capacity_drop_scenario(Scenario())
+    limits = legacy.dynamic_allocation.limits
+    assert isinstance(limits, ScriptedLimits) and limits.changes_end == 1.0
+    assert isinstance(
+        load_scenario(
+            data="dynamic_allocation: {limits: configuration}\n"
+        ).dynamic_allocation.limits,
+        ConfigurationLimits,
+    )
+
+
+def test_the_default_simulator_config_is_fixed_step_explicit_euler():
+    config = Scenario().simulator_config
+    assert (config.integration_scheme, config.max_step_size) == ("explicit_euler", 1e-3)
+    assert not config.use_error_control and not config.publish_every_time_step
+    # Drake's own default would change results: RK3 with error control.
+    assert SimulatorConfig().integration_scheme == "runge_kutta3"
+
+
+def test_a_missing_tagged_field_is_named_when_the_stack_is_built():
+    scenario = load_scenario(data="dynamic_allocation: {limits: !ScriptedLimits {}}\n")
+    with pytest.raises(ValueError, match="limits.initial_limits must have 12 entries"):
+        build_cooperative_stack(scenario)
+
+
+def test_overrides_layer_onto_the_scenario():
+    base = load_scenario(data="checks: {position_error_m: 0.01}\ncarry: {start: 2.0}\n")
+    layered = with_overrides(base, {"checks.force_error_N": 0.3, "carry.duration": 1.0})
+    assert layered.checks.position_error_m == 0.01  # kept from the base
+    assert layered.checks.force_error_N == 0.3
+    assert (layered.carry.start, layered.carry.duration) == (2.0, 1.0)
+    assert base.carry.duration == 3.0  # the base is not changed
+    dynamic = with_overrides(
+        capacity_drop_scenario(Scenario()),
+        {"dynamic_allocation.limits.limit_changes.0.value": 20.0},
+    )
+    assert dynamic.dynamic_allocation.limits.limit_changes[0].value == 20.0
+    assert dynamic.dynamic_allocation.limits.initial_limits[8] == 40.0
+    with pytest.raises(ValueError, match="arms.5.q_nominal: no list entry 5"):
+        with_overrides(base, {"arms.5.q_nominal": [0.0] * 7})
+    with pytest.raises(ValueError, match="duration must be finite and > 0 s"):
+        with_overrides(base, {"duration": -1.0})

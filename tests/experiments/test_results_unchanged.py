@@ -58,7 +58,11 @@ def differences(pinned, found, path="") -> list[str]:
     if isinstance(pinned, bool) or not isinstance(pinned, int | float):
         return [] if pinned == found else [f"{path}: {found!r}, pinned {pinned!r}"]
     tolerance = RELATIVE * max(abs(pinned), abs(found)) + ABSOLUTE
-    return [] if abs(found - pinned) <= tolerance else [f"{path}: {found}, pinned {pinned}"]
+    return (
+        []
+        if abs(found - pinned) <= tolerance
+        else [f"{path}: {found}, pinned {pinned}"]
+    )
 
 
 def test_the_comparison_sees_a_change_of_one_part_in_a_billion():
@@ -66,9 +70,8 @@ def test_the_comparison_sees_a_change_of_one_part_in_a_billion():
     changed = json.loads(json.dumps(case))
     changed["arms"][0]["measured"][2] *= 1 + 3e-9
     assert differences(case, case) == []
-    assert differences(case, changed) == ["/arms[0]/measured[2]: " + (
-        f"{changed['arms'][0]['measured'][2]}, pinned {case['arms'][0]['measured'][2]}"
-    )]
+    (line,) = differences(case, changed)
+    assert line.startswith("/arms[0]/measured[2]: ")
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))

@@ -13,8 +13,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from coopdrake.diagrams.scenario import Scenario, load_scenario
-from coopdrake.experiments.sweep import load_sweep, set_path
+from coopdrake.diagrams.scenario import Scenario, load_scenario, with_overrides
+from coopdrake.experiments.sweep import load_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -82,11 +82,17 @@ def test_the_grid_times_the_draws_with_stable_ids_and_seeds(tmp_path):
 
 
 def test_paths_reach_list_entries_and_absent_blocks():
-    scenario = Scenario()
-    set_path(scenario, "arms.1.q_nominal", [0.0] * 7)
-    set_path(scenario, "carry.duration", 1.0)
-    set_path(scenario, "checks.position_error_m", 0.01)
+    scenario = with_overrides(
+        Scenario(),
+        {
+            "arms.1.q_nominal": [0.0] * 7,
+            "carry.duration": 1.0,
+            "checks.position_error_m": 0.01,
+        },
+    )
     assert scenario.arms[1].q_nominal == [0.0] * 7
+    assert scenario.arms[0].q_nominal == Scenario().arms[0].q_nominal
+    assert scenario.arms[1].name == "arm2"
     assert scenario.carry.duration == 1.0 and scenario.carry.start == 0.5
     assert scenario.checks.position_error_m == 0.01
 
@@ -96,8 +102,8 @@ def test_paths_reach_list_entries_and_absent_blocks():
     [
         ("command: dance\n", "command must be one of hold, carry"),
         ("command: hold\nspeed: 3\n", "unknown keys ['speed']"),
-        ("command: hold\ngrid: {bet: [[0.5, 0.5]]}\n", "bet: no such field"),
-        ("command: hold\ngrid: {arms.7.name: [a]}\n", "arms.7: no list entry 7"),
+        ("command: hold\ngrid: {bet: [[0.5, 0.5]]}\n", "bet: unknown key"),
+        ("command: hold\ngrid: {arms.7.name: [a]}\n", "arms.7.name: no list entry 7"),
         ("command: hold\ngrid: {beta: [0.5]}\n", "beta = 0.5"),
         ("command: hold\ngrid: {duration: [fast]}\n", 'duration = "fast"'),
         ("command: hold\ngrid: {beta: [[0.7, 0.5]]}\n", "beta must sum to 1, got 1.2"),
