@@ -128,31 +128,19 @@ class CooperativeStack:
         }
 
 
-def scripted_limit_profile_args(limits: ScriptedLimits, count: int):
+def scripted_limit_profile_args(limits: ScriptedLimits):
     """(initial_limits (6N,), [(start, duration, index, value)]) of scripted
-    limits for ``count`` arms.
-
-    Raises:
-        ValueError: naming ``dynamic_allocation.limits`` fields that do not
-            fit the arms.
-    """
-    initial = np.asarray(limits.initial_limits, dtype=float)
-    if initial.shape != (6 * count,):
-        raise ValueError(
-            f"dynamic_allocation.limits.initial_limits must have {6 * count}"
-            f" entries (6 per arm), got {initial.size}"
+    limits (validated with the scenario)."""
+    changes = [
+        (
+            change.start,
+            change.duration,
+            6 * (change.arm - 1) + WRENCH_AXES.index(change.axis),
+            change.value,
         )
-    changes = []
-    for change in limits.limit_changes:
-        if not 1 <= change.arm <= count or change.axis not in WRENCH_AXES:
-            raise ValueError(
-                f"dynamic_allocation.limits.limit_changes: arm must be 1..{count}"
-                f" and axis one of {', '.join(WRENCH_AXES)}, got arm {change.arm},"
-                f" axis {change.axis}"
-            )
-        index = 6 * (change.arm - 1) + WRENCH_AXES.index(change.axis)
-        changes.append((change.start, change.duration, index, change.value))
-    return initial, changes
+        for change in limits.limit_changes
+    ]
+    return np.asarray(limits.initial_limits, dtype=float), changes
 
 
 def _check_euler_step(scenario: Scenario, p_OGs_O) -> None:
@@ -163,7 +151,7 @@ def _check_euler_step(scenario: Scenario, p_OGs_O) -> None:
         config.limits, ScriptedLimits
     ):
         return
-    limits, changes = scripted_limit_profile_args(config.limits, len(scenario.arms))
+    limits, changes = scripted_limit_profile_args(config.limits)
     profile = wrench_limit_profile(limits, changes)
     smallest = profile.vector_values(profile.get_segment_times()).min(axis=1)
     G_perp = null_space_projector(p_OGs_O, scenario.beta, scenario.compensation_weights)
@@ -333,7 +321,7 @@ def _add_wrench_limits(builder, scenario: Scenario, cooperative, believed):
     believed controller plant and grasp orientation)."""
     limits = scenario.dynamic_allocation.limits
     if isinstance(limits, ScriptedLimits):
-        initial, changes = scripted_limit_profile_args(limits, len(cooperative.arms))
+        initial, changes = scripted_limit_profile_args(limits)
         source = builder.AddNamedSystem(
             "wrench_limits", scripted_wrench_limits(initial, changes)
         )

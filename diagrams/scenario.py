@@ -29,6 +29,7 @@ from coopdrake.diagrams.config_yaml import (
 )
 from coopdrake.models import model_url
 from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
+from coopdrake.systems.wrench_convention import WRENCH_AXES
 
 
 def _transform(x: float, y: float, z: float) -> Transform:
@@ -492,6 +493,8 @@ def validate_scenario(scenario: Scenario) -> None:
     if scenario.object_mass is not None:
         _positive_finite(scenario.object_mass, "object_mass", "kg")
     _validate_errors(scenario.errors, count)
+    if scenario.dynamic_allocation is not None:
+        _validate_dynamic_allocation(scenario.dynamic_allocation, count)
     if scenario.contact is not None:
         _validate_contact(scenario.contact)
     checks = scenario.checks
@@ -509,6 +512,40 @@ def validate_scenario(scenario: Scenario) -> None:
             math.isfinite(value) and value >= 0.0,
             f"checks.{name} must be finite and >= 0, got {value}",
         )
+
+
+def _validate_dynamic_allocation(config: DynamicAllocationConfig, count: int) -> None:
+    _positive_finite(config.K, "dynamic_allocation.K", "1/s")
+    _positive_finite(config.epsilon, "dynamic_allocation.epsilon", "")
+    if not isinstance(config.limits, ScriptedLimits):
+        return
+    where = "dynamic_allocation.limits"
+    limits = config.limits.initial_limits
+    _require(
+        len(limits) == 6 * count,
+        f"{where}.initial_limits must have {6 * count} entries (6 per arm, (f; t)),"
+        f" got {len(limits)}",
+    )
+    _require(
+        all(math.isfinite(value) and value > 0.0 for value in limits),
+        f"{where}.initial_limits must be finite and > 0 (N, N·m), got {limits}",
+    )
+    for index, change in enumerate(config.limits.limit_changes):
+        name = f"{where}.limit_changes[{index}]"
+        _require(
+            1 <= change.arm <= count and change.axis in WRENCH_AXES,
+            f"{name}: arm must be 1..{count} and axis one of"
+            f" {', '.join(WRENCH_AXES)}, got arm {change.arm}, axis {change.axis}",
+        )
+        _require(
+            math.isfinite(change.start) and change.start >= 0.0,
+            f"{name}.start must be finite and >= 0 s, got {change.start}",
+        )
+        _require(
+            math.isfinite(change.duration) and change.duration >= 0.0,
+            f"{name}.duration must be finite and >= 0 s, got {change.duration}",
+        )
+        _positive_finite(change.value, f"{name}.value", "N or N·m")
 
 
 def _validate_simulator_config(config: SimulatorConfig) -> None:

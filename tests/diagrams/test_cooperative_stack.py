@@ -101,7 +101,7 @@ def test_capacity_drop_shifts_load_to_arm_1_within_the_limits():
 
 def test_explicit_euler_with_limits_it_cannot_resolve_is_refused():
     scenario = capacity_drop_scenario(Scenario())
-    scenario.dynamic_allocation.limit_changes[0].value = 0.01  # N
+    scenario.dynamic_allocation.limits.limit_changes[0].value = 0.01  # N
     with pytest.raises(ValueError, match="explicit_euler at 0.001 s is unstable"):
         simulate_case(scenario, name="stiff")
 

@@ -1,11 +1,11 @@
 """Scenario loading: validation with one-line messages, round trips."""
 
 import dataclasses
+import re
 
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
 
-from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
 from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     ArmConfig,
@@ -172,10 +172,24 @@ def test_the_default_simulator_config_is_fixed_step_explicit_euler():
     assert SimulatorConfig().integration_scheme == "runge_kutta3"
 
 
-def test_a_missing_tagged_field_is_named_when_the_stack_is_built():
-    scenario = load_scenario(data="dynamic_allocation: {limits: !ScriptedLimits {}}\n")
-    with pytest.raises(ValueError, match="limits.initial_limits must have 12 entries"):
-        build_cooperative_stack(scenario)
+@pytest.mark.parametrize(
+    "limits, message",
+    [
+        ("!ScriptedLimits {}", "limits.initial_limits must have 12 entries"),
+        (
+            "!ScriptedLimits {initial_limits: [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],"
+            " limit_changes: [{arm: 3}]}",
+            "limits.limit_changes[0]: arm must be 1..2",
+        ),
+        (
+            "!ScriptedLimits {initial_limits: [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0]}",
+            "limits.initial_limits must be finite and > 0",
+        ),
+    ],
+)
+def test_a_missing_or_bad_tagged_field_is_named(limits, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        load_scenario(data=f"dynamic_allocation: {{limits: {limits}}}\n")
 
 
 def test_overrides_layer_onto_the_scenario():

@@ -9,7 +9,11 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from coopdrake.diagrams.scenario import DynamicAllocationConfig, load_scenario
+from coopdrake.diagrams.scenario import (
+    ConfigurationLimits,
+    DynamicAllocationConfig,
+    load_scenario,
+)
 from coopdrake.experiments.runner import simulate_case
 from coopdrake.systems.payload_limits import payload_capacity
 from tests.commands import coopdrake
@@ -43,7 +47,9 @@ def test_the_plate_hold_meets_its_acceptance(tmp_path):
 
 
 def with_configuration_limits(scenario, duration=1.5):
-    config = DynamicAllocationConfig(K=100.0, epsilon=0.05, limits="configuration")
+    config = DynamicAllocationConfig(
+        K=100.0, epsilon=0.05, limits=ConfigurationLimits()
+    )
     return dataclasses.replace(scenario, duration=duration, dynamic_allocation=config)
 
 

@@ -76,7 +76,21 @@ THREE_ARMS = """arms:
         (["hold"], "duration: -1\n", "duration must be finite and > 0 s, got -1.0"),
         (["hold"], "time_step: 0\n", "time_step must be finite and > 0 s, got 0.0"),
         (["hold"], "time_step: -0.001\n", "time_step must be finite and > 0 s"),
-        (["capacity-drop"], "integrator: bogus\n", "integrator must be one of"),
+        (
+            ["capacity-drop"],
+            "integrator: bogus\n",
+            "integrator: removed; use Drake's simulator_config",
+        ),
+        (
+            ["hold"],
+            "dynamic_allocation: {limits: !NoSuchLimits {}}\n",
+            "dynamic_allocation.limits: unknown tag !NoSuchLimits",
+        ),
+        (
+            ["capacity-drop"],
+            "dynamic_allocation: {limits: !ScriptedLimits {}}\n",
+            "dynamic_allocation.limits.initial_limits must have 12 entries",
+        ),
         (["hold"], "unknown_key: 1\n", "unknown_key"),
         (["hold", "--beta", "0.2", "0.3", "0.5"], None, "--beta must have shape (2,)"),
         (["hold-beam", "--beta", "0.7", "0.5"], None, "--beta must sum to 1, got 1.2"),

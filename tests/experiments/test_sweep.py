@@ -144,7 +144,7 @@ def test_a_bad_sweep_file_exits_2_before_anything_runs(tmp_path):
         write(tmp_path, "command: hold\ngrid: {bet: [1]}\n"), "--out", tmp_path
     )
     assert result.returncode == 2
-    assert result.stderr.strip().count("\n") == 0 and "no such field" in result.stderr
+    assert result.stderr.strip().count("\n") == 0 and "unknown key" in result.stderr
     assert not (tmp_path / "cases").exists()
 
 
