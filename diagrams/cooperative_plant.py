@@ -15,6 +15,7 @@ SAP enforces to within micrometers rather than exactly, is measured in the
 tests.
 """
 
+import functools
 import itertools
 from dataclasses import dataclass
 
@@ -272,15 +273,15 @@ def _polish_grasp(
     return q
 
 
-def grasp_frames(plant, object_instance, scenario: Scenario) -> list[RigidTransform]:
-    """X_OG of each arm's grasp frame on the object (in scenario order).
+def grasp_frames(plant, object_instance, arms: list[ArmConfig]) -> list[RigidTransform]:
+    """X_OG of each arm's grasp frame on the object (in the arms' order).
 
     Raises:
         ValueError: for a frame the object does not have, or two grasp
             frames closer than MIN_GRASP_SEPARATION.
     """
     X_OGs = []
-    for arm in scenario.arms:
+    for arm in arms:
         if not plant.HasFrameNamed(arm.grasp_frame, object_instance):
             raise ValueError(
                 f"{arm.name}.grasp_frame: the object has no frame {arm.grasp_frame!r}"
@@ -290,7 +291,7 @@ def grasp_frames(plant, object_instance, scenario: Scenario) -> list[RigidTransf
     for i, j in itertools.combinations(range(len(X_OGs)), 2):
         distance = np.linalg.norm(X_OGs[i].translation() - X_OGs[j].translation())
         if distance < MIN_GRASP_SEPARATION:
-            first, second = scenario.arms[i], scenario.arms[j]
+            first, second = arms[i], arms[j]
             raise ValueError(
                 f"{first.name} and {second.name} grasp frames"
                 f" {first.grasp_frame!r} and {second.grasp_frame!r} are"
@@ -305,15 +306,20 @@ def object_grasp_points(scenario: Scenario) -> np.ndarray:
 
     Checks the object model and the grasp frames as ``build_cooperative_plant``
     does, so a scenario can be planned (e.g. its zero-offset beta found) and
-    rejected before anything is built.
+    rejected before anything is built. The model is parsed once per model
+    and set of grasps (a sweep plans thousands of cases on one object).
     """
+    grasps = tuple((arm.name, arm.grasp_frame) for arm in scenario.arms)
+    return np.array(_object_grasp_points(scenario.object_model, grasps))
+
+
+@functools.lru_cache(maxsize=32)
+def _object_grasp_points(object_model: str, grasps: tuple) -> tuple:
     plant = MultibodyPlant(0.0)
-    instance = _add_model(
-        configure_parser(Parser(plant)), scenario.object_model, "object_model"
-    )
-    return np.array(
-        [X_OG.translation() for X_OG in grasp_frames(plant, instance, scenario)]
-    )
+    instance = _add_model(configure_parser(Parser(plant)), object_model, "object_model")
+    arms = [ArmConfig(name=name, grasp_frame=frame) for name, frame in grasps]
+    X_OGs = grasp_frames(plant, instance, arms)
+    return tuple(tuple(X_OG.translation()) for X_OG in X_OGs)
 
 
 def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
@@ -332,7 +338,7 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
     object_body = _add_object(plant, parser, scenario)
     instances = [_add_arm(plant, parser, arm) for arm in scenario.arms]
     X_WO = scenario.X_WO.GetDeterministicValue()
-    X_OGs = grasp_frames(plant, object_body.model_instance(), scenario)
+    X_OGs = grasp_frames(plant, object_body.model_instance(), scenario.arms)
     contacts = None
     if scenario.contact is None:
         _weld_grasps(plant, instances, object_body, X_OGs)

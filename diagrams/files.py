@@ -13,7 +13,7 @@ def atomic_write(path: Path, write) -> None:
     """Calls write(temporary_path), then renames it to ``path``.
 
     Raises:
-        OSError: naming ``path`` and the cause (``cannot write out/x.svg: No
+        OSError: naming ``path`` and the cause (``cannot write out/x.svg: no
             space left on device``); the temporary file is removed and
             ``path`` is left as it was.
     """
@@ -26,8 +26,10 @@ def atomic_write(path: Path, write) -> None:
         os.replace(temporary, path)
     except OSError as error:
         temporary.unlink(missing_ok=True)
-        cause = error.strerror or str(error)
-        raise OSError(error.errno, f"cannot write {path}: {cause}") from error
+        cause = (error.strerror or str(error)).lower()
+        failure = OSError(f"cannot write {path}: {cause}")
+        failure.errno = error.errno
+        raise failure from error
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise

@@ -61,6 +61,32 @@ def sample_windows(times, *, time_step: float, motion_end: float, window: float)
     return Windows(stepped=stepped, at_rest=at_rest if at_rest.any() else last_window)
 
 
+#: A rest mean needs at least this many samples in the averaging window.
+MIN_REST_SAMPLES = 10
+
+
+def check_sampling(scenario) -> None:
+    """Raises ValueError (before anything is simulated) when the loggers
+    would sample below the plant's time step (every value repeated), or
+    leave fewer than MIN_REST_SAMPLES samples in the averaging window (the
+    last ``checks.averaging_window_s`` of the run after the first step)."""
+    period, step = scenario.log_period, scenario.time_step
+    if period < step * (1.0 - 1e-9):
+        raise ValueError(
+            f"log_period ({period:g} s) must be at least the time_step ({step:g} s):"
+            " a finer sampling repeats each plant state"
+        )
+    window = min(scenario.checks.averaging_window_s, scenario.duration - step)
+    samples = math.floor(window / period + 1e-9) + 1
+    if samples < MIN_REST_SAMPLES:
+        raise ValueError(
+            f"log_period ({period:g} s) leaves {samples} samples in the averaging"
+            f" window ({window:g} s of the {scenario.duration:g} s run); a rest mean"
+            f" needs at least {MIN_REST_SAMPLES}: log_period <="
+            f" {window / (MIN_REST_SAMPLES - 1):.3g} s"
+        )
+
+
 def non_finite_count(log: dict) -> int:
     """How many logged values are NaN or infinite."""
     return int(sum(np.size(v) - np.isfinite(v).sum() for v in log.values()))

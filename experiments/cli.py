@@ -18,26 +18,39 @@ A sweep exits 1 when some case failed a check or raised.
 """
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
 import coopdrake
 from coopdrake.experiments.commands import EXPERIMENTS
+from coopdrake.experiments.outputs import (
+    INTERRUPTED_EXIT_CODES,
+    handle_sigterm,
+    signal_name,
+)
 from coopdrake.experiments.robustness import (
     add_robustness_arguments,
     run_robustness_command,
 )
-from coopdrake.experiments.runner import (
-    DEFAULT_OUT,
-    EXIT_BAD_INPUT,
-    EXIT_INTERRUPTED,
-    run_experiment,
-)
+from coopdrake.experiments.runner import DEFAULT_OUT, EXIT_BAD_INPUT, run_experiment
 from coopdrake.experiments.sweep import add_sweep_arguments, run_sweep_command
+
+#: What argparse takes for a negative number rather than an option:
+#: -1, -.5, -2.5e-3, -inf, -nan.
+NEGATIVE_NUMBER = re.compile(
+    r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE
+)
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit 2), as for every other bad input."""
+    """argparse with one-line errors (exit 2), as for every other bad input,
+    that reads negative numbers as values (``--beta inf -inf`` reaches the
+    finiteness check instead of failing as an unknown option ``-inf``)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message):
         self.exit(EXIT_BAD_INPUT, f"coopdrake: error: {message}\n")
@@ -109,14 +122,16 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     arguments = make_parser().parse_args(argv)
+    handle_sigterm()
     try:
         return arguments.run(arguments)
     except (OSError, ValueError) as error:
         print(f"coopdrake: error: {' '.join(str(error).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("coopdrake: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as interruption:
+        name = signal_name(interruption)
+        print(f"coopdrake: interrupted ({name})", file=sys.stderr)
+        return INTERRUPTED_EXIT_CODES[name]
 
 
 if __name__ == "__main__":

@@ -41,6 +41,7 @@ from coopdrake.diagrams.scenario import (
     with_overrides,
 )
 from coopdrake.diagrams.squeeze_stack import object_name
+from coopdrake.experiments.checks import check_sampling
 from coopdrake.models import model_url
 from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
 from coopdrake.systems.validation import as_compensation_weights, as_load_shares
@@ -373,7 +374,10 @@ def plan_cases(arguments) -> list[tuple[str, Scenario]]:
     run = run_overrides(arguments)
     base = with_overrides(base, weight_overrides(arguments, len(base.arms)))
     experiment = EXPERIMENTS[arguments.command]
-    return [
+    cases = [
         (name, resolve_scenario(with_overrides(scenario, run)))
         for name, scenario in experiment.cases(base, arguments)
     ]
+    for _, scenario in cases:
+        check_sampling(scenario)
+    return cases

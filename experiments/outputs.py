@@ -3,10 +3,14 @@ self-describing (the versions that made them, the columns of each log), and
 never half-written when Ctrl-C arrives."""
 
 import contextlib
+import datetime
 import json
+import os
 import platform
 import signal
+import sys
 import threading
+import time
 from importlib.metadata import version
 from pathlib import Path
 
@@ -46,7 +50,9 @@ def save_log_npz(path: Path, log: dict, columns: dict) -> None:
 
 
 def remove_previous_outputs(out_dir: Path) -> None:
-    """Deletes the files an earlier run listed in ``summary.json``."""
+    """Deletes the files an earlier run listed in ``summary.json``, and
+    their temporary ``.<name>.partial`` files (a run lists each file before
+    it writes it, so a killed run leaves nothing unlisted)."""
     summary = out_dir / "summary.json"
     try:
         listed = json.loads(summary.read_text()).get("files", [])
@@ -55,24 +61,124 @@ def remove_previous_outputs(out_dir: Path) -> None:
     for name in [*listed, summary.name]:
         if Path(name).name == name:  # never a path out of the folder
             (out_dir / name).unlink(missing_ok=True)
+            (out_dir / f".{name}.partial").unlink(missing_ok=True)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what batch schedulers send at a time limit), handled as
+    Ctrl-C is: the finished work is kept."""
+
+
+#: Exit codes of an interrupted command, by the signal that stopped it.
+INTERRUPTED_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def signal_name(interruption: KeyboardInterrupt) -> str:
+    return "SIGTERM" if isinstance(interruption, Terminated) else "SIGINT"
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated
+
+
+def handle_sigterm() -> None:
+    """From now on SIGTERM raises ``Terminated`` in the main thread."""
+    signal.signal(signal.SIGTERM, _raise_terminated)
 
 
 @contextlib.contextmanager
 def interrupts_deferred():
-    """Holds back Ctrl-C while a case's files and summary are written, so a
-    case is either written whole or not at all; re-raises it afterwards.
-    (Only the main thread receives signals; elsewhere it does nothing.)"""
+    """Holds back Ctrl-C and SIGTERM while a case's files and summary are
+    written, so a case is either written whole or not at all; re-raises the
+    first afterwards. (Only the main thread receives signals; elsewhere it
+    does nothing.)"""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     received = []
-    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
+    previous = {
+        signum: signal.signal(signum, lambda number, _: received.append(number))
+        for signum in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     if received:
-        raise KeyboardInterrupt
+        raise Terminated if received[0] == signal.SIGTERM else KeyboardInterrupt
+
+
+#: The lock file of an output folder in use.
+LOCK_NAME = ".coopdrake.lock"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _lock_holder(path: Path) -> dict | None:
+    """The lock's record, or None when it cannot be read (a lock being
+    written is given a moment)."""
+    for _ in range(3):
+        try:
+            holder = json.loads(path.read_text())
+            if isinstance(holder, dict) and isinstance(holder.get("pid"), int):
+                return holder
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.05)
+    return None
+
+
+@contextlib.contextmanager
+def output_lock(out_dir: Path, command: str):
+    """Holds ``out_dir`` for one run: a second run into it exits 2 naming
+    this one (pid, command, start time); the lock of a run that died is
+    taken over with a note.
+
+    Raises:
+        ValueError: when a live process holds the folder.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / LOCK_NAME
+    record = {
+        "pid": os.getpid(),
+        "command": command,
+        "started": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+    }
+    while True:
+        try:
+            descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            holder = _lock_holder(path)
+            if holder is not None and _alive(holder["pid"]):
+                raise ValueError(
+                    f"output folder {out_dir} is in use by pid {holder['pid']}"
+                    f" (coopdrake {holder.get('command')}, started"
+                    f" {holder.get('started')}); wait for it or choose another --out"
+                ) from None
+            gone = "an unreadable lock" if holder is None else f"pid {holder['pid']}"
+            print(
+                f"coopdrake: note: took over the lock of a run that is gone ({gone})"
+                f" in {out_dir}",
+                file=sys.stderr,
+            )
+            path.unlink(missing_ok=True)
+            continue
+        with os.fdopen(descriptor, "w") as file:
+            json.dump(record, file)
+        break
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
 
 
 def check_writable(folder: Path) -> None:

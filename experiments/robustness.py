@@ -31,6 +31,7 @@ from coopdrake.experiments.commands import SECTION_V_CASES, case_name
 from coopdrake.experiments.outputs import (
     atomic_write,
     check_writable,
+    output_lock,
     write_json,
     write_text,
 )
@@ -83,6 +84,7 @@ def robustness_sweep(base: Scenario, *, trials: int, seed: int) -> Sweep:
         )
     sweep = Sweep("robustness", f"robustness: trials {trials}, seed {seed}", [], [])
     sweep.grid_paths = ["case"]
+    known = {}
     for case_index, (beta, lam) in enumerate(SECTION_V_CASES):
         for trial in range(trials):
             trial_seed = derived_seed(seed, case_index, trial)
@@ -94,7 +96,7 @@ def robustness_sweep(base: Scenario, *, trials: int, seed: int) -> Sweep:
                 errors=draw_errors(base, rng, trial_seed),
             )
             values = {"case": case_name(beta, lam), "trial": trial}
-            add_case(sweep, scenario, values, trial_seed, f"trial {trial}")
+            add_case(sweep, scenario, values, trial_seed, f"trial {trial}", known=known)
     return sweep
 
 
@@ -237,7 +239,7 @@ def add_robustness_arguments(commands, *, formatter_class):
 
 def run_robustness_command(arguments) -> int:
     """The robustness command: draw, run on the sweep engine, report."""
-    check_engine_arguments(arguments)
+    security = check_engine_arguments(arguments)
     base = (
         Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
     )
@@ -245,12 +247,14 @@ def run_robustness_command(arguments) -> int:
         base = with_overrides(base, {"duration": arguments.duration})
     sweep = robustness_sweep(base, trials=arguments.trials, seed=arguments.seed)
     check_writable(arguments.out)
-    summary = run_sweep(
-        sweep,
-        arguments.out,
-        workers=arguments.workers,
-        scheduler=arguments.scheduler,
-        resume=arguments.resume,
-    )
-    print(write_report(finished_records(sweep, arguments.out), arguments.out))
+    with output_lock(arguments.out, "robustness"):
+        summary = run_sweep(
+            sweep,
+            arguments.out,
+            workers=arguments.workers,
+            scheduler=arguments.scheduler,
+            security=security,
+            resume=arguments.resume,
+        )
+        print(write_report(finished_records(sweep, arguments.out), arguments.out))
     return report_sweep(summary, arguments.out)

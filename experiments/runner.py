@@ -36,16 +36,19 @@ from coopdrake.experiments.case_kinds import CaseKind, case_kind, format_cases
 from coopdrake.experiments.checks import sample_windows
 from coopdrake.experiments.commands import plan_cases
 from coopdrake.experiments.outputs import (
+    INTERRUPTED_EXIT_CODES,
     atomic_write,
     check_writable,
     interrupts_deferred,
+    output_lock,
     remove_previous_outputs,
     save_log_npz,
+    signal_name,
     versions,
     write_json,
 )
 
-#: Exit codes of every command.
+#: Exit codes of every command (143 after SIGTERM: INTERRUPTED_EXIT_CODES).
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: Every command writes below this folder unless told otherwise.
 DEFAULT_OUT = Path("coopdrake-out")
@@ -157,6 +160,21 @@ def scene_points(stack: Stack) -> np.ndarray:
     return np.array([*bases, stack.cooperative.X_WO.translation()])
 
 
+def planned_files(stack, result: CaseResult, *, replay: bool, graphs: bool) -> list:
+    """The names of the files ``_write_case`` may write for ``result``,
+    listed in the summary before any is written."""
+    names = [f"{result.name}.npz"]
+    names += [
+        f"{result.name}{s}.png" for s in case_kind(stack.scenario).plots(stack, result)
+    ]
+    if replay:
+        names.append(f"{result.name}.html")
+    if graphs:
+        for stem in [*stack.graphs(), "control_diagram"]:
+            names += [f"{stem}.dot", f"{stem}.svg"]
+    return names
+
+
 def _write_case(stack, result, out_dir: Path, meshcat, *, first: bool):
     """A finished case's files (and, for the first, the graphs); (file
     names, notes)."""
@@ -172,13 +190,35 @@ def _write_case(stack, result, out_dir: Path, meshcat, *, first: bool):
     return files, notes
 
 
+def _save_summary(summary: dict, out_dir: Path, **changes) -> None:
+    """Updates the run summary, recomputes ``passed`` and writes it."""
+    summary.update(changes)
+    summary["passed"] = summary["complete"] and all(
+        case["passed"] for case in summary["cases"]
+    )
+    write_json(out_dir / "summary.json", summary)
+
+
+def _record_case(summary, stack, result, out_dir: Path, meshcat, *, first: bool):
+    """Writes a finished case (its files listed before they are written, so
+    that a rerun removes them even after a kill -9) and adds it to the
+    summary."""
+    written = summary["files"]
+    planned = planned_files(stack, result, replay=meshcat is not None, graphs=first)
+    _save_summary(summary, out_dir, files=written + planned)
+    files, notes = _write_case(stack, result, out_dir, meshcat, first=first)
+    summary["notes"] += notes
+    summary["cases"].append(result.summary)
+    _save_summary(summary, out_dir, files=written + files)
+
+
 def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress=None):
     """Runs (name, scenario) cases into out_dir; returns the run summary.
 
     The run summary has ``command``, ``versions``, ``cases`` (their
     summaries), ``files``, ``passed`` (every case passed), ``complete`` and
-    ``interrupted``. Ctrl-C stops the run after writing what finished
-    (``interrupted: true``).
+    ``interrupted``. Ctrl-C or SIGTERM stops the run after writing what
+    finished (``interrupted: true``, ``signal``).
 
     Args:
         progress: a factory progress(label) -> callable(simulated, duration).
@@ -196,14 +236,6 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
         "files": [],
         "notes": [],
     }
-
-    def save(**changes):
-        summary.update(changes)
-        summary["passed"] = summary["complete"] and all(
-            case["passed"] for case in summary["cases"]
-        )
-        write_json(out_dir / "summary.json", summary)
-
     try:
         for index, (name, scenario) in enumerate(cases, start=1):
             if meshcat is not None:
@@ -216,16 +248,13 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
                 progress=progress(label) if progress else None,
             )
             with interrupts_deferred():
-                files, notes = _write_case(
-                    stack, result, out_dir, meshcat, first=index == 1
-                )
-                summary["notes"] += notes
-                summary["cases"].append(result.summary)
-                save(files=summary["files"] + files)
-    except KeyboardInterrupt:
-        save(interrupted=True)
+                _record_case(summary, stack, result, out_dir, meshcat, first=index == 1)
+    except KeyboardInterrupt as interruption:
+        _save_summary(
+            summary, out_dir, interrupted=True, signal=signal_name(interruption)
+        )
         return summary
-    save(complete=True)
+    _save_summary(summary, out_dir, complete=True)
     return summary
 
 
@@ -245,9 +274,9 @@ def failed_checks(summary: dict) -> list[str]:
 
 
 def exit_code(summary: dict) -> int:
-    """0 passed, 1 a check failed, 130 interrupted."""
+    """0 passed, 1 a check failed, 130 interrupted (143 by SIGTERM)."""
     if summary["interrupted"]:
-        return EXIT_INTERRUPTED
+        return INTERRUPTED_EXIT_CODES[summary.get("signal", "SIGINT")]
     return EXIT_PASSED if summary["passed"] else EXIT_FAILED
 
 
@@ -279,13 +308,14 @@ def run_experiment(arguments) -> int:
     input before anything is simulated), run, print; the exit code."""
     cases = plan_cases(arguments)
     check_writable(arguments.out)
-    summary = run_cases(
-        arguments.command,
-        cases,
-        arguments.out,
-        html=not arguments.no_html,
-        progress=Progress,
-    )
+    with output_lock(arguments.out, arguments.command):
+        summary = run_cases(
+            arguments.command,
+            cases,
+            arguments.out,
+            html=not arguments.no_html,
+            progress=Progress,
+        )
     if summary["cases"]:
         print(format_cases(summary["cases"]))
     for note in summary["notes"]:
@@ -294,5 +324,9 @@ def run_experiment(arguments) -> int:
     for line in failed_checks(summary):
         print(f"coopdrake: {line}", file=sys.stderr)
     if summary["interrupted"]:
-        print("coopdrake: interrupted; the finished cases are written", file=sys.stderr)
+        print(
+            f"coopdrake: interrupted ({summary['signal']}); the finished cases are"
+            " written",
+            file=sys.stderr,
+        )
     return exit_code(summary)

@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from coopdrake.diagrams.config_yaml import MAX_NODES, compose, node_size
 from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     Scenario,
@@ -61,11 +62,15 @@ from coopdrake.diagrams.scenario import (
     with_overrides,
     yaml_error_message,
 )
+from coopdrake.experiments.checks import check_sampling
 from coopdrake.experiments.commands import EXPERIMENTS
 from coopdrake.experiments.outputs import (
+    INTERRUPTED_EXIT_CODES,
     atomic_write,
     check_writable,
+    output_lock,
     save_log_npz,
+    signal_name,
     versions,
     write_json,
     write_text,
@@ -73,7 +78,6 @@ from coopdrake.experiments.outputs import (
 from coopdrake.experiments.runner import (
     DEFAULT_OUT,
     EXIT_FAILED,
-    EXIT_INTERRUPTED,
     EXIT_PASSED,
     simulate_case,
 )
@@ -157,8 +161,19 @@ def case_id_of(command: str, scenario_yaml: str) -> str:
     return digest[:12]
 
 
-def load_sweep(path: Path) -> Sweep:
+#: A sweep larger than this many cases is refused unless --max-cases says more.
+DEFAULT_MAX_CASES = 10_000
+
+
+def load_sweep(path: Path, *, max_cases: int = DEFAULT_MAX_CASES, progress=None):
     """Reads and expands a sweep file into resolved cases.
+
+    The case count is known before anything is expanded: a sweep of more
+    than ``max_cases`` cases, or a file that expands into more than
+    ``config_yaml.MAX_NODES`` values (YAML aliases), is refused at once.
+
+    Args:
+        progress: called as progress(count) once the case count is known.
 
     Raises:
         ValueError: one line naming the file and the problem.
@@ -168,7 +183,15 @@ def load_sweep(path: Path) -> Sweep:
         if not path.is_file():
             raise ValueError("no such file")
         text = path.read_text()
-        return _expand(yaml.safe_load(text), text, path.resolve().parent)
+        node = compose(text)
+        if node_size(node) > MAX_NODES:
+            raise ValueError(
+                f"expands into more than {MAX_NODES} values (YAML aliases?); refused"
+            )
+        data = yaml.safe_load(text)
+        return _expand(
+            _checked_sweep(data), text, path.resolve().parent, max_cases, progress
+        )
     except yaml.YAMLError as error:
         message = yaml_error_message(error)
         raise ValueError(f"sweep file {path}: malformed YAML: {message}") from error
@@ -178,7 +201,8 @@ def load_sweep(path: Path) -> Sweep:
         ) from error
 
 
-def _expand(data, text: str, folder: Path) -> Sweep:
+def _checked_sweep(data) -> dict:
+    """The sweep file's keys, checked, with their defaults."""
     if not isinstance(data, dict):
         raise ValueError("must be a mapping of command, scenario, grid, ...")
     unknown = set(data) - SWEEP_KEYS
@@ -186,44 +210,63 @@ def _expand(data, text: str, folder: Path) -> Sweep:
         raise ValueError(
             f"unknown keys {sorted(unknown)} (known: {sorted(SWEEP_KEYS)})"
         )
-    command = data.get("command")
-    if command not in SWEEP_COMMANDS:
+    if data.get("command") not in SWEEP_COMMANDS:
         raise ValueError(
-            f"command must be one of {', '.join(SWEEP_COMMANDS)}, got {command!r}"
+            f"command must be one of {', '.join(SWEEP_COMMANDS)}, got"
+            f" {data.get('command')!r}"
         )
-    overrides = data.get("overrides") or {}
-    grid = data.get("grid") or {}
-    random = data.get("random") or {}
-    samples, seed = data.get("samples", 0), data.get("seed", 0)
-    for name, value in (("overrides", overrides), ("grid", grid), ("random", random)):
-        if not isinstance(value, dict):
+    checked = {"samples": 0, "seed": 0, **data}
+    for name in ("overrides", "grid", "random"):
+        checked[name] = data.get(name) or {}
+        if not isinstance(checked[name], dict):
             raise ValueError(f"{name} must map dotted paths to values")
-    for name, value in (("samples", samples), ("seed", seed)):
+    for name in ("samples", "seed"):
+        value = checked[name]
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
             raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
-    if random and samples == 0:
+    if checked["random"] and checked["samples"] == 0:
         raise ValueError("random draws need samples >= 1")
-    for grid_path, values in grid.items():
+    for grid_path, values in checked["grid"].items():
         if not (isinstance(values, list) and values):
             raise ValueError(f"grid.{grid_path} must be a non-empty list of values")
+    return checked
 
+
+def case_count(data: dict) -> int:
+    """How many cases a checked sweep file makes: the grid's product times
+    the draws per grid point."""
+    return math.prod(len(values) for values in data["grid"].values()) * max(
+        data["samples"], 1
+    )
+
+
+def _expand(data: dict, text: str, folder: Path, max_cases: int, progress) -> Sweep:
+    count = case_count(data)
+    if count > max_cases:
+        raise ValueError(
+            f"the sweep has {count:,} cases, more than --max-cases {max_cases:,}"
+        )
+    if progress is not None:
+        progress(count)
+    command, grid, random = data["command"], data["grid"], data["random"]
+    base = Scenario()
     if "scenario" in data:
         base = load_scenario(folder / str(data["scenario"]))
-    else:
-        base = Scenario()
     (_, base), *more = EXPERIMENTS[command].cases(base, None)
     if more:
         raise ValueError(f"command {command} makes {len(more) + 1} cases")
-    base = _with_values(base, overrides, "overrides")
+    base = _with_values(base, data["overrides"], "overrides")
     sweep = Sweep(command, text, list(grid), list(random))
-    points = list(itertools.product(*grid.values())) if grid else [()]
+    known = {}
+    points = itertools.product(*grid.values()) if grid else [()]
     for point_index, point in enumerate(points):
-        for sample in range(max(samples, 1)):
-            case_seed = derived_seed(seed, point_index, sample)
+        for sample in range(max(data["samples"], 1)):
+            case_seed = derived_seed(data["seed"], point_index, sample)
             values = dict(zip(grid, point, strict=True))
             values |= _draws(random, np.random.default_rng(case_seed))
             where = f"case {len(sweep.cases) + 1} ({_describe(values)})"
-            add_case(sweep, _with_values(base, values, where), values, case_seed, where)
+            scenario = _with_values(base, values, where)
+            add_case(sweep, scenario, values, case_seed, where, known=known)
     return sweep
 
 
@@ -237,8 +280,15 @@ def _draws(random: dict, rng: np.random.Generator) -> dict:
     return values
 
 
-def add_case(sweep: Sweep, scenario: Scenario, values: dict, seed: int, where: str):
+def add_case(
+    sweep: Sweep, scenario: Scenario, values: dict, seed: int, where: str, *,
+    known: dict | None = None,
+) -> None:  # fmt: skip
     """Resolves ``scenario`` and appends it to the sweep as a SweepCase.
+
+    Args:
+        known: case id -> case number of the cases added so far (kept up to
+            date here; None: looked up in ``sweep.cases``).
 
     Raises:
         ValueError: naming ``where`` when the scenario does not resolve or
@@ -246,14 +296,17 @@ def add_case(sweep: Sweep, scenario: Scenario, values: dict, seed: int, where: s
     """
     try:
         scenario = resolve_scenario(scenario)
+        check_sampling(scenario)
     except ValueError as error:
         raise ValueError(f"{where}: {error}") from error
     scenario_yaml = scenario_to_yaml(scenario)
     case_id = case_id_of(sweep.command, scenario_yaml)
-    for number, case in enumerate(sweep.cases, start=1):
-        if case.case_id == case_id:
-            raise ValueError(f"{where} is the same scenario as case {number}")
+    if known is None:
+        known = {case.case_id: n for n, case in enumerate(sweep.cases, start=1)}
+    if case_id in known:
+        raise ValueError(f"{where} is the same scenario as case {known[case_id]}")
     sweep.cases.append(SweepCase(case_id, seed, values, scenario_yaml))
+    known[case_id] = len(sweep.cases)
 
 
 def _describe(values: dict) -> str:
@@ -308,12 +361,14 @@ def run_case_task(
 # Running a sweep.
 
 
-def case_record(case: SweepCase, outcome: dict) -> dict:
-    """What cases/<id>.json holds."""
+def case_record(case: SweepCase, outcome: dict, attempts: int = 1) -> dict:
+    """What cases/<id>.json holds (``attempts``: 2 after a worker died
+    running the case and it was run again)."""
     return {
         "case_id": case.case_id,
         "seed": case.seed,
         "values": case.values,
+        "attempts": attempts,
         "error": outcome["error"],
         "passed": bool(outcome["summary"] and outcome["summary"]["passed"]),
         "wall_seconds": outcome["wall_seconds"],
@@ -321,24 +376,59 @@ def case_record(case: SweepCase, outcome: dict) -> dict:
     }
 
 
-def _dask_results(cases, tasks, *, workers: int, scheduler: str | None):
-    """Yields (case, outcome) as Dask tasks finish; cancels them on exit."""
-    import dask
-    from dask.distributed import Client, LocalCluster, as_completed
+#: Dask settings of every sweep: a worker that dies takes its task along
+#: once, the second death fails the task (recorded), instead of Dask's
+#: default of three; no HTTP routes (Dask always opens an HTTP listener: it
+#: answers 404 to everything, /health and /metrics included).
+DASK_CONFIG = {
+    "distributed.scheduler.allowed-failures": 1,
+    "distributed.scheduler.http.routes": [],
+    "distributed.worker.http.routes": [],
+}
 
-    cluster = None
-    if scheduler is None:
-        # A worker that dies takes its task along once; the second death
-        # fails the task (recorded), instead of Dask's default of three.
-        dask.config.set({"distributed.scheduler.allowed-failures": 1})
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
+
+def _local_cluster(workers: int):
+    """Spawned worker processes, one thread each, every listener on
+    127.0.0.1 (a random port; nothing on Dask's 8787)."""
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+        silence_logs=logging.ERROR,
+    )
+
+
+def _task_attempts(dask_scheduler, key: str) -> int:
+    """Runs on the scheduler: 1 + how often a worker died running ``key``."""
+    task = dask_scheduler.tasks.get(key)
+    return 1 + (task.suspicious if task is not None else 0)
+
+
+def _failed_outcome(case, error) -> dict:
+    return {
+        "case_id": case.case_id,
+        "error": f"{type(error).__name__}: {error}",
+        "summary": None,
+        "wall_seconds": math.nan,
+    }
+
+
+def _dask_results(cases, tasks, *, workers: int, scheduler: str | None, security):
+    """Yields (case, outcome, attempts) as Dask tasks finish; cancels them
+    on exit."""
+    import dask
+    from dask.distributed import Client, as_completed
+
+    with dask.config.set(DASK_CONFIG):
+        cluster = _local_cluster(workers) if scheduler is None else None
+        client = Client(
+            cluster if cluster is not None else scheduler, security=security
         )
-    client = Client(cluster if cluster is not None else scheduler)
     try:
         futures = {
             client.submit(
@@ -349,16 +439,12 @@ def _dask_results(cases, tasks, *, workers: int, scheduler: str | None):
         try:
             for future in as_completed(futures):
                 case = futures[future]
+                attempts = client.run_on_scheduler(_task_attempts, key=future.key)
                 try:
                     outcome = future.result()
                 except Exception as error:  # noqa: BLE001 - e.g. KilledWorker
-                    outcome = {
-                        "case_id": case.case_id,
-                        "error": f"{type(error).__name__}: {error}",
-                        "summary": None,
-                        "wall_seconds": math.nan,
-                    }
-                yield case, outcome
+                    outcome = _failed_outcome(case, error)
+                yield case, outcome, attempts
         finally:
             client.cancel(list(futures))
     finally:
@@ -373,14 +459,16 @@ def run_sweep(
     *,
     workers: int | None = None,
     scheduler: str | None = None,
+    security=None,
     resume: bool = False,
     save_logs: bool = False,
 ) -> dict:
     """Runs the sweep's cases into out_dir; returns the sweep summary.
 
     With ``resume``, cases that already have ``cases/<id>.json`` are kept and
-    not run again. Ctrl-C stops scheduling, keeps every finished case and
-    returns with ``interrupted: true``.
+    not run again. Ctrl-C (or SIGTERM) stops scheduling, keeps every
+    finished case and returns with ``interrupted: true``. ``security``: a
+    ``distributed.Security`` for ``scheduler`` (None: Dask's configuration).
     """
     from tqdm import tqdm
 
@@ -395,24 +483,26 @@ def run_sweep(
         for case in todo
     ]
     workers = workers or _default_workers()
-    interrupted, failed = False, 0
+    interrupted, failed = None, 0
     bar = tqdm(total=len(todo), file=sys.stderr, unit="case", desc="sweep")
     try:
         if workers == 1 and scheduler is None:
             results = (
-                (case, run_case_task(*task))
+                (case, run_case_task(*task), 1)
                 for case, task in zip(todo, tasks, strict=True)
             )
         else:
-            results = _dask_results(todo, tasks, workers=workers, scheduler=scheduler)
-        for case, outcome in results:
-            record = case_record(case, outcome)
+            results = _dask_results(
+                todo, tasks, workers=workers, scheduler=scheduler, security=security
+            )
+        for case, outcome, attempts in results:
+            record = case_record(case, outcome, attempts)
             write_json(cases_dir / f"{case.case_id}.json", record)
             failed += not record["passed"]
             bar.set_postfix(failed=failed)
             bar.update()
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as interruption:
+        interrupted = signal_name(interruption)
     finally:
         bar.close()
     return finish_sweep(sweep, out_dir, interrupted=interrupted)
@@ -420,8 +510,11 @@ def run_sweep(
 
 def _cases_to_run(sweep: Sweep, cases_dir: Path, *, resume: bool) -> list:
     """The cases without a result (with ``resume``), or all of them after
-    removing the results of an earlier run."""
+    removing the results of an earlier run; either way without the
+    temporary files a killed run left."""
     cases_dir.mkdir(parents=True, exist_ok=True)
+    for partial in cases_dir.glob(".*.partial"):
+        partial.unlink(missing_ok=True)
     if resume:
         return [
             case
@@ -448,7 +541,7 @@ def finished_records(sweep: Sweep, out_dir: Path) -> list[dict]:
     return records
 
 
-def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: bool) -> dict:
+def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: str | None) -> dict:
     """Writes results.parquet/.csv, plots and sweep.json from cases/."""
     records = finished_records(sweep, out_dir)
     rows = result_rows(sweep, records)
@@ -466,7 +559,9 @@ def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: bool) -> dict:
         "finished": len(records),
         "failed": len(failed),
         "errors": sum(bool(record["error"]) for record in records),
-        "interrupted": interrupted,
+        "retried": sum(record.get("attempts", 1) > 1 for record in records),
+        "interrupted": interrupted is not None,
+        "signal": interrupted,
         "passed": not interrupted and len(records) == len(sweep.cases) and not failed,
     }
     write_json(out_dir / "sweep.json", summary)
@@ -531,8 +626,9 @@ def write_tables(rows: list[dict], out_dir: Path) -> None:
 
 
 def exit_code(summary: dict) -> int:
+    """0 every case passed, 1 some failed or raised, 130/143 interrupted."""
     if summary["interrupted"]:
-        return EXIT_INTERRUPTED
+        return INTERRUPTED_EXIT_CODES[summary["signal"]]
     return EXIT_PASSED if summary["passed"] else EXIT_FAILED
 
 
@@ -560,6 +656,43 @@ def add_engine_arguments(command, out: Path) -> None:
     command.add_argument(
         "--resume", action="store_true", help="run only the cases with no result"
     )
+    for flag, what in (
+        ("--tls-ca-file", "the certificate authority that signed the scheduler's"),
+        ("--tls-cert", "this client's certificate"),
+        ("--tls-key", "this client's private key"),
+    ):
+        command.add_argument(
+            flag,
+            type=Path,
+            metavar="FILE",
+            help=f"with --scheduler tls://...: {what} (default: Dask's"
+            " configuration, distributed.comm.tls)",
+        )
+
+
+def dask_security(arguments):
+    """A ``distributed.Security`` from the --tls-* options, or None (Dask's
+    own configuration then applies)."""
+    files = (arguments.tls_ca_file, arguments.tls_cert, arguments.tls_key)
+    if not any(files):
+        return None
+    if not (arguments.scheduler or "").startswith("tls://"):
+        raise ValueError(
+            "--tls-ca-file, --tls-cert and --tls-key need --scheduler tls://"
+        )
+    if not all(files):
+        raise ValueError("--tls-ca-file, --tls-cert and --tls-key go together")
+    for path in files:
+        if not path.is_file():
+            raise ValueError(f"TLS file {path}: no such file")
+    from distributed import Security
+
+    return Security(
+        tls_ca_file=str(arguments.tls_ca_file),
+        tls_client_cert=str(arguments.tls_cert),
+        tls_client_key=str(arguments.tls_key),
+        require_encryption=True,
+    )
 
 
 def add_sweep_arguments(commands, *, formatter_class):
@@ -576,14 +709,23 @@ def add_sweep_arguments(commands, *, formatter_class):
     sweep.add_argument(
         "--save-logs", action="store_true", help="also write cases/<id>.npz"
     )
+    sweep.add_argument(
+        "--max-cases",
+        type=int,
+        default=DEFAULT_MAX_CASES,
+        metavar="N",
+        help="refuse a sweep of more cases",
+    )
     return sweep
 
 
-def check_engine_arguments(arguments) -> None:
+def check_engine_arguments(arguments):
+    """Checks --workers and --scheduler; returns the Dask security to use."""
     if arguments.workers is not None and arguments.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {arguments.workers}")
     if arguments.workers is not None and arguments.scheduler is not None:
         raise ValueError("--workers and --scheduler exclude each other")
+    return dask_security(arguments)
 
 
 def report_sweep(summary: dict, out: Path) -> int:
@@ -599,22 +741,41 @@ def report_sweep(summary: dict, out: Path) -> int:
             f" ({summary['errors']} raised)",
             file=sys.stderr,
         )
+    if summary["retried"]:
+        print(
+            f"coopdrake: {summary['retried']} cases ran again after their worker died",
+            file=sys.stderr,
+        )
     if summary["interrupted"]:
-        print("coopdrake: interrupted; the finished cases are written", file=sys.stderr)
+        print(
+            f"coopdrake: interrupted ({summary['signal']}); the finished cases are"
+            " written",
+            file=sys.stderr,
+        )
     return exit_code(summary)
+
+
+def _announce(count: int) -> None:
+    print(f"coopdrake: planning {count:,} cases", file=sys.stderr, flush=True)
 
 
 def run_sweep_command(arguments) -> int:
     """The sweep command: load, run, report; the exit code."""
-    check_engine_arguments(arguments)
-    sweep = load_sweep(arguments.file)
-    check_writable(arguments.out)
-    summary = run_sweep(
-        sweep,
-        arguments.out,
-        workers=arguments.workers,
-        scheduler=arguments.scheduler,
-        resume=arguments.resume,
-        save_logs=arguments.save_logs,
+    security = check_engine_arguments(arguments)
+    if arguments.max_cases < 1:
+        raise ValueError(f"--max-cases must be >= 1, got {arguments.max_cases}")
+    sweep = load_sweep(
+        arguments.file, max_cases=arguments.max_cases, progress=_announce
     )
+    check_writable(arguments.out)
+    with output_lock(arguments.out, "sweep"):
+        summary = run_sweep(
+            sweep,
+            arguments.out,
+            workers=arguments.workers,
+            scheduler=arguments.scheduler,
+            security=security,
+            resume=arguments.resume,
+            save_logs=arguments.save_logs,
+        )
     return report_sweep(summary, arguments.out)

@@ -51,7 +51,7 @@ def test_hold_beam_sec_v_cases(weights):
 
 
 def test_the_stack_exports_namespaced_ports_and_named_subsystems():
-    stack, _ = simulate_case(Scenario(duration=0.02), name="ports")
+    stack, _ = simulate_case(Scenario(duration=0.02, log_period=0.001), name="ports")
     names = {
         stack.diagram.get_output_port(i).get_name()
         for i in range(stack.diagram.num_output_ports())
