@@ -756,7 +756,7 @@ def report_sweep(summary: dict, out: Path) -> int:
 
 
 def _announce(count: int) -> None:
-    print(f"coopdrake: planning {count:,} cases", file=sys.stderr, flush=True)
+    print(f"planning {count:,} cases", flush=True)
 
 
 def run_sweep_command(arguments) -> int:
