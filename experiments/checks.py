@@ -179,9 +179,10 @@ def share_rise_while_weakening(log: dict, index: int, stepped) -> float:
 
 def limit_ratios(log: dict, arm_names, epsilon: float, settled) -> tuple[float, float]:
     """Largest |h_k| / ((1 + eps) hbar_k), allocated and measured, over
-    ``settled``; 0 when no sample has settled."""
+    ``settled``; inf when no sample has settled (a run that ends before the
+    limits may have settled fails these checks: nothing was verified)."""
     if not settled.any():
-        return 0.0, 0.0
+        return math.inf, math.inf
     limits = (1.0 + epsilon) * np.maximum(log["wrench_limits"][settled], 1e-12)
     measured = np.hstack([log[f"{name}.measured_wrench"] for name in arm_names])
     return (

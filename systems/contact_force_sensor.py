@@ -19,6 +19,27 @@ def split_force(f_O, N_O) -> tuple[float, float]:
     return normal, float(np.linalg.norm(f_O - normal * N_O))
 
 
+def forces_on_object_O(pairs, object_index: int, slots: dict, R_WO) -> np.ndarray:
+    """Each fingertip's force on the object, (N, 3), N, expressed in O.
+
+    Args:
+        pairs: (body A index, body B index, f_B_W) per point contact, with
+            f_B_W the force on body B in W (Drake's ``contact_force()``).
+        object_index: the object's body index.
+        slots: fingertip body index -> its row (contacts between other
+            bodies are ignored).
+        R_WO: the object's orientation in W.
+    """
+    forces_W = np.zeros((len(slots), 3))
+    for a, b, f_B_W in pairs:
+        # f_B_W acts on body B; the object gets -f_B_W when it is body A.
+        if b == object_index and a in slots:
+            forces_W[slots[a]] += f_B_W
+        elif a == object_index and b in slots:
+            forces_W[slots[b]] -= f_B_W
+    return forces_W @ np.asarray(R_WO)  # rows f_W^T R_WO = (R_OW f_W)^T
+
+
 class ContactForceSensor(LeafSystem):
     """Contact forces per fingertip-object pair, split at the face normal.
 
@@ -115,17 +136,17 @@ class ContactForceSensor(LeafSystem):
 
     def _calc_contact_forces(self, context, output: BasicVector):
         results = self._contact_results.Eval(context)
-        forces_W = np.zeros((len(self._fingertips), 3))
-        for k in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(k)
-            a, b = int(info.bodyA_index()), int(info.bodyB_index())
-            # contact_force() acts on body B; the object gets -f when it is A.
-            if b == self._object and a in self._slot:
-                forces_W[self._slot[a]] += info.contact_force()
-            elif a == self._object and b in self._slot:
-                forces_W[self._slot[b]] -= info.contact_force()
+        pairs = [
+            (int(info.bodyA_index()), int(info.bodyB_index()), info.contact_force())
+            for info in map(
+                results.point_pair_contact_info,
+                range(results.num_point_pair_contacts()),
+            )
+        ]
         R_WO = self._body_poses.Eval(context)[self._object].rotation().matrix()
-        output.set_value((forces_W @ R_WO).ravel())
+        output.set_value(
+            forces_on_object_O(pairs, self._object, self._slot, R_WO).ravel()
+        )
 
     def _split(self, context):
         forces = self._contact_forces.Eval(context).reshape(-1, 3)

@@ -311,10 +311,10 @@ class OptimalHoldForceProgram:
         self._normals, self._eta = normals, eta
         self._Z = grasp_null_space(point_contact_grasp_matrix(p_OCs_O, R_WO))
         self._solver = ClarabelSolver()
-        self._program, self._cones = None, []
+        # Two or more points always leave a null space: the squeezes along
+        # the lines joining them (W f = 0 with f_i = -f_j along p_i - p_j).
+        self._cones = []
         dimension = self._Z.shape[1]
-        if dimension == 0:
-            return
         self._program = MathematicalProgram()
         self._y = self._program.NewContinuousVariables(dimension, "y")
         self._program.AddQuadraticCost(
@@ -331,10 +331,6 @@ class OptimalHoldForceProgram:
         normals, eta = self._normals, self._eta
         count = normals.shape[0]
         f_moving = _per_contact(f_moving, count, "f_moving")
-        if self._program is None:
-            forces = np.zeros((count, 3))
-            inside = friction_cone_margin(f_moving, normals, eta).min() >= -1e-9
-            return OptimalHoldForce(forces, 0.0, bool(inside), "no null space", "none")
         for i, (cone, A) in enumerate(self._cones):
             b = np.concatenate(((normals[i] @ f_moving[i] / eta[i],), f_moving[i]))
             cone.UpdateCoefficients(A, b)

@@ -1,18 +1,30 @@
 """Errors in the loop: physics predictions for calibration errors, sensor
 bias and noise, and the robustness command."""
 
+import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw
+from pydrake.systems.framework import DiagramBuilder
 
-from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig, Scenario
+from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
+from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
+from coopdrake.diagrams.errors import believed_model, rotation_from_vector
+from coopdrake.diagrams.scenario import (
+    ArmErrorsConfig,
+    ErrorsConfig,
+    Scenario,
+    load_scenario,
+)
 from coopdrake.experiments.runner import simulate_case
 from coopdrake.systems.static_allocation import allocate_wrench
 from tests.commands import coopdrake
 
+ROOT = Path(__file__).resolve().parents[2]
 K = 1500.0  # N/m, each arm's translational impedance along every axis
 K_ROTATION = 60.0  # N·m/rad
 GRASP_HALF_SPAN = 0.4  # m
@@ -175,3 +187,63 @@ def test_robustness_runs_the_sec_v_cases_with_drawn_errors(tmp_path):
         assert record["error"] == ""
     seeds = {record["seed"] for record in records}
     assert len(seeds) == 3
+
+
+PLATE = ROOT / "examples/scenarios/plate_three_arms.yaml"
+
+
+@pytest.fixture(scope="module")
+def plate_plant():
+    """The three-arm plate: grasp frames and bases turned about z (R != I)."""
+    scenario = load_scenario(PLATE)
+    return scenario, build_cooperative_plant(DiagramBuilder(), scenario)
+
+
+def test_rotation_errors_turn_the_frames_in_their_parent_frame(plate_plant):
+    scenario, cooperative = plate_plant
+    r_grasp, r_base = np.array([0.02, -0.01, 0.0]), np.array([0.0, 0.015, 0.01])
+    errors = [ArmErrorsConfig(), ArmErrorsConfig(), ArmErrorsConfig()]
+    errors[2] = ArmErrorsConfig(grasp_rotation=r_grasp, base_rotation=r_base)
+    scenario = dataclasses.replace(scenario, errors=ErrorsConfig(arms=errors))
+    believed = believed_model(scenario, cooperative)
+    R_OG = cooperative.X_OGs[2].rotation().matrix()
+    exp_r = rotation_from_vector(r_grasp).matrix()
+    assert not np.allclose(exp_r @ R_OG, R_OG @ exp_r, atol=1e-4)  # R != I
+    np.testing.assert_allclose(
+        believed.X_OGs[2].rotation().matrix(), exp_r @ R_OG, atol=1e-15
+    )
+    # The believed base: exp(r) R_WA in W, seen through the controller plant.
+    plant = believed.controller_plants[2]
+    X_WA_true = scenario.arms[2].X_WA.GetDeterministicValue()
+    base = plant.GetFrameByName("link0")
+    X_WA = base.CalcPoseInWorld(plant.CreateDefaultContext())
+    np.testing.assert_allclose(
+        X_WA.rotation().matrix(),
+        rotation_from_vector(r_base).matrix() @ X_WA_true.rotation().matrix(),
+        atol=1e-15,
+    )
+
+
+def test_a_mass_error_scales_the_believed_mass_and_inertia_alike(plate_plant):
+    scenario, cooperative = plate_plant
+    scenario = dataclasses.replace(scenario, errors=ErrorsConfig(object_mass=0.1))
+    believed = believed_model(scenario, cooperative)
+    assert believed.object_mass == pytest.approx(1.1 * cooperative.object_mass)
+    np.testing.assert_allclose(believed.I_OO_O, 1.1 * cooperative.I_OO_O, rtol=1e-15)
+
+
+def test_a_tool_frame_bias_reaches_the_object_frame_through_r_ot():
+    # The plate's arm3 tool is turned about z in O: a bias along tool x is
+    # seen along R_OT x in O (R_TO would turn it the other way).
+    scenario = load_scenario(PLATE)
+    bias_T = [1.0, 0.0, 0.0, 0.0, 0.2, 0.0]
+    errors = [ArmErrorsConfig(), ArmErrorsConfig(), ArmErrorsConfig(sensor_bias=bias_T)]
+    scenario = dataclasses.replace(scenario, errors=ErrorsConfig(arms=errors))
+    stack = build_cooperative_stack(scenario)
+    context = stack.create_context()
+    measured = stack.diagram.GetOutputPort("arm3.measured_wrench").Eval(context)
+    true = stack.diagram.GetOutputPort("arm3.true_wrench").Eval(context)
+    R_OT = stack.cooperative.X_OGs[2].rotation().matrix()
+    assert not np.allclose(R_OT, R_OT.T)
+    expected = np.r_[R_OT @ bias_T[:3], R_OT @ bias_T[3:]]
+    np.testing.assert_allclose(measured - true, expected, atol=1e-12)

@@ -210,3 +210,41 @@ def test_the_share_check_needs_a_limit_that_falls_by_a_tenth():
     log["arm_wrenches"][180:, 8] += 0.05  # 1.8 s: after the fall
     checks, _ = evaluate(log, dynamic_scenario())
     assert checks["arm2.f_z_share_rise_while_weakening"].passed
+
+
+def limited_log(ratio: float) -> dict:
+    """A dynamic-allocation log whose arm 2 f_z sits at ``ratio`` times its
+    limit from t = 1.6 s on (the allocated and the measured wrench alike)."""
+    log = clean_log(dynamic=True)
+    late = log["time"] >= 1.6
+    limit = log["wrench_limits"][0, 6 + 2]
+    log["arm_wrenches"][late, 6 + 2] = ratio * limit
+    log["arm2.measured_wrench"][late, 2] = ratio * limit
+    return log
+
+
+@pytest.mark.parametrize("ratio", [1.0, 1.03, 1.06])
+def test_the_limit_ratio_carries_the_margin_epsilon(ratio):
+    # epsilon = 0.05: |h| = 1.03 hbar is within (1 + eps) hbar, 1.06 is not.
+    checks, _ = evaluate(limited_log(ratio), dynamic_scenario())
+    for name in ("allocated_limit_ratio", "measured_limit_ratio"):
+        assert checks[name].value == pytest.approx(ratio / 1.05, rel=1e-12)
+        assert checks[name].passed == (ratio <= 1.05)
+
+
+def test_a_run_too_short_for_the_limits_to_settle_fails_their_checks():
+    scenario = dataclasses.replace(dynamic_scenario(), duration=1.2)
+    log = clean_log(dynamic=True)
+    log = {key: value[log["time"] <= 1.2] for key, value in log.items()}
+    checks, _ = evaluate(log, scenario)  # settled from 1.5 s: never
+    for name in ("allocated_limit_ratio", "measured_limit_ratio"):
+        assert checks[name].value == np.inf and not checks[name].passed
+
+
+def test_a_position_spike_mid_run_is_seen():
+    log = clean_log()
+    spike = np.argmin(np.abs(log["time"] - 0.5))  # long before the rest window
+    log["object.state"][spike, 4] += 0.012
+    checks, _ = evaluate(log)
+    check = checks["object_position_error_m"]
+    assert check.value == pytest.approx(0.012, rel=1e-12) and not check.passed

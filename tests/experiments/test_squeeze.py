@@ -5,9 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.scenario import Scenario, load_scenario
+from coopdrake.diagrams.scenario import Scenario, load_scenario, with_overrides
+from coopdrake.experiments.cli import main
 from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.squeeze_results import friction_usage, slips
 from tests.commands import coopdrake
 
 
@@ -50,7 +52,9 @@ def test_the_default_squeeze_holds_through_the_lift(tmp_path, shape):
 
 
 def test_the_least_box_squeeze_is_m_g_over_2_mu():
-    scenario = squeeze_box_scenario(Scenario(duration=0.4), ContactOptions())
+    scenario = with_overrides(
+        squeeze_box_scenario(Scenario(), ContactOptions()), {"duration": 0.4}
+    )
     _, result = simulate_case(scenario, name="box")
     least = result.summary["least_squeeze_by_method_N"]["socp"]
     assert least == pytest.approx(1.5 * 9.81 / 0.6, rel=1e-6)  # two contacts
@@ -86,10 +90,49 @@ def test_a_wedge_no_squeeze_can_hold_exits_2_before_simulating(tmp_path, flag):
     assert summary is None
 
 
-def test_squeeze_options_are_checked(tmp_path):
-    result, _ = squeeze(tmp_path, "--object", "ball")
-    assert result.returncode == 2 and "invalid choice: 'ball'" in result.stderr
-    result, _ = squeeze(tmp_path, "--mu", "-1")
-    assert (
-        result.returncode == 2 and "contact.mu must be finite and > 0" in result.stderr
-    )
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--object", "ball"], "invalid choice: 'ball'"),
+        (["--mu", "-1"], "contact.mu must be finite and > 0"),
+        (["--beta", "0.5", "0.5"], "unrecognized arguments: --beta"),
+    ],
+)
+def test_squeeze_options_are_checked(capsys, tmp_path, arguments, message):
+    try:
+        code = main(["squeeze-box", *arguments, "--out", str(tmp_path)])
+    except SystemExit as exit:  # argparse
+        code = exit.code
+    stderr = capsys.readouterr().err
+    assert code == 2 and message in stderr and stderr.strip().count("\n") == 0
+
+
+def tip_log(tips, normal, tangential) -> dict:
+    """A squeeze log of fingertip positions (T, N, 3) and force parts (T, N)."""
+    tips = np.asarray(tips, dtype=float)
+    return {
+        "time": np.arange(len(tips)) * 0.01,
+        "contact.fingertip_positions": tips.reshape(len(tips), -1),
+        "contact.normal_forces": np.asarray(normal, dtype=float),
+        "contact.tangential_forces": np.asarray(tangential, dtype=float),
+    }
+
+
+def test_slip_is_the_tangential_drift_only():
+    normals = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    tips = np.zeros((4, 2, 3))
+    tips[:, 0, 0] = [0.0, 0.0, 0.003, 0.003]  # contact 1 presses in: no slip
+    tips[:, 1] = [[0, 0, 0], [0, 0, 0], [0.003, 0.0, 0.004], [0.003, -0.002, 0.004]]
+    after = np.array([False, True, True, True])
+    slip = slips(tip_log(tips, np.ones((4, 2)), np.zeros((4, 2))), normals, after)
+    np.testing.assert_allclose(slip[:, 0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(slip[:, 1], [0.0, 0.0, 0.005, 0.005], atol=1e-15)
+
+
+def test_friction_usage_is_the_tangential_force_over_mu_times_the_normal():
+    normal = [[10.0, 0.2], [8.0, 0.3]]  # contact 2 never presses (< 0.5 N)
+    tangential = [[3.0, 0.1], [4.0, 0.2]]
+    log = tip_log(np.zeros((2, 2, 3)), normal, tangential)
+    usage = friction_usage(log, 0.6, np.array([True, True]))
+    assert usage[0] == pytest.approx(4.0 / (0.6 * 8.0), rel=1e-15)
+    assert np.isnan(usage[1])

@@ -13,8 +13,19 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from coopdrake.diagrams.scenario import Scenario, load_scenario, with_overrides
-from coopdrake.experiments.sweep import load_sweep
+from coopdrake.diagrams.scenario import (
+    Scenario,
+    load_scenario,
+    scenario_to_yaml,
+    with_overrides,
+)
+from coopdrake.experiments.sweep import (
+    SweepCase,
+    case_id_of,
+    case_record,
+    load_sweep,
+    write_tables,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -267,3 +278,32 @@ def test_ctrl_c_keeps_finished_cases_and_resume_runs_only_the_rest(tmp_path):
         assert (out / "cases" / f"{stem}.json").stat().st_mtime_ns == mtime
     assert len(pq.read_table(out / "results.parquet")) == 4
     assert json.loads((out / "sweep.json").read_text())["passed"]
+
+
+def test_a_case_that_fails_a_check_without_raising_is_recorded_as_failed():
+    case = SweepCase("0123456789ab", 7, {"beta": [0.5, 0.5]}, "duration: 1.0\n")
+    failing = {"error": "", "summary": {"passed": False}, "wall_seconds": 1.0}
+    passing = {"error": "", "summary": {"passed": True}, "wall_seconds": 1.0}
+    assert case_record(case, failing)["passed"] is False
+    assert case_record(case, passing)["passed"] is True
+    assert case_record(case, passing, attempts=2)["attempts"] == 2
+
+
+def test_a_case_id_names_the_command_and_the_scenario():
+    text = scenario_to_yaml(Scenario())
+    ids = {case_id_of(command, text) for command in ("hold", "carry", "carry-beam")}
+    assert len(ids) == 3
+    assert case_id_of("hold", text) == case_id_of("hold", text)
+    assert case_id_of("hold", text) != case_id_of("hold", text + "duration: 2.0\n")
+
+
+def test_a_results_table_of_mixed_types_is_written(tmp_path):
+    rows = [
+        {"case_id": "a", "beta": [0.5, 0.5], "passed": True, "error": ""},
+        {"case_id": "b", "beta": "zero-offset", "passed": False, "error": "x"},
+    ]
+    write_tables(rows, tmp_path)
+    table = pq.read_table(tmp_path / "results.parquet").to_pylist()
+    assert [row["beta"] for row in table] == ["[0.5, 0.5]", "zero-offset"]
+    lines = (tmp_path / "results.csv").read_text().splitlines()
+    assert lines[1] == 'a,"[0.5, 0.5]",True,'

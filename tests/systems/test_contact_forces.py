@@ -132,6 +132,8 @@ def round_grasps(draw):
     resultant = np.r_[rng.normal(scale=0.5, size=3), np.zeros(3)]
     W = point_contact_grasp_matrix(p_OCs_O)
     f_moving = (np.linalg.pinv(W) @ resultant).reshape(count, 3)
+    if draw(st.booleans()):  # already inside every cone: pressing inward
+        f_moving = f_moving - 3.0 * p_OCs_O
     return p_OCs_O, -p_OCs_O, eta, f_moving
 
 
@@ -151,6 +153,10 @@ def test_socp_holds_every_cone_and_never_loses_to_the_paper(grasp):
     W = point_contact_grasp_matrix(p_OCs_O)
     np.testing.assert_allclose(W @ exact.forces.ravel(), 0.0, atol=1e-6)
     assert exact.cost <= min(result.cost for result in feasible) + 1e-6
+    if friction_cone_margin(f_moving, normals, eta).min() > 0.0:
+        # Inside the cones already: no hold force, and never a pull.
+        assert exact.cost <= 1e-9
+        assert min(result.cost for result in feasible) == 0.0
 
 
 def shares_by_qp(F_t, F_h, Q):
@@ -225,3 +231,92 @@ def test_other_bad_input_is_named():
         moving_force_shares(np.ones(6), np.ones((2, 6)), np.triu(np.ones((2, 6, 6))))
     with pytest.raises(ValueError, match=r"direction must have shape \(2, 3\)"):
         hold_force_along_direction(NORMALS, 0.5, SEC_5_1_MOVING, [1.0, 0, 0])
+
+
+# Object A with moving forces already inside both cones: 5 N along each
+# inner normal plus a little friction.
+INSIDE = 5.0 * NORMALS + np.array([[0.0, 0.0, 0.5], [0.0, 0.0, -0.5]])
+
+
+@pytest.mark.parametrize("method", ["socp", "paper"])
+def test_a_moving_force_inside_the_cones_needs_no_hold_force(method):
+    assert friction_cone_margin(INSIDE, NORMALS, 0.5).min() > 0.0
+    result = hold_force(P_OCS_O, NORMALS, 0.5, INSIDE, method)
+    assert result.feasible
+    np.testing.assert_allclose(result.forces, 0.0, atol=1e-7)  # never a pull
+
+
+def test_the_paper_method_admits_no_negative_beta():
+    # Along the squeeze, beta < 0 (a pull) would still be inside the cones.
+    result = hold_force_along_direction(NORMALS, 0.5, INSIDE, SQUEEZE)
+    assert result.scale == 0.0
+    assert all(lo >= 0.0 for lo, _ in result.intervals)
+
+
+class _SuccessfulButWrong:
+    """A solver that reports success with an answer outside the cones."""
+
+    def __init__(self, program):
+        self._program = program
+
+    def Solve(self, prog):
+        solution = self._program._Z.T @ np.r_[-SQUEEZE.ravel()]  # a pull
+        result = ClarabelSolver().Solve(prog)
+        assert result.is_success()
+
+        class Result:
+            def get_solution_result(self):
+                return result.get_solution_result()
+
+            def is_success(self):
+                return True
+
+            def GetSolution(self, variables):
+                return 10.0 * solution
+
+        return Result()
+
+    def SolverName(self):
+        return "wrong"
+
+
+def test_an_answer_outside_a_cone_is_infeasible_whatever_the_solver_says():
+    program = OptimalHoldForceProgram(P_OCS_O, NORMALS, 0.5)
+    program._solver = _SuccessfulButWrong(program)
+    result = program.solve(SEC_5_1_MOVING)
+    assert not result.feasible
+
+
+def test_a_direction_leaving_the_cone_bounds_beta_from_above():
+    # n.u < 0: the part pulls out of contact 2; beta is bounded from above.
+    n = np.array([0.0, 0.0, 1.0])
+    u = np.array([0.0, 0.0, -1.0])
+    lo, hi = hold_force_along_direction([n], 0.5, [[0.0, 0.0, 4.0]], [u]).intervals[0]
+    assert (lo, hi) == (0.0, 4.0)  # pushing less, until it lets go
+
+
+def test_a_degenerate_quadratic_is_a_linear_rule():
+    # u along the normal with eta = 1 (no friction): a = 0, a linear rule.
+    n = np.array([0.0, 0.0, 1.0])
+    result = hold_force_along_direction([n], 1.0, [[0.0, 0.0, -2.0]], [n])
+    assert result.intervals[0] == (pytest.approx(2.0), np.inf)
+    # u tangential with eta = 1 and f on the normal: a = b = 0, c > 0.
+    tangent = np.array([1.0, 0.0, 0.0])
+    free = hold_force_along_direction([n], 1.0, [[0.0, 0.0, 2.0]], [tangent])
+    assert free.intervals[0] == (0.0, 0.0)
+
+
+def test_two_contacts_always_leave_a_squeeze():
+    # W f = 0 with f_1 = -f_2 along p_1 - p_2: the null space never vanishes.
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        points = rng.normal(size=(2, 3))
+        W = point_contact_grasp_matrix(points)
+        assert 6 - np.linalg.matrix_rank(W) == 1
+
+
+def test_the_paper_method_with_no_feasible_direction_says_why():
+    normals = np.array([NORMALS[0], [0.0, -1.0, 0.0]])
+    result = hold_force(P_OCS_O, normals, 0.5, SEC_5_1_MOVING, "paper")
+    assert not result.feasible and np.isnan(result.forces).all()
+    assert result.reason == "no inward direction"

@@ -259,3 +259,27 @@ def test_euler_step_bound_shrinks_with_the_limits():
     small = max_stable_euler_step(100.0, BEAM_LIMITS / 10, 0.05, G_perp)
     assert large == pytest.approx(10 * small)
     assert large > 1e-3  # 1 ms Euler is stable for the Sec. V limits
+
+
+def test_the_euler_step_bound_is_two_over_the_flow_s_spectral_radius():
+    # The capacity drop's limits with arm 2's f_z at 0.3 N (a stiff flow).
+    p_OGs_O = [[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]]
+    hbar = np.array([50.0] * 3 + [10.0] * 3 + [50.0, 50.0, 0.3] + [10.0] * 3)
+    K, epsilon = 100.0, 0.05
+    G_perp = null_space_projector(p_OGs_O, [0.5, 0.5])
+    bound = max_stable_euler_step(K, hbar, epsilon, G_perp)
+    # The flow's Jacobian where every axis sits at its limit (the largest
+    # curvature of phi, 1 / (eps hbar)): -K G_perp^T H G_perp.
+    h_at_limits = hbar.copy()
+    H = lyapunov_hessian(h_at_limits, hbar, epsilon)
+    np.testing.assert_allclose(H, 1.0 / (epsilon * hbar), rtol=1e-12)
+    jacobian = -K * G_perp.T @ (H[:, None] * G_perp)
+    rho = np.abs(np.linalg.eigvals(jacobian)).max()
+    assert bound == pytest.approx(2.0 / rho, rel=1e-12)
+    # Explicit Euler on that linear flow: decays below the bound, grows above.
+    values, vectors = np.linalg.eig(jacobian)
+    w = vectors[:, np.argmax(np.abs(values))]
+    for factor, grows in ((0.95, False), (1.05, True)):
+        transition = np.eye(12) + factor * bound * jacobian
+        norm = np.linalg.norm(np.linalg.matrix_power(transition, 400) @ w.real)
+        assert (norm > np.linalg.norm(w.real)) == grows, factor

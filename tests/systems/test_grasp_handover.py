@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -10,7 +11,7 @@ from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.squeeze_stack import add_contact_sensor
 from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
-from coopdrake.systems.contact_force_sensor import split_force
+from coopdrake.systems.contact_force_sensor import forces_on_object_O, split_force
 from coopdrake.systems.grasp_handover import GraspHandover, handover_ramp
 
 
@@ -83,3 +84,21 @@ def test_the_contact_sensor_reads_the_fingertips_in_the_object_frame():
     along = cooperative.normals_O[1]
     assert forces[1] @ along == pytest.approx(normal[1])
     assert np.linalg.norm(forces[1] - normal[1] * along) == pytest.approx(tangential[1])
+
+
+def test_the_object_gets_minus_the_force_when_it_is_body_a():
+    # A tilted, turned box: R_WO = RotZ(40 deg) RotX(25 deg).
+    R_WO = (
+        RotationMatrix(RollPitchYaw(0.0, 0.0, np.radians(40.0)))
+        @ RotationMatrix(RollPitchYaw(np.radians(25.0), 0.0, 0.0))
+    ).matrix()
+    f_on_object_W = np.array([1.0, -2.0, 3.0])
+    object_index, tips = 7, {3: 0, 4: 1}
+    as_body_b = forces_on_object_O([(3, 7, f_on_object_W)], object_index, tips, R_WO)
+    as_body_a = forces_on_object_O([(7, 4, -f_on_object_W)], object_index, tips, R_WO)
+    expected_O = R_WO.T @ f_on_object_W
+    np.testing.assert_allclose(as_body_b, [expected_O, [0.0, 0.0, 0.0]], atol=1e-15)
+    np.testing.assert_allclose(as_body_a, [[0.0, 0.0, 0.0], expected_O], atol=1e-15)
+    # Contacts that do not touch the object, or other bodies, are not counted.
+    others = [(3, 4, f_on_object_W), (9, 7, f_on_object_W)]
+    assert not forces_on_object_O(others, object_index, tips, R_WO).any()
