@@ -13,6 +13,7 @@ import contextlib
 import cProfile
 import importlib
 import json
+import math
 import os
 import pkgutil
 import platform
@@ -249,7 +250,7 @@ def full_stack(quick: bool, *, profile: bool = False, runs: int = 3) -> dict:
     alone swings by ~5 % with the machine's drift), with every round's ratio
     beside it. ``profile`` profiles the first round's stack run.
     """
-    seconds = 2.0 if quick else 5.0
+    seconds = simulated_seconds(2.0 if quick else 5.0)
     scenario = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
     rounds = []
     for round_index in range(runs):
@@ -390,7 +391,7 @@ def control_compute(quick: bool) -> dict:
         squeeze_box_scenario,
     )
 
-    seconds = 2.0 if quick else 5.0
+    seconds = simulated_seconds(2.0 if quick else 5.0)
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
 
     builders = {
@@ -502,7 +503,7 @@ def control_budget(quick: bool) -> dict:
 
     from coopdrake.diagrams.stack import make_simulator
 
-    seconds = 2.0 if quick else 4.0
+    seconds = simulated_seconds(2.0 if quick else 4.0)
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
     stack = build_cooperative_stack(hold)
     controller = stack.diagram.GetSubsystemByName("arm1.impedance")
@@ -608,7 +609,7 @@ def roundoff_sensitivity(quick: bool) -> dict:
     arithmetic is reordered."""
     from coopdrake.experiments.runner import simulate_case
 
-    seconds = 1.0 if quick else 2.0
+    seconds = simulated_seconds(1.0 if quick else 2.0)
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
     reference = simulate_case(hold, name="reference")[1].summary
     with controllers_replaced_by(_NudgedTorques):
@@ -622,7 +623,7 @@ def squeeze_case(quick: bool) -> dict:
     from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
     from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 
-    seconds = 2.0 if quick else 4.0
+    seconds = simulated_seconds(2.0 if quick else 4.0)
     scenario = with_overrides(
         squeeze_box_scenario(Scenario(), ContactOptions()),
         {"duration": seconds},
@@ -654,6 +655,7 @@ def sweep_throughput(quick: bool) -> dict:
     from coopdrake.experiments.sweep import load_sweep, run_case_task
 
     count, seconds = (4, 1.0) if quick else (8, 2.0)
+    seconds = simulated_seconds(seconds)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "sweep.yaml"
         path.write_text(
@@ -911,8 +913,28 @@ def update_readme(table: str) -> None:
     path.write_text(pattern.sub(lambda _: block, text))
 
 
-def run(quick: bool, *, profile: bool = False) -> dict:
-    results = {"machine": machine(), "mode": "quick" if quick else "full"}
+#: The longest simulation of any row, s; ``run(smoke=True)`` lowers it so
+#: that the tests check the report's structure in seconds, not minutes.
+SIMULATED_SECONDS_CAP = [math.inf]
+
+
+def simulated_seconds(seconds: float) -> float:
+    """``seconds`` of simulated time, within the smoke mode's cap."""
+    return min(seconds, SIMULATED_SECONDS_CAP[0])
+
+
+def run(quick: bool, *, profile: bool = False, smoke: bool = False) -> dict:
+    """Every benchmark row. ``smoke``: quick, with 0.2 s simulations (the
+    numbers mean little; the tests check the report's shape and agreement)."""
+    SIMULATED_SECONDS_CAP[0] = 0.2 if smoke else math.inf
+    try:
+        return _run(quick or smoke, profile=profile, mode="smoke" if smoke else None)
+    finally:
+        SIMULATED_SECONDS_CAP[0] = math.inf
+
+
+def _run(quick: bool, *, profile: bool, mode: str | None) -> dict:
+    results = {"machine": machine(), "mode": mode or ("quick" if quick else "full")}
     results["static_allocation"] = static_allocation(quick)
     results["growth_exponents"] = growth_exponents(results["static_allocation"])
     results["batched"] = batched(quick)

@@ -25,7 +25,7 @@ from coopdrake.diagrams.scenario import Scenario
 
 @pytest.fixture(scope="module")
 def results():
-    return run(quick=True)
+    return run(quick=True, smoke=True)
 
 
 def test_every_method_agrees_on_every_size(results):

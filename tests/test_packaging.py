@@ -5,6 +5,7 @@ import re
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tomllib
 import zipfile
 from pathlib import Path
@@ -140,8 +141,16 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
         (source / path.relative_to(ROOT)).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(path, source / path.relative_to(ROOT))
     run(sys.executable, "-m", "venv", str(venv))
+    # The dependencies come from this venv (a .pth line, after the new venv's
+    # own site-packages), so only coopdrake and PyPI's diagrams are installed.
+    site = Path(
+        run(
+            python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+        ).strip()
+    )
+    (site / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     run(python, "-m", "pip", "install", "-q", "diagrams")
-    run(python, "-m", "pip", "install", "-q", str(source))
+    run(python, "-m", "pip", "install", "-q", "--no-deps", str(source))
     imported = run(
         python,
         "-c",

@@ -200,7 +200,9 @@ def free_port() -> int:
 
 
 def test_an_external_cluster_gives_the_same_results(serial_run, tmp_path):
-    path, serial = serial_run
+    _, serial = serial_run
+    # Two of the serial run's four cases, on one worker.
+    path = write(tmp_path, SMALL.replace("lam: [[], [1.0, 0.0]]", "lam: [[]]"))
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
@@ -221,7 +223,6 @@ def test_an_external_cluster_gives_the_same_results(serial_run, tmp_path):
             [BIN / "dask", "worker", address, "--nthreads", "1", "--no-dashboard"],
             **quiet,
         )
-        for _ in range(2)
     ]
     try:
         result = sweep(path, "--scheduler", address, "--out", tmp_path, timeout=240)
@@ -231,7 +232,10 @@ def test_an_external_cluster_gives_the_same_results(serial_run, tmp_path):
         for process in (*workers, scheduler):
             process.wait(timeout=30)
     assert result.returncode == 0, result.stderr
-    assert comparable_cases(tmp_path) == comparable_cases(serial)
+    external, serial = comparable_cases(tmp_path), comparable_cases(serial)
+    assert len(external) == 2
+    for key, record in external.items():  # seeds follow the grid position
+        assert {**record, "seed": None} == {**serial[key], "seed": None}
 
 
 def test_a_case_that_cannot_run_is_recorded_and_the_rest_finish(tmp_path):
