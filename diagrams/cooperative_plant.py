@@ -38,20 +38,12 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.solvers import SnoptSolver, SolverOptions
 
+from coopdrake.diagrams.arm_model import add_arm
 from coopdrake.diagrams.scenario import ArmConfig, Scenario
 from coopdrake.models import configure_parser
 from coopdrake.systems.grasp_wrench_sensor import GraspWrenchSensor
 from coopdrake.systems.wrench_convention import rotated_to_drake_order
 
-#: Names shared by the arm models.
-BASE_LINK = "link0"
-TOOL_FRAME = "tool"
-SENSOR_JOINT = "ft_sensor"
-#: Bodies near the grasp whose collisions with the object are filtered:
-#: with welded grasps the tool body too; with fingertips it is the one that
-#: must touch.
-DISTAL_LINKS = ("link6", "link7", "ft_tool")
-FINGERTIP_DISTAL_LINKS = ("link6", "link7")
 #: An initial configuration must meet each grasp to this (m and rad).
 GRASP_TOLERANCE = 1e-6
 #: Two grasp frames closer than this (m) would put two tools in one place.
@@ -65,15 +57,13 @@ class ArmHandles:
     name: str
     model_instance: object
     controller_plant: MultibodyPlant
+    # T in the controller plant and in the simulation plant.
+    controller_tool_frame: object
     tool_frame: object
     q0: np.ndarray
     grasp_error_m: float
     grasp_error_rad: float
     sensor: GraspWrenchSensor
-
-    @property
-    def controller_tool_frame(self):
-        return self.controller_plant.GetFrameByName(TOOL_FRAME)
 
     @property
     def num_joints(self) -> int:
@@ -131,9 +121,30 @@ def _add_model(parser: Parser, url: str, what: str):
     return instance
 
 
+def _add_arm_model(plant, parser, scenario: Scenario, index: int, X_WA, rename):
+    """``add_arm`` of arm ``index``, a model that does not parse named."""
+    arm = scenario.arms[index]
+    try:
+        return add_arm(plant, parser, arm, X_WA, where=f"arms[{index}]", rename=rename)
+    except RuntimeError as error:
+        message = " ".join(str(error).split())
+        raise ValueError(
+            f"{arm.name}.model: {arm.model} does not resolve: {message}"
+        ) from error
+
+
+@dataclass(frozen=True)
+class ControllerArm:
+    """One arm alone, as its controllers see it: a finalized plant and the
+    tool frame T in it."""
+
+    plant: MultibodyPlant
+    tool_frame: object
+
+
 def make_controller_plant(
     scenario: Scenario, arm: int, *, X_WA: RigidTransform | None = None
-) -> MultibodyPlant:
+) -> ControllerArm:
     """A finalized plant of arm ``arm`` alone, its base welded at X_WA.
 
     Controllers and payload models of that arm use it (never the simulation
@@ -143,19 +154,16 @@ def make_controller_plant(
         X_WA: the base pose; None: the scenario's (a believed pose other
             than the true one models a base calibration error).
     """
-    config = scenario.arms[arm]
     plant = MultibodyPlant(0.0)
-    _add_model(configure_parser(Parser(plant)), config.model, f"{config.name}.model")
-    plant.WeldFrames(
-        plant.world_frame(),
-        plant.GetFrameByName(BASE_LINK),
-        config.X_WA.GetDeterministicValue() if X_WA is None else X_WA,
-    )
+    parser = configure_parser(Parser(plant), scenario.package_paths)
+    if X_WA is None:
+        X_WA = scenario.arms[arm].X_WA.GetDeterministicValue()
+    model = _add_arm_model(plant, parser, scenario, arm, X_WA, rename=False)
     plant.Finalize()
-    return plant
+    return ControllerArm(plant, model.tool_frame)
 
 
-def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: str):
+def solve_grasp_configuration(controller: ControllerArm, X_WT_target, q_nominal, name):
     """Joint angles that put the tool frame at X_WT_target, within joint limits.
 
     Inverse kinematics (SNOPT) with the grasp as an exact constraint and a
@@ -171,7 +179,7 @@ def solve_grasp_configuration(controller_plant, X_WT_target, q_nominal, name: st
             solver failed, by how much the best configuration misses, and
             the joints it pins at their limits.
     """
-    tool = controller_plant.GetFrameByName(TOOL_FRAME)
+    controller_plant, tool = controller.plant, controller.tool_frame
     q_nominal = np.asarray(q_nominal, dtype=float)
     if q_nominal.shape != (controller_plant.num_positions(),):
         raise ValueError(
@@ -310,13 +318,15 @@ def object_grasp_points(scenario: Scenario) -> np.ndarray:
     and set of grasps (a sweep plans thousands of cases on one object).
     """
     grasps = tuple((arm.name, arm.grasp_frame) for arm in scenario.arms)
-    return np.array(_object_grasp_points(scenario.object_model, grasps))
+    packages = tuple(scenario.package_paths)
+    return np.array(_object_grasp_points(scenario.object_model, grasps, packages))
 
 
 @functools.lru_cache(maxsize=32)
-def _object_grasp_points(object_model: str, grasps: tuple) -> tuple:
+def _object_grasp_points(object_model: str, grasps: tuple, packages: tuple) -> tuple:
     plant = MultibodyPlant(0.0)
-    instance = _add_model(configure_parser(Parser(plant)), object_model, "object_model")
+    parser = configure_parser(Parser(plant), packages)
+    instance = _add_model(parser, object_model, "object_model")
     arms = [ArmConfig(name=name, grasp_frame=frame) for name, frame in grasps]
     X_OGs = grasp_frames(plant, instance, arms)
     return tuple(tuple(X_OG.translation()) for X_OG in X_OGs)
@@ -334,28 +344,34 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
     (``Stack.create_context`` does).
     """
     plant, scene_graph = AddMultibodyPlant(_plant_config(scenario), builder)
-    parser = configure_parser(Parser(plant))
+    parser = configure_parser(Parser(plant), scenario.package_paths)
     object_body = _add_object(plant, parser, scenario)
-    instances = [_add_arm(plant, parser, arm) for arm in scenario.arms]
+    models = [
+        _add_arm_model(
+            plant, parser, scenario, index, arm.X_WA.GetDeterministicValue(), True
+        )
+        for index, arm in enumerate(scenario.arms)
+    ]
     X_WO = scenario.X_WO.GetDeterministicValue()
     X_OGs = grasp_frames(plant, object_body.model_instance(), scenario.arms)
     contacts = None
     if scenario.contact is None:
-        _weld_grasps(plant, instances, object_body, X_OGs)
+        _weld_grasps(plant, models, object_body, X_OGs)
     else:
         contacts = _fingertip_contacts(X_OGs, scenario.contact.fingertip_radius)
         X_OGs = contacts.X_OFs
         set_friction(plant, scene_graph, scenario.contact.mu)
     plant.Finalize()
-    distal = DISTAL_LINKS if scenario.contact is None else FINGERTIP_DISTAL_LINKS
-    _filter_collisions(plant, scene_graph, instances, object_body, distal)
+    _filter_collisions(
+        plant, scene_graph, models, object_body, fingertips=contacts is not None
+    )
     object_mass, I_OO_O = _object_inertia(object_body, scenario)
     plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO)
     arms = [
         _add_arm_handles(
-            builder, plant, scenario, index, instance, X_WO @ X_OG, object_body
+            builder, plant, scenario, index, model, X_WO @ X_OG, object_body
         )
-        for index, (instance, X_OG) in enumerate(zip(instances, X_OGs, strict=True))
+        for index, (model, X_OG) in enumerate(zip(models, X_OGs, strict=True))
     ]
     return CooperativePlant(
         plant=plant,
@@ -400,22 +416,10 @@ def _add_object(plant, parser, scenario: Scenario):
     return plant.get_body(bodies[0])
 
 
-def _add_arm(plant, parser, arm: ArmConfig):
-    """Arm ``arm``'s model instance (renamed after it), its base welded at X_WA."""
-    instance = _add_model(parser, arm.model, f"{arm.name}.model")
-    plant.RenameModelInstance(instance, arm.name)
-    plant.WeldFrames(
-        plant.world_frame(),
-        plant.GetFrameByName(BASE_LINK, instance),
-        arm.X_WA.GetDeterministicValue(),
-    )
-    return instance
-
-
-def _weld_grasps(plant, instances, object_body, X_OGs) -> None:
+def _weld_grasps(plant, models, object_body, X_OGs) -> None:
     """Each tool frame welded to its grasp frame by a SAP weld constraint."""
-    for instance, X_OG in zip(instances, X_OGs, strict=True):
-        tool = plant.GetFrameByName(TOOL_FRAME, instance)
+    for model, X_OG in zip(models, X_OGs, strict=True):
+        tool = model.tool_frame
         plant.AddWeldConstraint(
             tool.body(), tool.GetFixedPoseInBodyFrame(), object_body, X_OG
         )
@@ -467,24 +471,19 @@ def _object_inertia(object_body, scenario: Scenario) -> tuple[float, np.ndarray]
     )
 
 
-def _add_arm_handles(builder, plant, scenario, index: int, instance, X_WG, object_body):
+def _add_arm_handles(builder, plant, scenario, index: int, model, X_WG, object_body):
     """Arm ``index``'s controller plant, grasp configuration q0 (set as the
     plant's default) and ``<arm>.wrist_sensor``, as ArmHandles."""
     config_arm = scenario.arms[index]
-    controller_plant = make_controller_plant(scenario, index)
+    controller = make_controller_plant(scenario, index)
     q0, position_error, angle_error = solve_grasp_configuration(
-        controller_plant, X_WG, config_arm.q_nominal, config_arm.name
+        controller, X_WG, config_arm.q_nominal, config_arm.name
     )
-    plant.SetDefaultPositions(instance, q0)
-    tool_frame = plant.GetFrameByName(TOOL_FRAME, instance)
+    plant.SetDefaultPositions(model.instance, q0)
+    tool_frame = model.tool_frame
     sensor = builder.AddNamedSystem(
         f"{config_arm.name}.wrist_sensor",
-        GraspWrenchSensor(
-            plant,
-            plant.GetJointByName(SENSOR_JOINT, instance),
-            tool_frame,
-            object_body,
-        ),
+        GraspWrenchSensor(plant, model.sensor_joint, tool_frame, object_body),
     )
     builder.Connect(
         plant.get_reaction_forces_output_port(),
@@ -495,8 +494,9 @@ def _add_arm_handles(builder, plant, scenario, index: int, instance, X_WG, objec
     )
     return ArmHandles(
         name=config_arm.name,
-        model_instance=instance,
-        controller_plant=controller_plant,
+        model_instance=model.instance,
+        controller_plant=controller.plant,
+        controller_tool_frame=controller.tool_frame,
         tool_frame=tool_frame,
         q0=q0,
         grasp_error_m=position_error,
@@ -521,23 +521,28 @@ def set_friction(plant, scene_graph, mu: float) -> None:
         )
 
 
-def _filter_collisions(plant, scene_graph, instances, object_body, distal) -> None:
-    """No collisions within an arm, nor between the object and the links near
-    the grasp (``distal``: they are there by design); arm-arm and the rest of
-    arm-object contact stays."""
+def _filter_collisions(plant, scene_graph, models, object_body, *, fingertips):
+    """No collisions within an arm, nor between the object and the arm's
+    bodies, except those that may touch it: ``object_contact_bodies`` when
+    the scenario names them, else none for a welded grasp (the tool is
+    there by design) and the tool's body for a fingertip. Arm-arm contact
+    stays."""
     manager = scene_graph.collision_filter_manager()
     object_geometry = plant.CollectRegisteredGeometries([object_body])
-    for instance in instances:
-        arm_bodies = [plant.get_body(index) for index in plant.GetBodyIndices(instance)]
+    for model in models:
         manager.Apply(
             CollisionFilterDeclaration().ExcludeWithin(
-                plant.CollectRegisteredGeometries(arm_bodies)
+                plant.CollectRegisteredGeometries(model.bodies)
             )
         )
-        distal_bodies = [plant.GetBodyByName(name, instance) for name in distal]
+        touching = model.contact_bodies or (
+            [model.tool_frame.body()] if fingertips else []
+        )
+        kept = {body.index() for body in touching}
+        filtered = [body for body in model.bodies if body.index() not in kept]
         manager.Apply(
             CollisionFilterDeclaration().ExcludeBetween(
-                plant.CollectRegisteredGeometries(distal_bodies), object_geometry
+                plant.CollectRegisteredGeometries(filtered), object_geometry
             )
         )
 

@@ -19,7 +19,6 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from coopdrake.diagrams.allocator import build_allocator_diagram
 from coopdrake.diagrams.cooperative_plant import (
-    TOOL_FRAME,
     CooperativePlant,
     build_cooperative_plant,
 )
@@ -292,7 +291,7 @@ def _add_arm(
     stacked into ``measured_wrenches``; returns the ports to log."""
     impedance = scenario.impedance
     control = ArmControl(
-        believed.controller_plants[index],
+        believed.controller_arms[index],
         RotationMatrix(believed.X_OGs[index].rotation()),
         impedance.stiffness,
         impedance.damping,
@@ -329,12 +328,12 @@ def _add_wrench_limits(builder, scenario: Scenario, cooperative, believed):
     count = len(cooperative.arms)
     mux = builder.AddNamedSystem("wrench_limits", Multiplexer([6] * count))
     for index, arm in enumerate(cooperative.arms):
-        plant = believed.controller_plants[index]
+        controller = believed.controller_arms[index]
         payload_limits = builder.AddNamedSystem(
             f"{arm.name}.payload_limits",
             PayloadLimits(
-                plant,
-                plant.GetFrameByName(TOOL_FRAME),
+                controller.plant,
+                controller.tool_frame,
                 RotationMatrix(believed.X_OGs[index].rotation()),
             ),
         )

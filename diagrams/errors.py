@@ -20,7 +20,11 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.primitives import RandomSource
 
-from coopdrake.diagrams.cooperative_plant import CooperativePlant, make_controller_plant
+from coopdrake.diagrams.cooperative_plant import (
+    ControllerArm,
+    CooperativePlant,
+    make_controller_plant,
+)
 from coopdrake.diagrams.scenario import ArmErrorsConfig, Scenario
 from coopdrake.systems.wrench_sensor_model import WrenchSensorModel
 
@@ -48,13 +52,14 @@ class BelievedModel:
     ``p_OGs_O``: grasp points from the believed center of mass, (N, 3), m, in
     O (what the allocator and its G h = h_o check use); ``X_OGs``: believed
     grasp frames (the trajectory source's targets, the controllers' R_OT);
-    ``controller_plants``: each arm's plant welded at its believed base;
+    ``controller_arms``: each arm's ``ControllerArm`` (its plant welded at
+    its believed base, and its tool frame);
     ``object_mass`` (kg) and ``I_OO_O`` (kg m^2) of the inverse dynamics.
     """
 
     p_OGs_O: np.ndarray
     X_OGs: list
-    controller_plants: list
+    controller_arms: list
     object_mass: float
     I_OO_O: np.ndarray
 
@@ -67,7 +72,7 @@ def arm_errors(scenario: Scenario) -> list[ArmErrorsConfig]:
 def believed_model(scenario: Scenario, cooperative: CooperativePlant) -> BelievedModel:
     """The believed models of ``scenario.errors`` (true ones where zero)."""
     errors = scenario.errors
-    X_OGs, plants = [], []
+    X_OGs, controllers = [], []
     for index, (arm, error) in enumerate(
         zip(cooperative.arms, arm_errors(scenario), strict=True)
     ):
@@ -75,15 +80,15 @@ def believed_model(scenario: Scenario, cooperative: CooperativePlant) -> Believe
         if np.any(error.grasp_position) or np.any(error.grasp_rotation):
             X_OG = perturbed(X_OG, error.grasp_position, error.grasp_rotation)
         X_OGs.append(X_OG)
-        plant = arm.controller_plant
+        controller = ControllerArm(arm.controller_plant, arm.controller_tool_frame)
         if np.any(error.base_position) or np.any(error.base_rotation):
             X_WA = perturbed(
                 scenario.arms[index].X_WA.GetDeterministicValue(),
                 error.base_position,
                 error.base_rotation,
             )
-            plant = make_controller_plant(scenario, index, X_WA=X_WA)
-        plants.append(plant)
+            controller = make_controller_plant(scenario, index, X_WA=X_WA)
+        controllers.append(controller)
     scale = 1.0 + errors.object_mass
     p_OGs_O = np.array([X_OG.translation() for X_OG in X_OGs]) - np.asarray(
         errors.object_com, dtype=float
@@ -91,7 +96,7 @@ def believed_model(scenario: Scenario, cooperative: CooperativePlant) -> Believe
     return BelievedModel(
         p_OGs_O=p_OGs_O,
         X_OGs=X_OGs,
-        controller_plants=plants,
+        controller_arms=controllers,
         object_mass=cooperative.object_mass * scale,
         I_OO_O=cooperative.I_OO_O * scale,
     )

@@ -40,12 +40,32 @@ def _transform(x: float, y: float, z: float) -> Transform:
 
 @dataclass
 class ArmConfig:
-    """One arm: its model, base pose and grasp."""
+    """One arm: its model (any URDF/SDF, named by its frames and joints), base
+    pose and grasp. The defaults name this package's arm7 models."""
 
     name: str = "arm1"
     model: str = model_url("arm7.sdf")
-    # Pose X_WA of the arm's base frame (link0) in the world.
+    # The model's frame welded to the world, at pose X_WA (m, rad).
+    base_frame: str = "link0"
     X_WA: Transform = field(default_factory=Transform)
+    # The model's frame F that carries the tool frame T, and T's fixed pose
+    # X_FT in F (identity: T is F). T is welded to the grasp frame.
+    tool_frame: str = "tool"
+    X_FT: Transform = field(default_factory=Transform)
+    # The weld joint whose reaction force is the wrist F/T reading (the
+    # bodies welded below it are weight-compensated).
+    wrench_sensor_joint: str = "ft_sensor"
+    # Joints that are not part of the arm (a gripper's fingers): welded at
+    # their default positions, in the plant and in every controller plant.
+    weld_joints: list[str] = field(default_factory=list)
+    # For descriptions without actuators (a URDF without <transmission>):
+    # actuate every remaining revolute joint, with the effort limits (N·m)
+    # of the model file, or these (one per revolute joint).
+    add_actuators: bool = False
+    effort_limits: list[float] = field(default_factory=list)
+    # Bodies that may touch the object (None: none for a welded grasp, the
+    # fingertip's body for a point contact).
+    object_contact_bodies: list[str] | None = None
     # Joint angles (rad) the initial-configuration IK stays close to.
     q_nominal: list[float] = field(default_factory=lambda: [0.0] * 7)
     # Name of the grasp frame on the object model that the tool is welded to.
@@ -69,6 +89,20 @@ def _default_arms() -> list[ArmConfig]:
             grasp_frame="grasp2",
         ),
     ]
+
+
+def default_fingertip_arms() -> list[ArmConfig]:
+    """The Sec. V arms with fingertips instead of grippers (their tool frame
+    T at the fingertip sphere's center), grasping the contact frames of the
+    squeeze objects: ``coopdrake squeeze-box``'s arms."""
+    arms = _default_arms()
+    for index, (arm, model) in enumerate(
+        zip(arms, ("arm7_fingertip.sdf", "arm7_light_fingertip.sdf"), strict=True),
+        start=1,
+    ):
+        arm.model = model_url(model)
+        arm.grasp_frame = f"contact{index}"
+    return arms
 
 
 @dataclass
@@ -282,6 +316,10 @@ class Scenario:
 
     arms: list[ArmConfig] = field(default_factory=_default_arms)
     object_model: str = model_url("beam.sdf")
+    # Packages the models may name (package://NAME/...): package.xml files or
+    # folders searched for them, relative to the scenario file.
+    # coopdrake_models and, when installed, example-robot-data are known.
+    package_paths: list[str] = field(default_factory=list)
     # Pose X_WO of the object frame (its center of mass) at t = 0.
     X_WO: Transform = field(default_factory=lambda: _transform(0.45, 0.0, 0.4))
     # Load shares beta (sum 1, each in (0, 1)) and compensation weights
@@ -450,6 +488,9 @@ def _resolve_model_paths(scenario: Scenario, folder: Path) -> None:
     scenario.object_model = resolved(scenario.object_model)
     for arm in scenario.arms:
         arm.model = resolved(arm.model)
+    scenario.package_paths = [
+        str((folder / path).resolve()) for path in scenario.package_paths
+    ]
 
 
 def _require(condition: bool, message: str) -> None:
@@ -492,6 +533,8 @@ def validate_scenario(scenario: Scenario) -> None:
         )
     if scenario.object_mass is not None:
         _positive_finite(scenario.object_mass, "object_mass", "kg")
+    for index, arm in enumerate(scenario.arms):
+        _validate_arm(arm, f"arms[{index}]")
     _validate_errors(scenario.errors, count)
     if scenario.dynamic_allocation is not None:
         _validate_dynamic_allocation(scenario.dynamic_allocation, count)
@@ -546,6 +589,19 @@ def _validate_dynamic_allocation(config: DynamicAllocationConfig, count: int) ->
             f"{name}.duration must be finite and >= 0 s, got {change.duration}",
         )
         _positive_finite(change.value, f"{name}.value", "N or N·m")
+
+
+def _validate_arm(arm: ArmConfig, where: str) -> None:
+    for name in ("base_frame", "tool_frame", "wrench_sensor_joint", "grasp_frame"):
+        _require(bool(getattr(arm, name)), f"{where}.{name} must name a frame or joint")
+    _require(
+        all(math.isfinite(v) and v > 0.0 for v in arm.effort_limits),
+        f"{where}.effort_limits must be finite and > 0 N·m, got {arm.effort_limits}",
+    )
+    _require(
+        not arm.effort_limits or arm.add_actuators,
+        f"{where}.effort_limits are for add_actuators: true",
+    )
 
 
 def _validate_simulator_config(config: SimulatorConfig) -> None:

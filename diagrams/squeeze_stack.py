@@ -29,6 +29,7 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from coopdrake.diagrams.cooperative_plant import (
+    ControllerArm,
     CooperativePlant,
     build_cooperative_plant,
 )
@@ -257,7 +258,7 @@ def _add_fingertip_controllers(builder, scenario, cooperative, trajectory, hando
     R_WO = cooperative.X_WO.rotation().matrix()
     for index, arm in enumerate(cooperative.arms):
         control = ArmControl(
-            arm.controller_plant,
+            ControllerArm(arm.controller_plant, arm.controller_tool_frame),
             RotationMatrix(cooperative.X_OGs[index].rotation()),
             contact_stiffness(
                 scenario.impedance.stiffness, R_WO @ cooperative.normals_O[index]

@@ -19,7 +19,7 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.primitives import LogVectorOutput
 
-from coopdrake.diagrams.cooperative_plant import TOOL_FRAME, CooperativePlant
+from coopdrake.diagrams.cooperative_plant import ControllerArm, CooperativePlant
 from coopdrake.diagrams.errors import has_sensor_noise
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.visualization import add_recording_visualizer
@@ -130,13 +130,13 @@ def add_object_motion(builder, scenario: Scenario, model: ObjectModel):
 class ArmControl:
     """What one arm's impedance controller believes and how stiff it is.
 
-    ``controller_plant``: the arm alone, welded at its believed base;
-    ``R_OT``: its tool's believed orientation in O; ``stiffness`` and
+    ``controller``: the arm alone, welded at its believed base, with its
+    tool frame; ``R_OT``: its tool's believed orientation in O; ``stiffness`` and
     ``damping``: (6,) diagonals or (6, 6), (translation; rotation) in W
     (N/m, N·m/rad; N·s/m, N·m·s/rad).
     """
 
-    controller_plant: object
+    controller: ControllerArm
     R_OT: RotationMatrix
     stiffness: object
     damping: object
@@ -161,12 +161,11 @@ def add_arm_controller(
     """
     arm = cooperative.arms[index]
     impedance = scenario.impedance
-    plant = control.controller_plant
     controller = builder.AddNamedSystem(
         f"{arm.name}.impedance",
         CartesianImpedanceController(
-            plant,
-            plant.GetFrameByName(TOOL_FRAME),
+            control.controller.plant,
+            control.controller.tool_frame,
             stiffness=control.stiffness,
             damping=control.damping,
             nullspace_stiffness=impedance.nullspace_stiffness,

@@ -36,6 +36,7 @@ from coopdrake.diagrams.scenario import (
     LimitChange,
     Scenario,
     ScriptedLimits,
+    default_fingertip_arms,
     load_scenario,
     validate_scenario,
     with_overrides,
@@ -134,19 +135,12 @@ FINGERTIP_IMPEDANCE = ImpedanceConfig(
 )
 
 
-def fingertip_model(model: str) -> str:
-    """The fingertip variant of an arm model URL (``arm7.sdf`` ->
-    ``arm7_fingertip.sdf``)."""
-    if model.endswith("_fingertip.sdf"):
-        return model
-    return model.removesuffix(".sdf") + "_fingertip.sdf"
-
-
 def squeeze_box_scenario(base: Scenario, options: ContactOptions) -> Scenario:
     """Two fingertips squeeze the box (or the wedge): held 1 s, lifted 0.1 m
-    in 2 s, then held to 4 s; the base's arms with fingertip tools.
+    in 2 s, then held to 4 s, by the Sec. V arms with fingertip tools
+    (``default_fingertip_arms``).
 
-    A base that already has ``contact`` keeps its object, settings and
+    A base that already has ``contact`` keeps its arms, object, settings and
     duration unless an option names them.
     """
     if options.object not in SQUEEZE_OBJECTS:
@@ -154,7 +148,7 @@ def squeeze_box_scenario(base: Scenario, options: ContactOptions) -> Scenario:
             f"--object must be one of {', '.join(SQUEEZE_OBJECTS)}, got"
             f" {options.object!r}"
         )
-    if len(base.arms) != 2:
+    if base.contact is not None and len(base.arms) != 2:
         raise ValueError(
             f"squeeze-box uses two arms, the scenario has {len(base.arms)}"
         )
@@ -171,15 +165,9 @@ def squeeze_box_scenario(base: Scenario, options: ContactOptions) -> Scenario:
     contact = dataclasses.replace(base.contact or ContactConfig(), **changes)
     if base.contact is not None and options.object == "box":
         return dataclasses.replace(base, contact=contact)
-    arms = [
-        dataclasses.replace(
-            arm, model=fingertip_model(arm.model), grasp_frame=f"contact{index}"
-        )
-        for index, arm in enumerate(base.arms, start=1)
-    ]
     return dataclasses.replace(
         base,
-        arms=arms,
+        arms=default_fingertip_arms(),
         object_model=model_url(f"{options.object}.sdf"),
         beta=None,
         lam=[],

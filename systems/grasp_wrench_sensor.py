@@ -4,8 +4,11 @@ Notation:
     W    world frame.
     C    the sensor's child body: everything below the measuring plane (the
          sensor's tool side and the gripper), welded to the flange by the
-         sensor joint; Jc is that joint's frame on C.
-    T    tool frame on C, at the grasp point; coincides with G_i on the object.
+         sensor joint; Jc is that joint's frame on C. Bodies welded below C
+         (a hand's fingers, a massless tool-point link) move with it: C is
+         then their rigid assembly, in C's body frame.
+    T    tool frame on that assembly, at the grasp point; coincides with G_i
+         on the object.
     O    object frame (center of mass).
     Wrenches are (force; torque) in N and N·m.
 """
@@ -15,6 +18,41 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from coopdrake.systems.grasp import skew
 from coopdrake.systems.wrench_convention import acting_on_drake_order
+
+
+def rigid_assembly(plant, body) -> list:
+    """``body`` and every body welded below it (through weld joints only)."""
+    assembly, indices = [body], {body.index()}
+    welds = [
+        plant.get_joint(index)
+        for index in plant.GetJointIndices()
+        if plant.get_joint(index).type_name() == "weld"
+    ]
+    grown = True
+    while grown:
+        grown = False
+        for joint in welds:
+            child = joint.child_body()
+            if joint.parent_body().index() in indices and child.index() not in indices:
+                assembly.append(child)
+                indices.add(child.index())
+                grown = True
+    return assembly
+
+
+def _tool_and_inertia_in_C(plant, child, tool_frame, assembly):
+    """p_CT (m) and the assembly's spatial inertia about C's origin, in C.
+
+    One body (T on C): read off the model; an assembly of welded bodies:
+    from the plant's default context (welds do not move)."""
+    if len(assembly) == 1:
+        p_CT = tool_frame.GetFixedPoseInBodyFrame().translation()
+        return p_CT, child.default_spatial_inertia()
+    context = plant.CreateDefaultContext()
+    C = child.body_frame()
+    p_CT = plant.CalcRelativeTransform(context, C, tool_frame).translation()
+    inertia = plant.CalcSpatialInertia(context, C, [body.index() for body in assembly])
+    return p_CT, inertia
 
 
 class GraspWrenchSensor(LeafSystem):
@@ -56,17 +94,20 @@ class GraspWrenchSensor(LeafSystem):
         if not plant.is_finalized():
             raise ValueError("plant must be finalized")
         child = sensor_joint.child_body()
-        if tool_frame.body().index() != child.index():
+        assembly = rigid_assembly(plant, child)
+        if tool_frame.body().index() not in {body.index() for body in assembly}:
             raise ValueError(
                 f"tool_frame {tool_frame.name()} must be attached to the sensor's"
-                f" child body {child.name()}"
+                f" child body {child.name()} or a body welded below it"
             )
-        self._joint_index = int(sensor_joint.index())
+        # The reaction_forces port lists the joints by ordinal (indices of
+        # removed joints leave gaps).
+        self._joint_index = list(plant.GetJointIndices()).index(sensor_joint.index())
         self._child_index = int(child.index())
         self._object_index = int(object_body.index())
         X_CJc = sensor_joint.frame_on_child().GetFixedPoseInBodyFrame()
         R_CJc = X_CJc.rotation().matrix()
-        p_CT = tool_frame.GetFixedPoseInBodyFrame().translation()
+        p_CT, inertia = _tool_and_inertia_in_C(plant, child, tool_frame, assembly)
         p_TJc_C = X_CJc.translation() - p_CT
         # The reaction (f; t) at Jc in Jc as a wrench at T in C:
         # f_C = R_CJc f, t_C = R_CJc t + p_TJc_C x f_C.
@@ -75,7 +116,6 @@ class GraspWrenchSensor(LeafSystem):
         shift_to_T[3:, :3] = skew(p_TJc_C) @ R_CJc
         shift_to_T[3:, 3:] = R_CJc
         self._reaction_to_T = acting_on_drake_order(shift_to_T)
-        inertia = child.default_spatial_inertia()
         self._p_TCcm_C = inertia.get_com() - p_CT
         self._weight_W = inertia.get_mass() * plant.gravity_field().gravity_vector()
         # p x weight = -weight x p.
