@@ -20,6 +20,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import (
     CollisionFilterDeclaration,
     ProximityProperties,
@@ -131,6 +132,25 @@ def _add_arm_model(plant, parser, scenario: Scenario, index: int, X_WA, rename):
         raise ValueError(
             f"{arm.name}.model: {arm.model} does not resolve: {message}"
         ) from error
+
+
+def check_arm_models(scenario: Scenario) -> None:
+    """Resolves every arm's model and names in a plant of its own, so that a
+    scenario naming a frame, joint or body its model lacks is rejected
+    before anything is built (once per distinct arm: sweeps plan many).
+
+    Raises:
+        ValueError: one line naming the arm's field (see ``add_arm``).
+    """
+    for index, arm in enumerate(scenario.arms):
+        _check_arm_model(yaml_dump_typed(arm), tuple(scenario.package_paths), index)
+
+
+@functools.lru_cache(maxsize=64)
+def _check_arm_model(arm_yaml: str, packages: tuple, index: int) -> None:
+    arm = yaml_load_typed(schema=ArmConfig, data=arm_yaml)
+    scenario = Scenario(arms=[arm] * (index + 1), package_paths=list(packages))
+    make_controller_plant(scenario, index)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ so that a command rejects bad input (exit 2) before it simulates anything.
 
 import dataclasses
 
-from coopdrake.diagrams.cooperative_plant import object_grasp_points
+from coopdrake.diagrams.cooperative_plant import check_arm_models, object_grasp_points
 from coopdrake.diagrams.scenario import Scenario, validate_scenario
 from coopdrake.systems.static_allocation import zero_offset_weights
 from coopdrake.systems.validation import as_compensation_weights, as_load_shares
@@ -25,8 +25,8 @@ def resolve_scenario(
 
     Raises:
         ValueError: naming the problem (a model that does not resolve, a
-            missing or too close grasp frame, bad weights, no zero-offset
-            weights for these grasps).
+            frame or joint an arm's model lacks, a missing or too close grasp
+            frame, bad weights, no zero-offset weights for these grasps).
     """
     count = len(scenario.arms)
     if scenario.beta:
@@ -35,6 +35,7 @@ def resolve_scenario(
         as_compensation_weights(scenario.lam, count, lam_name)
     validate_scenario(scenario)
     p_OGs_O = object_grasp_points(scenario)
+    check_arm_models(scenario)
     if scenario.contact is not None:  # point contacts share no wrench by beta
         return scenario
     beta = scenario.beta or zero_offset_weights(p_OGs_O).tolist()
