@@ -67,8 +67,8 @@ def test_arm_models_load_offline_with_finite_limits(filename):
 
 
 def test_effort_limits_are_the_published_ones():
-    arm = make_controller_plant(Scenario(), 0)
-    light = make_controller_plant(Scenario(), 1)
+    arm = make_controller_plant(Scenario(), 0).plant
+    light = make_controller_plant(Scenario(), 1).plant
     np.testing.assert_array_equal(
         arm.GetEffortUpperLimits(), [320, 320, 176, 176, 110, 40, 40]
     )
@@ -204,8 +204,8 @@ def test_two_contexts_of_one_diagram_evaluate_independently():
 
 def test_payload_limits_of_the_arm_model_match_its_plant_jacobian():
     scenario = Scenario()
-    plant = make_controller_plant(scenario, 1)
-    tool = plant.GetFrameByName("tool")
+    controller = make_controller_plant(scenario, 1)
+    plant, tool = controller.plant, controller.tool_frame
     q = np.array(scenario.arms[1].q_nominal)
     dut = PayloadLimits(plant, tool)
     context = dut.CreateDefaultContext()

@@ -213,7 +213,7 @@ def test_rotation_errors_turn_the_frames_in_their_parent_frame(plate_plant):
         believed.X_OGs[2].rotation().matrix(), exp_r @ R_OG, atol=1e-15
     )
     # The believed base: exp(r) R_WA in W, seen through the controller plant.
-    plant = believed.controller_plants[2]
+    plant = believed.controller_arms[2].plant
     X_WA_true = scenario.arms[2].X_WA.GetDeterministicValue()
     base = plant.GetFrameByName("link0")
     X_WA = base.CalcPoseInWorld(plant.CreateDefaultContext())

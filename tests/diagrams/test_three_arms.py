@@ -64,7 +64,7 @@ def test_the_logged_limits_are_each_arm_s_capacity_in_the_object_frame(
     stack, result = configuration_limited
     log = result.log
     for index, arm in enumerate(stack.cooperative.arms):
-        plant = stack.believed.controller_plants[index]
+        plant = stack.believed.controller_arms[index].plant
         context = plant.CreateDefaultContext()
         tool = plant.GetFrameByName("tool")
         world = plant.world_frame()

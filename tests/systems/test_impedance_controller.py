@@ -14,7 +14,7 @@ DAMPING = [80.0, 80.0, 80.0, 4.0, 4.0, 4.0]
 @pytest.fixture(scope="module")
 def arm():
     scenario = Scenario()
-    plant = make_controller_plant(scenario, 1)  # the light arm: 12 N·m wrist
+    plant = make_controller_plant(scenario, 1).plant  # the light arm: 12 N·m wrist
     q = np.array(scenario.arms[1].q_nominal)
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
