@@ -21,16 +21,19 @@ def check_controller_plant(plant, name: str = "controller_plant") -> np.ndarray:
     return effort_limits
 
 
-def declare_plant_context_cache(system, plant, arm_state_port):
-    """A cache entry holding a Context of ``plant`` at the arm state (q; v)."""
+def declare_plant_context_cache(system, plant, arm_state_port, rows=None, name=""):
+    """A cache entry holding a Context of ``plant`` at the arm state (q; v):
+    all of ``arm_state_port``, or its ``rows`` (a slice) when it stacks
+    several arms."""
+    rows = slice(None) if rows is None else rows
 
     def set_state(context, plant_context_value):
         plant.SetPositionsAndVelocities(
-            plant_context_value.get_mutable_value(), arm_state_port.Eval(context)
+            plant_context_value.get_mutable_value(), arm_state_port.Eval(context)[rows]
         )
 
     return system.DeclareCacheEntry(
-        "plant_context",
+        name or "plant_context",
         ValueProducer(
             allocate=Value(plant.CreateDefaultContext()).Clone, calc=set_state
         ),
