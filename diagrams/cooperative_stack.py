@@ -17,6 +17,7 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
+from coopdrake.diagrams.allocation import add_strategy
 from coopdrake.diagrams.allocator import build_allocator_diagram
 from coopdrake.diagrams.cooperative_plant import (
     CooperativePlant,
@@ -221,6 +222,23 @@ def _add_allocation(builder, scenario, cooperative, believed, inverse_dynamics):
     """The ``allocator`` subsystem fed by the inverse dynamics (and, with
     dynamic allocation, by the wrench limits) and the ``arm_wrench_split``
     of its output; (allocator, split, ports to log)."""
+    wrench = inverse_dynamics.get_output_port_desired_object_wrench()
+    if scenario.allocation is not None:
+        allocator, arm_wrenches = add_strategy(
+            builder, scenario.allocation, cooperative, believed, wrench
+        )
+        split = builder.AddNamedSystem(
+            "arm_wrench_split", Demultiplexer(6 * len(cooperative.arms), 6)
+        )
+        builder.Connect(arm_wrenches, split.get_input_port(0))
+        return (
+            allocator,
+            split,
+            {
+                "desired_object_wrench": wrench,
+                "arm_wrenches": arm_wrenches,
+            },
+        )
     config = scenario.dynamic_allocation
     dynamic = config is not None
     allocator = builder.AddNamedSystem(
@@ -234,7 +252,6 @@ def _add_allocation(builder, scenario, cooperative, believed, inverse_dynamics):
             dynamic=dynamic,
         ),
     )
-    wrench = inverse_dynamics.get_output_port_desired_object_wrench()
     builder.Connect(wrench, allocator.GetInputPort("desired_object_wrench"))
     split = builder.AddNamedSystem(
         "arm_wrench_split", Demultiplexer(6 * len(cooperative.arms), 6)

@@ -6,8 +6,14 @@ so that a command rejects bad input (exit 2) before it simulates anything.
 
 import dataclasses
 
+from coopdrake.diagrams.allocation import custom_allocator
 from coopdrake.diagrams.cooperative_plant import check_arm_models, object_grasp_points
-from coopdrake.diagrams.scenario import Scenario, validate_scenario
+from coopdrake.diagrams.scenario import (
+    Custom,
+    Scenario,
+    paper_allocation,
+    validate_scenario,
+)
 from coopdrake.systems.static_allocation import zero_offset_weights
 from coopdrake.systems.validation import as_compensation_weights, as_load_shares
 
@@ -28,6 +34,7 @@ def resolve_scenario(
             frame or joint an arm's model lacks, a missing or too close grasp
             frame, bad weights, no zero-offset weights for these grasps).
     """
+    scenario = paper_allocation(scenario)
     count = len(scenario.arms)
     if scenario.beta:
         as_load_shares(scenario.beta, count, beta_name)
@@ -36,7 +43,9 @@ def resolve_scenario(
     validate_scenario(scenario)
     p_OGs_O = object_grasp_points(scenario)
     check_arm_models(scenario)
-    if scenario.contact is not None:  # point contacts share no wrench by beta
-        return scenario
+    if isinstance(scenario.allocation, Custom):
+        custom_allocator(scenario.allocation, p_OGs_O)  # fails now, not later
+    if scenario.contact is not None or scenario.allocation is not None:
+        return scenario  # point contacts and other strategies take no beta
     beta = scenario.beta or zero_offset_weights(p_OGs_O).tolist()
     return dataclasses.replace(scenario, beta=list(beta))

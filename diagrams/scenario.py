@@ -11,6 +11,7 @@ Units: m, rad, s, N, N·m; poses are ``pydrake.common.schema.Transform``
 (``translation: [x, y, z]``, ``rotation: !Rpy {deg: [r, p, y]}``).
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,6 +178,61 @@ class DynamicAllocationConfig:
 
 
 @dataclass
+class WeightedInverse:
+    """The static allocation of IROS'15: the weighted generalized inverse,
+    eqs. (6), (10)-(13). Not set (or empty), beta is the zero-offset
+    weights of Proposition 1; empty lam is lambda = beta. The default."""
+
+    beta: list[float] | None = None
+    lam: list[float] = field(default_factory=list)
+
+
+@dataclass
+class DynamicNullSpace:
+    """The weighted inverse with the null-space dynamic allocator of eq. (20)
+    on top, away from the wrench limits (the top-level ``dynamic_allocation``
+    of earlier files)."""
+
+    beta: list[float] | None = None
+    lam: list[float] = field(default_factory=list)
+    K: float = 100.0
+    epsilon: float = 0.05
+    limits: LimitsConfig = field(default_factory=ConfigurationLimits)
+
+
+@dataclass
+class MoorePenrose:
+    """h = G^+ h_o, least-norm in |f|^2 + |t / length_m|^2 per arm; no limits."""
+
+    # The length (m) that makes torques comparable with forces.
+    length_m: float = 1.0
+
+
+@dataclass
+class MinimumEffort:
+    """The wrenches of least sum_i |(J_i^T F_i - tau_g,i) / tau_max,i|^2 on
+    G h = h_o, from each arm's believed controller plant; no limits."""
+
+
+@dataclass
+class Custom:
+    """A strategy of your own: ``factory`` ("module:function", importable)
+    is called as factory(p_OGs_O, **parameters), with the (N, 3) believed
+    grasp points (m, in O), and returns a LeafSystem with an input port
+    ``object_wrench`` (6, in O) and an output port ``grasp_wrenches`` (6N,
+    (f; t) per arm in O); an input ``arm_states`` is fed when it has one."""
+
+    factory: str = ""
+    parameters: dict[str, float] = field(default_factory=dict)
+
+
+#: The allocation strategies, by YAML tag (``allocation: !MoorePenrose {}``).
+AllocationConfig = (
+    WeightedInverse | DynamicNullSpace | MoorePenrose | MinimumEffort | Custom
+)
+
+
+@dataclass
 class CarryConfig:
     """A carry motion of the object; absent means hold at rest."""
 
@@ -333,6 +389,9 @@ class Scenario:
     # model's.
     object_mass: float | None = None
     impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
+    # The allocation strategy; not set: the top-level beta, lam and
+    # dynamic_allocation of earlier files say which of the paper's two.
+    allocation: AllocationConfig | None = None
     dynamic_allocation: DynamicAllocationConfig | None = None
     carry: CarryConfig | None = None
     contact: ContactConfig | None = None
@@ -411,13 +470,18 @@ def with_overrides(base: Scenario, overrides: dict) -> Scenario:
     layered by ``yaml_load_typed(..., defaults=base)`` and validated.
 
     An optional block that ``base`` lacks (``carry``) starts from its
-    defaults; a tagged one keeps its tag.
+    defaults; a tagged one keeps its tag. Setting the top-level beta, lam or
+    dynamic_allocation replaces the base's ``allocation`` block.
 
     Raises:
         ValueError: naming the path and the problem.
     """
     if not overrides:
         return base
+    legacy = [path for path in overrides if str(path).split(".")[0] in LEGACY_KEYS]
+    if legacy and base.allocation is not None and "allocation" not in overrides:
+        # An allocation given from outside the file replaces the file's own.
+        overrides = {**overrides, "allocation": None}
     node = override_node(base, overrides)
     upgrade_legacy_keys(node)
     scenario = load_typed(Scenario, node, defaults=base)
@@ -425,6 +489,9 @@ def with_overrides(base: Scenario, overrides: dict) -> Scenario:
     return scenario
 
 
+#: Top-level keys of earlier files that say which of the paper's allocators
+#: runs (``allocation`` says it now; the two exclude each other).
+LEGACY_KEYS = ("beta", "lam", "dynamic_allocation")
 #: Keys of earlier schemas that no longer load, and what replaced them.
 REMOVED_KEYS = {
     "integrator": "simulator_config: {integration_scheme: ..., max_step_size: ...}",
@@ -440,9 +507,10 @@ LIMITS_SHORTHANDS = {
 def upgrade_legacy_keys(node) -> None:
     """Rewrites, in place, a composed scenario written for an earlier schema.
 
-    ``dynamic_allocation.limits: configuration`` becomes ``!ConfigurationLimits
-    {}``; ``limits: scripted`` with ``initial_limits`` and ``limit_changes``
-    beside it becomes ``!ScriptedLimits {initial_limits, limit_changes}``.
+    ``limits: configuration`` becomes ``!ConfigurationLimits {}``; ``limits:
+    scripted`` with ``initial_limits`` and ``limit_changes`` beside it becomes
+    ``!ScriptedLimits {initial_limits, limit_changes}`` (in
+    ``dynamic_allocation`` and in an ``allocation`` block alike).
 
     Raises:
         ValueError: for a removed key (``integrator``: one line naming
@@ -451,32 +519,36 @@ def upgrade_legacy_keys(node) -> None:
     for key, replacement in REMOVED_KEYS.items():
         if mapping_get(node, key) is not None:
             raise ValueError(f"{key}: removed; use Drake's {replacement}")
-    allocation = mapping_get(node, "dynamic_allocation")
-    if not isinstance(allocation, yaml.MappingNode):
-        return
-    limits = mapping_get(allocation, "limits")
+    for key in ("dynamic_allocation", "allocation"):
+        block = mapping_get(node, key)
+        if isinstance(block, yaml.MappingNode):
+            _upgrade_limits(block, key)
+
+
+def _upgrade_limits(block, where: str) -> None:
+    limits = mapping_get(block, "limits")
     if not isinstance(limits, yaml.ScalarNode) or limits.tag.startswith("!"):
         return
     tag = LIMITS_SHORTHANDS.get(limits.value)
     if tag is None:
         raise ValueError(
-            f"dynamic_allocation.limits must be one of {', '.join(LIMITS_SHORTHANDS)}"
+            f"{where}.limits must be one of {', '.join(LIMITS_SHORTHANDS)}"
             f" or a tagged block ({', '.join(LIMITS_SHORTHANDS.values())}), got"
             f" {limits.value!r}"
         )
     moved = []
     for key in ("initial_limits", "limit_changes"):
-        value = mapping_pop(allocation, key)
+        value = mapping_pop(block, key)
         if value is not None:
             moved.append((yaml.ScalarNode("tag:yaml.org,2002:str", key), value))
     if moved and tag != "!ScriptedLimits":
         raise ValueError(
-            "dynamic_allocation: initial_limits and limit_changes belong to"
+            f"{where}: initial_limits and limit_changes belong to"
             " limits: !ScriptedLimits"
         )
-    limits_index = [key.value for key, _ in allocation.value].index("limits")
-    key_node = allocation.value[limits_index][0]
-    allocation.value[limits_index] = (key_node, yaml.MappingNode(tag, moved))
+    limits_index = [key.value for key, _ in block.value].index("limits")
+    key_node = block.value[limits_index][0]
+    block.value[limits_index] = (key_node, yaml.MappingNode(tag, moved))
 
 
 def _resolve_model_paths(scenario: Scenario, folder: Path) -> None:
@@ -525,6 +597,17 @@ def validate_scenario(scenario: Scenario) -> None:
     _require(count >= 2, f"arms: a cooperative grasp needs >= 2 arms, got {count}")
     names = [arm.name for arm in scenario.arms]
     _require(len(set(names)) == count, f"arms: names must be distinct, got {names}")
+    _require(
+        scenario.allocation is None
+        or (
+            scenario.beta is None
+            and not scenario.lam
+            and scenario.dynamic_allocation is None
+        ),
+        "allocation: set either an allocation block or the top-level beta, lam"
+        " and dynamic_allocation of earlier files, not both",
+    )
+    _validate_allocation(scenario.allocation)
     for key in ("beta", "lam"):
         values = getattr(scenario, key) or []
         _require(
@@ -555,6 +638,45 @@ def validate_scenario(scenario: Scenario) -> None:
             math.isfinite(value) and value >= 0.0,
             f"checks.{name} must be finite and >= 0, got {value}",
         )
+
+
+def _validate_allocation(allocation) -> None:
+    if isinstance(allocation, MoorePenrose):
+        _positive_finite(allocation.length_m, "allocation.length_m", "m")
+    if isinstance(allocation, Custom):
+        module, _, function = allocation.factory.partition(":")
+        _require(
+            bool(module) and bool(function),
+            f"allocation.factory must be module:function, got {allocation.factory!r}",
+        )
+        _require(
+            all(math.isfinite(value) for value in allocation.parameters.values()),
+            "allocation.parameters must be finite numbers, got"
+            f" {allocation.parameters}",
+        )
+
+
+def paper_allocation(scenario: Scenario) -> Scenario:
+    """``scenario`` with a WeightedInverse or DynamicNullSpace block written
+    as the top-level beta, lam and dynamic_allocation that the stack reads
+    (the other strategies stay in ``allocation``)."""
+    allocation = scenario.allocation
+    if isinstance(allocation, WeightedInverse):
+        return dataclasses.replace(
+            scenario, allocation=None, beta=allocation.beta, lam=list(allocation.lam)
+        )
+    if isinstance(allocation, DynamicNullSpace):
+        dynamic = DynamicAllocationConfig(
+            K=allocation.K, epsilon=allocation.epsilon, limits=allocation.limits
+        )
+        return dataclasses.replace(
+            scenario,
+            allocation=None,
+            beta=allocation.beta,
+            lam=list(allocation.lam),
+            dynamic_allocation=dynamic,
+        )
+    return scenario
 
 
 def _validate_dynamic_allocation(config: DynamicAllocationConfig, count: int) -> None:

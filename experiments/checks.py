@@ -287,6 +287,15 @@ def internal_wrench_summary(log: dict, windows: Windows) -> dict:
     }
 
 
+def allocation_name(scenario) -> str:
+    """The strategy's YAML tag name (WeightedInverse, DynamicNullSpace, ...)."""
+    if scenario.allocation is not None:
+        return type(scenario.allocation).__name__
+    return (
+        "WeightedInverse" if scenario.dynamic_allocation is None else "DynamicNullSpace"
+    )
+
+
 def evaluate_welded_case(stack, log: dict, windows: Windows):
     """The checks of a welded-grasp case and its summary fields: beta and
     lambda, each arm's rest means, the internal wrench, the largest |G h -
@@ -300,9 +309,11 @@ def evaluate_welded_case(stack, log: dict, windows: Windows):
         scenario, log, arm_names, stack.believed.p_OGs_O, windows
     )
     values = {check.name: check.value for check in checks}
+    beta = list(scenario.beta or [])
     return checks, {
-        "beta": list(scenario.beta),
-        "lam": list(scenario.compensation_weights or scenario.beta),
+        "allocation": allocation_name(scenario),
+        "beta": beta,
+        "lam": list(scenario.compensation_weights or beta),
         "arms": arms,
         "internal_wrench": internal_wrench_summary(log, windows),
         "max_grasp_residual": values["grasp_residual"],

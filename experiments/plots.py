@@ -118,9 +118,13 @@ def plot_case(result, path: Path, arm_names, time_step: float) -> None:
     _plot_wrench_panels(axes, log, arm_names, stepped)
     _plot_internal_panels(axes, log, arm_names, stepped)
     axes[0, 0].legend(loc="best")
-    lam = ", ".join(f"{value:g}" for value in result.summary["lam"])
-    beta = ", ".join(f"{value:.3g}" for value in result.summary["beta"])
-    figure.suptitle(f"{result.name}: beta = ({beta}), lambda = ({lam})")
+    summary = result.summary
+    if summary["beta"]:
+        lam = ", ".join(f"{value:g}" for value in summary["lam"])
+        beta = ", ".join(f"{value:.3g}" for value in summary["beta"])
+        figure.suptitle(f"{result.name}: beta = ({beta}), lambda = ({lam})")
+    else:
+        figure.suptitle(f"{result.name}: {summary['allocation']} allocation")
     figure.tight_layout()
     figure.savefig(path, dpi=110, format="png")
     plt.close(figure)
