@@ -15,7 +15,8 @@ from tests.commands import coopdrake
 
 ROOT = Path(__file__).resolve().parents[2]
 PINNED = json.loads((ROOT / "tests/data/pinned_summaries.json").read_text())
-NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor", "stack"}
+# New fields (which stack ran, which strategy) are not in the pinned summaries.
+NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor", "stack", "allocation"}
 RELATIVE, ABSOLUTE = 1e-9, 1e-14
 
 COMMANDS = {
