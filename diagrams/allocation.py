@@ -17,7 +17,8 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import Multiplexer
 
-from coopdrake.diagrams.scenario import Custom, MinimumEffort, MoorePenrose
+from coopdrake.diagrams.scenario import Custom, LimitQP, MinimumEffort, MoorePenrose
+from coopdrake.systems.limit_qp_allocator import LimitQPAllocator, check_max_rate
 from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator
 from coopdrake.systems.moore_penrose_allocator import MoorePenroseAllocator
 
@@ -56,8 +57,17 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
     return system
 
 
-def strategy_system(allocation, cooperative, believed) -> LeafSystem:
-    """The LeafSystem of a strategy other than the paper's two."""
+def strategy_system(allocation, cooperative, believed, period: float) -> LeafSystem:
+    """The LeafSystem of a strategy other than the paper's two (``period``:
+    the step of the discrete ones, s)."""
+    if isinstance(allocation, LimitQP):
+        return LimitQPAllocator(
+            believed.p_OGs_O,
+            allocation.beta,
+            allocation.lam or None,
+            check_max_rate(allocation.max_rate, len(cooperative.arms)),
+            period,
+        )
     if isinstance(allocation, MoorePenrose):
         return MoorePenroseAllocator(believed.p_OGs_O, allocation.length_m)
     if isinstance(allocation, MinimumEffort):
@@ -69,13 +79,27 @@ def strategy_system(allocation, cooperative, believed) -> LeafSystem:
     return custom_allocator(allocation, believed.p_OGs_O)
 
 
-def add_strategy(builder, allocation, cooperative, believed, object_wrench_port):
-    """Adds the ``allocator`` of ``allocation``, fed by ``object_wrench_port``
-    (and the arms' states when it takes them); returns it and its
-    ``grasp_wrenches`` port."""
+def add_strategy(
+    builder, scenario, cooperative, believed, object_wrench_port, limits_port=None
+):
+    """Adds the ``allocator`` of ``scenario.allocation``, fed by
+    ``object_wrench_port`` (the arms' states when it takes them, and the
+    wrench limits from ``limits_port()`` when it takes limits); returns it,
+    its ``grasp_wrenches`` port and the ports to log beside."""
     system = builder.AddNamedSystem(
-        "allocator", strategy_system(allocation, cooperative, believed)
+        "allocator",
+        strategy_system(scenario.allocation, cooperative, believed, scenario.time_step),
     )
+    logged = {}
+    if system.HasInputPort("wrench_limits"):
+        logged["wrench_limits"] = limits_port()
+        builder.Connect(logged["wrench_limits"], system.GetInputPort("wrench_limits"))
+    for output, name in (
+        ("reference_wrenches", "static_arm_wrenches"),
+        ("infeasible", "allocator.infeasible"),
+    ):
+        if system.HasOutputPort(output):
+            logged[name] = system.GetOutputPort(output)
     builder.Connect(object_wrench_port, system.GetInputPort("object_wrench"))
     if system.HasInputPort("arm_states"):
         sizes = [2 * arm.num_joints for arm in cooperative.arms]
@@ -86,4 +110,4 @@ def add_strategy(builder, allocation, cooperative, believed, object_wrench_port)
                 states.get_input_port(index),
             )
         builder.Connect(states.get_output_port(0), system.GetInputPort("arm_states"))
-    return system, system.GetOutputPort("grasp_wrenches")
+    return system, system.GetOutputPort("grasp_wrenches"), logged

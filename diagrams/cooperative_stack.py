@@ -224,21 +224,25 @@ def _add_allocation(builder, scenario, cooperative, believed, inverse_dynamics):
     of its output; (allocator, split, ports to log)."""
     wrench = inverse_dynamics.get_output_port_desired_object_wrench()
     if scenario.allocation is not None:
-        allocator, arm_wrenches = add_strategy(
-            builder, scenario.allocation, cooperative, believed, wrench
+        limits = getattr(scenario.allocation, "limits", None)
+        allocator, arm_wrenches, logged = add_strategy(
+            builder,
+            scenario,
+            cooperative,
+            believed,
+            wrench,
+            lambda: _add_wrench_limits(builder, limits, cooperative, believed),
         )
         split = builder.AddNamedSystem(
             "arm_wrench_split", Demultiplexer(6 * len(cooperative.arms), 6)
         )
         builder.Connect(arm_wrenches, split.get_input_port(0))
-        return (
-            allocator,
-            split,
-            {
-                "desired_object_wrench": wrench,
-                "arm_wrenches": arm_wrenches,
-            },
-        )
+        outputs = {"desired_object_wrench": wrench, "arm_wrenches": arm_wrenches}
+        if "wrench_limits" not in logged and scenario.monitored_limits is not None:
+            logged["wrench_limits"] = _add_wrench_limits(
+                builder, scenario.monitored_limits, cooperative, believed
+            )
+        return allocator, split, outputs | logged
     config = scenario.dynamic_allocation
     dynamic = config is not None
     allocator = builder.AddNamedSystem(
@@ -263,12 +267,16 @@ def _add_allocation(builder, scenario, cooperative, believed, inverse_dynamics):
         "static_arm_wrenches": allocator.GetOutputPort("static_arm_wrenches"),
     }
     if dynamic:
-        limits = _add_wrench_limits(builder, scenario, cooperative, believed)
+        limits = _add_wrench_limits(builder, config.limits, cooperative, believed)
         builder.Connect(limits, allocator.GetInputPort("wrench_limits"))
         outputs["wrench_limits"] = limits
         outputs["allocator.state"] = allocator.GetOutputPort("allocator_state")
         for name in ("lyapunov_value", "saturation"):
             outputs[f"allocator.{name}"] = allocator.GetOutputPort(name)
+    elif scenario.monitored_limits is not None:
+        outputs["wrench_limits"] = _add_wrench_limits(
+            builder, scenario.monitored_limits, cooperative, believed
+        )
     return allocator, split, outputs
 
 
@@ -332,10 +340,10 @@ def _add_arm(
     return outputs
 
 
-def _add_wrench_limits(builder, scenario: Scenario, cooperative, believed):
-    """The 6N wrench limits: scripted, or each arm's PayloadLimits (from the
-    believed controller plant and grasp orientation)."""
-    limits = scenario.dynamic_allocation.limits
+def _add_wrench_limits(builder, limits, cooperative, believed):
+    """The 6N wrench limits of ``limits`` (a LimitsConfig): scripted, or each
+    arm's PayloadLimits (from the believed controller plant and grasp
+    orientation)."""
     if isinstance(limits, ScriptedLimits):
         initial, changes = scripted_limit_profile_args(limits)
         source = builder.AddNamedSystem(

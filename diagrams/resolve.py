@@ -10,6 +10,7 @@ from coopdrake.diagrams.allocation import custom_allocator
 from coopdrake.diagrams.cooperative_plant import check_arm_models, object_grasp_points
 from coopdrake.diagrams.scenario import (
     Custom,
+    LimitQP,
     Scenario,
     paper_allocation,
     validate_scenario,
@@ -45,6 +46,12 @@ def resolve_scenario(
     check_arm_models(scenario)
     if isinstance(scenario.allocation, Custom):
         custom_allocator(scenario.allocation, p_OGs_O)  # fails now, not later
+    allocation = scenario.allocation
+    if isinstance(allocation, LimitQP) and not allocation.beta:
+        allocation = dataclasses.replace(
+            allocation, beta=zero_offset_weights(p_OGs_O).tolist()
+        )
+        return dataclasses.replace(scenario, allocation=allocation)
     if scenario.contact is not None or scenario.allocation is not None:
         return scenario  # point contacts and other strategies take no beta
     beta = scenario.beta or zero_offset_weights(p_OGs_O).tolist()

@@ -209,6 +209,20 @@ class MoorePenrose:
 
 
 @dataclass
+class LimitQP:
+    """The weighted inverse moved in ker G by a QP each step so that every
+    |h_k| <= hbar_k and, with ``max_rate``, |h_k - h_prev,k| <= max_rate_k dt
+    (eqs. 14-15); when both cannot hold, the rate stays hard and the least
+    excess over the limits is taken (the ``infeasible`` signal says so)."""
+
+    beta: list[float] | None = None
+    lam: list[float] = field(default_factory=list)
+    limits: LimitsConfig = field(default_factory=ConfigurationLimits)
+    # N/s and N·m/s: 6 values (f; t) for every arm, or 6N; empty: no limit.
+    max_rate: list[float] = field(default_factory=list)
+
+
+@dataclass
 class MinimumEffort:
     """The wrenches of least sum_i |(J_i^T F_i - tau_g,i) / tau_max,i|^2 on
     G h = h_o, from each arm's believed controller plant; no limits."""
@@ -228,7 +242,7 @@ class Custom:
 
 #: The allocation strategies, by YAML tag (``allocation: !MoorePenrose {}``).
 AllocationConfig = (
-    WeightedInverse | DynamicNullSpace | MoorePenrose | MinimumEffort | Custom
+    WeightedInverse | DynamicNullSpace | MoorePenrose | LimitQP | MinimumEffort | Custom
 )
 
 
@@ -393,6 +407,9 @@ class Scenario:
     # dynamic_allocation of earlier files say which of the paper's two.
     allocation: AllocationConfig | None = None
     dynamic_allocation: DynamicAllocationConfig | None = None
+    # Wrench limits logged (and checked) beside a strategy that does not take
+    # limits (capacity-drop sets them); None: none.
+    monitored_limits: LimitsConfig | None = None
     carry: CarryConfig | None = None
     contact: ContactConfig | None = None
     # Simulated time (s), plant time step (s).
@@ -607,7 +624,10 @@ def validate_scenario(scenario: Scenario) -> None:
         "allocation: set either an allocation block or the top-level beta, lam"
         " and dynamic_allocation of earlier files, not both",
     )
-    _validate_allocation(scenario.allocation)
+    _validate_allocation(scenario.allocation, len(scenario.arms))
+    if scenario.monitored_limits is not None:
+        _validate_limits(scenario.monitored_limits, count, "monitored_limits")
+    _validate_checks(scenario.checks)
     for key in ("beta", "lam"):
         values = getattr(scenario, key) or []
         _require(
@@ -623,7 +643,9 @@ def validate_scenario(scenario: Scenario) -> None:
         _validate_dynamic_allocation(scenario.dynamic_allocation, count)
     if scenario.contact is not None:
         _validate_contact(scenario.contact)
-    checks = scenario.checks
+
+
+def _validate_checks(checks: ChecksConfig) -> None:
     for name in (
         "averaging_window_s",
         "position_error_m",
@@ -640,7 +662,20 @@ def validate_scenario(scenario: Scenario) -> None:
         )
 
 
-def _validate_allocation(allocation) -> None:
+def _validate_allocation(allocation, count: int) -> None:
+    if isinstance(allocation, LimitQP):
+        _validate_limits(allocation.limits, count, "allocation.limits")
+    if isinstance(allocation, LimitQP) and allocation.max_rate:
+        rate = allocation.max_rate
+        _require(
+            len(rate) in (6, 6 * count),
+            f"allocation.max_rate must have 6 entries (every arm) or {6 * count},"
+            f" got {len(rate)}",
+        )
+        _require(
+            all(math.isfinite(value) and value > 0.0 for value in rate),
+            f"allocation.max_rate must be finite and > 0 (N/s, N·m/s), got {rate}",
+        )
     if isinstance(allocation, MoorePenrose):
         _positive_finite(allocation.length_m, "allocation.length_m", "m")
     if isinstance(allocation, Custom):
@@ -682,10 +717,13 @@ def paper_allocation(scenario: Scenario) -> Scenario:
 def _validate_dynamic_allocation(config: DynamicAllocationConfig, count: int) -> None:
     _positive_finite(config.K, "dynamic_allocation.K", "1/s")
     _positive_finite(config.epsilon, "dynamic_allocation.epsilon", "")
-    if not isinstance(config.limits, ScriptedLimits):
+    _validate_limits(config.limits, count, "dynamic_allocation.limits")
+
+
+def _validate_limits(limits_config, count: int, where: str) -> None:
+    if not isinstance(limits_config, ScriptedLimits):
         return
-    where = "dynamic_allocation.limits"
-    limits = config.limits.initial_limits
+    limits = limits_config.initial_limits
     _require(
         len(limits) == 6 * count,
         f"{where}.initial_limits must have {6 * count} entries (6 per arm, (f; t)),"
@@ -695,7 +733,7 @@ def _validate_dynamic_allocation(config: DynamicAllocationConfig, count: int) ->
         all(math.isfinite(value) and value > 0.0 for value in limits),
         f"{where}.initial_limits must be finite and > 0 (N, N·m), got {limits}",
     )
-    for index, change in enumerate(config.limits.limit_changes):
+    for index, change in enumerate(limits_config.limit_changes):
         name = f"{where}.limit_changes[{index}]"
         _require(
             1 <= change.arm <= count and change.axis in WRENCH_AXES,

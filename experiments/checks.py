@@ -235,6 +235,8 @@ def case_checks(scenario, log: dict, arm_names, p_OGs_O, windows: Windows):
         )
     if scenario.dynamic_allocation is not None:
         checks += dynamic_allocation_checks(scenario, log, arm_names, windows.stepped)
+    elif "wrench_limits" in log:
+        checks += strategy_limit_checks(scenario, log, arm_names)
     return checks, arms
 
 
@@ -242,9 +244,38 @@ def limits_settle_time(scenario) -> float:
     """When the allocated wrenches must be within their limits again (s):
     ``limit_settle_s`` after the last scripted limit change (after t = 0
     for limits from the configuration)."""
-    limits = scenario.dynamic_allocation.limits
+    limits = limits_config(scenario)
     changes_end = getattr(limits, "changes_end", 0.0)
     return changes_end + scenario.checks.limit_settle_s
+
+
+def limits_config(scenario):
+    """The wrench limits a case's log holds: its dynamic allocation's, its
+    strategy's, or those monitored beside it."""
+    if scenario.dynamic_allocation is not None:
+        return scenario.dynamic_allocation.limits
+    return getattr(scenario.allocation, "limits", scenario.monitored_limits)
+
+
+#: LimitQP holds its limits to its solver's tolerance.
+QP_LIMIT_TOLERANCE = 1e-6
+#: The measured wrenches stay within the limits to the sensors' accuracy
+#: (5 %, the dynamic allocator's margin eps by default).
+MEASURED_LIMIT_TOLERANCE = 0.05
+
+
+def strategy_limit_checks(scenario, log: dict, arm_names) -> list[Check]:
+    """Limit ratios max |h_k| / hbar_k (no margin in the ratio) after
+    settling, of a strategy other than the dynamic allocator: against
+    1 + QP_LIMIT_TOLERANCE for LimitQP, 1 for those that ignore limits."""
+    settled = log["time"] >= limits_settle_time(scenario)
+    allocated, measured = limit_ratios(log, arm_names, 0.0, settled)
+    takes_limits = hasattr(scenario.allocation, "limits")
+    limit = 1.0 + QP_LIMIT_TOLERANCE if takes_limits else 1.0
+    return [
+        Check("allocated_limit_ratio", allocated, limit),
+        Check("measured_limit_ratio", measured, limit + MEASURED_LIMIT_TOLERANCE),
+    ]
 
 
 def dynamic_allocation_checks(scenario, log: dict, arm_names, stepped) -> list[Check]:
@@ -287,6 +318,14 @@ def internal_wrench_summary(log: dict, windows: Windows) -> dict:
     }
 
 
+def infeasible_time(log: dict, log_period: float) -> dict:
+    """``qp_infeasible_s``: how long LimitQP could not meet every limit (s),
+    from its logged ``infeasible`` flag; {} for other strategies."""
+    if "allocator.infeasible" not in log:
+        return {}
+    return {"qp_infeasible_s": float(log["allocator.infeasible"].sum() * log_period)}
+
+
 def allocation_name(scenario) -> str:
     """The strategy's YAML tag name (WeightedInverse, DynamicNullSpace, ...)."""
     if scenario.allocation is not None:
@@ -317,5 +356,6 @@ def evaluate_welded_case(stack, log: dict, windows: Windows):
         "arms": arms,
         "internal_wrench": internal_wrench_summary(log, windows),
         "max_grasp_residual": values["grasp_residual"],
+        **infeasible_time(log, scenario.log_period),
         "object_position_error_m": values["object_position_error_m"],
     }

@@ -103,21 +103,27 @@ def carry_scenario(base: Scenario) -> Scenario:
 
 
 def capacity_drop_scenario(base: Scenario) -> Scenario:
-    """Dynamic allocation with scripted limits; arm 2's f_z limit drops at 1 s
-    (the scenario's own ``dynamic_allocation`` when it has one)."""
-    if base.dynamic_allocation is not None:
-        return base
+    """Arm 2's f_z limit drops from 40 N to 12 N at 1 s (50 N / 10 N·m on the
+    other axes): the limits of the scenario's strategy when it takes limits,
+    logged and checked beside it when it does not; without a strategy,
+    dynamic allocation (the scenario's own ``dynamic_allocation`` when it
+    has one)."""
     per_arm = [50.0, 50.0, 50.0, 10.0, 10.0, 10.0]
     initial = per_arm * len(base.arms)
     initial[6 + 2] = 40.0
     drop = LimitChange(
         start=CAPACITY_DROP_TIME, duration=0.0, arm=2, axis="f_z", value=12.0
     )
-    config = DynamicAllocationConfig(
-        K=100.0,
-        epsilon=0.05,
-        limits=ScriptedLimits(initial_limits=initial, limit_changes=[drop]),
-    )
+    script = ScriptedLimits(initial_limits=initial, limit_changes=[drop])
+    allocation = base.allocation
+    if allocation is not None and hasattr(allocation, "limits"):
+        allocation = dataclasses.replace(allocation, limits=script)
+        return dataclasses.replace(base, allocation=allocation)
+    if allocation is not None:
+        return dataclasses.replace(base, monitored_limits=script)
+    if base.dynamic_allocation is not None:
+        return base
+    config = DynamicAllocationConfig(K=100.0, epsilon=0.05, limits=script)
     return dataclasses.replace(base, dynamic_allocation=config)
 
 
