@@ -4,15 +4,24 @@ their tags and under the keys of earlier files, and your own."""
 import json
 import os
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder
 
+from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
+from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import load_scenario
+from coopdrake.experiments.commands import capacity_drop_scenario
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator, effort
 from coopdrake.systems.moore_penrose_allocator import moore_penrose_matrix
+from coopdrake.systems.static_allocation import allocate_wrench, zero_offset_weights
 from tests.commands import COOPDRAKE
 
+ROOT = Path(__file__).resolve().parents[2]
 F_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
 
 
@@ -52,7 +61,9 @@ FACTORY = """
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator, effort
 from coopdrake.systems.moore_penrose_allocator import moore_penrose_matrix
+from coopdrake.systems.static_allocation import allocate_wrench, zero_offset_weights
 
 
 class EqualShares(LeafSystem):
@@ -127,3 +138,74 @@ def test_a_strategy_that_cannot_run_exits_2_in_one_line(tmp_path, block, message
 def test_an_allocation_block_and_the_keys_of_earlier_files_exclude_each_other():
     with pytest.raises(ValueError, match="set either an allocation block or the"):
         load_scenario(data="beta: [0.5, 0.5]\nallocation: !MoorePenrose {}\n")
+
+
+def drop(block: str, duration: float = 1.6, log_period: float = 0.01):
+    """The capacity drop (arm 2's f_z limit 40 -> 12 N at 1 s) run by
+    ``block``; (summary, log)."""
+    base = load_scenario(
+        data=f"duration: {duration}\nlog_period: {log_period}\nallocation: {block}\n"
+    )
+    _, result = simulate_case(capacity_drop_scenario(base), name="drop")
+    return result.summary, result.log
+
+
+@pytest.mark.parametrize("block", ["!WeightedInverse {}", "!MoorePenrose {}"])
+def test_strategies_that_ignore_limits_exceed_the_dropped_one(block):
+    summary, _ = drop(block)
+    check = summary["checks"]["allocated_limit_ratio"]
+    assert check["value"] == pytest.approx(16.702 / 12.0, abs=1e-3)  # >= 1.3
+    assert check["limit"] == 1.0 and not check["passed"] and not summary["passed"]
+
+
+def test_the_limit_qp_holds_the_limit_from_one_step_after_the_drop():
+    summary, log = drop("!LimitQP {}", log_period=0.001)
+    assert summary["checks"]["allocated_limit_ratio"]["passed"]
+    # The first sample with the lower limit, and from one step after it.
+    dropped = log["time"][np.argmax(log["wrench_limits"][:, 8] < 40.0)]
+    after = log["time"] >= dropped + 1e-3 - 1e-9
+    ratios = np.abs(log["arm_wrenches"][after]) / log["wrench_limits"][after]
+    assert ratios.max() <= 1.0 + 1e-6
+    G = grasp_matrix([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
+    residual = log["arm_wrenches"] @ G.T - log["desired_object_wrench"]
+    assert np.abs(residual).max() <= 1e-9
+    assert summary["qp_infeasible_s"] == 0.0  # without a rate limit: one step
+
+
+def test_with_a_rate_limit_the_move_takes_its_time_and_says_so():
+    summary, log = drop("!LimitQP {max_rate: [20, 20, 20, 20, 20, 20]}", 1.5, 0.001)
+    rates = np.abs(np.diff(log["arm_wrenches"], axis=0)) / 1e-3
+    assert rates.max() <= 20.0 * (1 + 1e-6)
+    f_z = log["arm_wrenches"][:, 8]
+    reached = log["time"][np.argmax((log["time"] > 1.0) & (f_z <= 12.0 * (1 + 1e-6)))]
+    assert reached - 1.0 <= (16.702 - 12.0) / 20.0 + 2e-3
+    infeasible = log["time"][log["allocator.infeasible"][:, 0] > 0]
+    assert infeasible.min() >= 1.0 and infeasible.max() < reached
+    assert summary["qp_infeasible_s"] == pytest.approx(reached - 1.0, abs=3e-3)
+
+
+@pytest.mark.parametrize("scenario_file", ["sec_v_beam.yaml", "plate_three_arms.yaml"])
+def test_minimum_effort_spends_the_least_effort_at_rest(scenario_file):
+    scenario = load_scenario(ROOT / "examples/scenarios" / scenario_file)
+    cooperative = build_cooperative_plant(DiagramBuilder(), resolve_scenario(scenario))
+    arms = cooperative.arms
+    dut = MinimumEffortAllocator(
+        cooperative.p_OGs_O,
+        [(arm.controller_plant, arm.controller_tool_frame) for arm in arms],
+        [X_OG.rotation().matrix() for X_OG in cooperative.X_OGs],
+    )
+    context = dut.CreateDefaultContext()
+    states = np.concatenate([np.r_[arm.q0, np.zeros(arm.num_joints)] for arm in arms])
+    dut.get_input_port_arm_states().FixValue(context, states)
+    h_o = np.r_[-cooperative.object_mass * cooperative.gravity_W, np.zeros(3)]
+    dut.get_input_port_object_wrench().FixValue(context, h_o)
+    terms = list(zip(*dut.arm_terms(context), strict=True))
+    least = effort(*terms, dut.get_output_port_grasp_wrenches().Eval(context))
+    p = cooperative.p_OGs_O
+    others = {
+        "WeightedInverse": allocate_wrench(h_o, p, zero_offset_weights(p)),
+        "MoorePenrose": moore_penrose_matrix(p, 1.0) @ h_o,
+        "MoorePenrose 0.1 m": moore_penrose_matrix(p, 0.1) @ h_o,
+    }
+    for name, h in others.items():
+        assert least <= effort(*terms, h) * (1 + 1e-6), name
