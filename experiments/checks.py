@@ -177,13 +177,14 @@ def share_rise_while_weakening(log: dict, index: int, stepped) -> float:
     return float(np.diff(share)[falling].max(initial=0.0))
 
 
-def limit_ratios(log: dict, arm_names, epsilon: float, settled) -> tuple[float, float]:
-    """Largest |h_k| / ((1 + eps) hbar_k), allocated and measured, over
-    ``settled``; inf when no sample has settled (a run that ends before the
-    limits may have settled fails these checks: nothing was verified)."""
+def limit_ratios(log: dict, arm_names, settled) -> tuple[float, float]:
+    """Largest |h_k| / hbar_k, allocated and measured, over ``settled`` (one
+    definition for every strategy; each check sets its own bound); inf when
+    no sample has settled (a run that ends before the limits may have
+    settled fails these checks: nothing was verified)."""
     if not settled.any():
         return math.inf, math.inf
-    limits = (1.0 + epsilon) * np.maximum(log["wrench_limits"][settled], 1e-12)
+    limits = np.maximum(log["wrench_limits"][settled], 1e-12)
     measured = np.hstack([log[f"{name}.measured_wrench"] for name in arm_names])
     return (
         float((np.abs(log["arm_wrenches"][settled]) / limits).max()),
@@ -269,7 +270,7 @@ def strategy_limit_checks(scenario, log: dict, arm_names) -> list[Check]:
     settling, of a strategy other than the dynamic allocator: against
     1 + QP_LIMIT_TOLERANCE for LimitQP, 1 for those that ignore limits."""
     settled = log["time"] >= limits_settle_time(scenario)
-    allocated, measured = limit_ratios(log, arm_names, 0.0, settled)
+    allocated, measured = limit_ratios(log, arm_names, settled)
     takes_limits = hasattr(scenario.allocation, "limits")
     limit = 1.0 + QP_LIMIT_TOLERANCE if takes_limits else 1.0
     return [
@@ -284,12 +285,11 @@ def dynamic_allocation_checks(scenario, log: dict, arm_names, stepped) -> list[C
     when an arm weakens (its f_z limit falls by a tenth or more), its share
     of the load never rising while its limit falls."""
     settled = log["time"] >= limits_settle_time(scenario)
-    allocated, measured = limit_ratios(
-        log, arm_names, scenario.dynamic_allocation.epsilon, settled
-    )
+    allocated, measured = limit_ratios(log, arm_names, settled)
+    bound = 1.0 + scenario.dynamic_allocation.epsilon  # (1 + eps) hbar, eq. (18)
     checks = [
-        Check("allocated_limit_ratio", allocated, 1.0),
-        Check("measured_limit_ratio", measured, 1.0),
+        Check("allocated_limit_ratio", allocated, bound),
+        Check("measured_limit_ratio", measured, bound),
         Check("lyapunov_rise", lyapunov_max_rise(log), scenario.checks.lyapunov_rise),
     ]
     weakening = weakening_arm(log, stepped)

@@ -228,7 +228,8 @@ def test_the_limit_ratio_carries_the_margin_epsilon(ratio):
     # epsilon = 0.05: |h| = 1.03 hbar is within (1 + eps) hbar, 1.06 is not.
     checks, _ = evaluate(limited_log(ratio), dynamic_scenario())
     for name in ("allocated_limit_ratio", "measured_limit_ratio"):
-        assert checks[name].value == pytest.approx(ratio / 1.05, rel=1e-12)
+        assert checks[name].value == pytest.approx(ratio, rel=1e-12)
+        assert checks[name].limit == 1.05
         assert checks[name].passed == (ratio <= 1.05)
 
 

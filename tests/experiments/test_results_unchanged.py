@@ -1,6 +1,10 @@
 """Five commands give the summaries recorded before the architecture moved
 (tests/data/pinned_summaries.json): every number equal to 1e-9 relative.
 
+One change is by design: the limit-ratio checks now read max |h_k| / hbar_k
+against 1 + eps (they read max |h_k| / ((1 + eps) hbar_k) against 1), so
+their pinned values are the recorded ones times 1 + eps = 1.05.
+
 Values that are themselves round-off (|G h - h_o| ~ 1e-15, phi's rise) get
 an absolute floor of 1e-14; wall time, real-time factor and the scenario
 text are not compared.
