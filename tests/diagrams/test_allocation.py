@@ -125,6 +125,12 @@ def test_your_own_strategy_runs_in_hold(tmp_path):
         ("!Custom {factory: 'my_allocation'}", "must be module:function"),
         ("!MoorePenrose {length_m: 0.0}", "allocation.length_m must be finite and > 0"),
         ("!NoSuchStrategy {}", "allocation: unknown tag !NoSuchStrategy"),
+        ("!LimitQP {max_rate: [1, 1]}", "allocation.max_rate must have 6 entries"),
+        ("!LimitQP {max_rate: [-1, 1, 1, 1, 1, 1]}", "max_rate must be finite and > 0"),
+        (
+            "!LimitQP {max_rate: [.inf, 1, 1, 1, 1, 1]}",
+            "max_rate must be finite and > 0",
+        ),
     ],
 )
 def test_a_strategy_that_cannot_run_exits_2_in_one_line(tmp_path, block, message):
