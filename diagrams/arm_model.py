@@ -65,26 +65,32 @@ class _Namer:
             f" ({kind}s: {_shown(existing)})"
         )
 
-    def frame(self, field: str, name: str):
+    def _find(self, field: str, kind: str, name: str, has, get, indices, at):
         plant, instance = self._plant, self._instance
-        if not plant.HasFrameNamed(name, instance):
-            frames = _names(plant, plant.GetFrameIndices, plant.get_frame, instance)
-            self._fail(field, "frame", name, frames)
-        return plant.GetFrameByName(name, instance)
+        if not has(name, instance):
+            self._fail(field, kind, name, _names(plant, indices, at, instance))
+        return get(name, instance)
+
+    def frame(self, field: str, name: str):
+        plant = self._plant
+        return self._find(
+            field, "frame", name, plant.HasFrameNamed, plant.GetFrameByName,
+            plant.GetFrameIndices, plant.get_frame,
+        )  # fmt: skip
 
     def joint(self, field: str, name: str):
-        plant, instance = self._plant, self._instance
-        if not plant.HasJointNamed(name, instance):
-            joints = _names(plant, plant.GetJointIndices, plant.get_joint, instance)
-            self._fail(field, "joint", name, joints)
-        return plant.GetJointByName(name, instance)
+        plant = self._plant
+        return self._find(
+            field, "joint", name, plant.HasJointNamed, plant.GetJointByName,
+            plant.GetJointIndices, plant.get_joint,
+        )  # fmt: skip
 
     def body(self, field: str, name: str):
-        plant, instance = self._plant, self._instance
-        if not plant.HasBodyNamed(name, instance):
-            bodies = _names(plant, plant.GetBodyIndices, plant.get_body, instance)
-            self._fail(field, "body", name, bodies)
-        return plant.GetBodyByName(name, instance)
+        plant = self._plant
+        return self._find(
+            field, "body", name, plant.HasBodyNamed, plant.GetBodyByName,
+            plant.GetBodyIndices, plant.get_body,
+        )  # fmt: skip
 
 
 def add_arm(plant, parser, arm, X_WA: RigidTransform, *, where: str, rename: bool):

@@ -77,6 +77,16 @@ def signal_name(interruption: KeyboardInterrupt) -> str:
     return "SIGTERM" if isinstance(interruption, Terminated) else "SIGINT"
 
 
+def report_interruption(summary: dict) -> None:
+    """One stderr line when a run or sweep was interrupted."""
+    if summary["interrupted"]:
+        print(
+            f"coopdrake: interrupted ({summary['signal']}); the finished cases are"
+            " written",
+            file=sys.stderr,
+        )
+
+
 def _raise_terminated(signum, frame):
     raise Terminated
 

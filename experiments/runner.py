@@ -42,6 +42,7 @@ from coopdrake.experiments.outputs import (
     interrupts_deferred,
     output_lock,
     remove_previous_outputs,
+    report_interruption,
     save_log_npz,
     signal_name,
     versions,
@@ -323,10 +324,5 @@ def run_experiment(arguments) -> int:
     print(f"wrote {arguments.out}/summary.json")
     for line in failed_checks(summary):
         print(f"coopdrake: {line}", file=sys.stderr)
-    if summary["interrupted"]:
-        print(
-            f"coopdrake: interrupted ({summary['signal']}); the finished cases are"
-            " written",
-            file=sys.stderr,
-        )
+    report_interruption(summary)
     return exit_code(summary)

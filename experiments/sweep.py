@@ -69,6 +69,7 @@ from coopdrake.experiments.outputs import (
     atomic_write,
     check_writable,
     output_lock,
+    report_interruption,
     save_log_npz,
     signal_name,
     versions,
@@ -746,12 +747,7 @@ def report_sweep(summary: dict, out: Path) -> int:
             f"coopdrake: {summary['retried']} cases ran again after their worker died",
             file=sys.stderr,
         )
-    if summary["interrupted"]:
-        print(
-            f"coopdrake: interrupted ({summary['signal']}); the finished cases are"
-            " written",
-            file=sys.stderr,
-        )
+    report_interruption(summary)
     return exit_code(summary)
 
 
