@@ -180,6 +180,14 @@ def _check_or_add_actuators(plant, package_map, instance, arm, where, model_name
                 f"{where}: model {model_name} has no actuators (its description"
                 " has no <transmission>); set add_actuators: true"
             )
+        for index in actuated:
+            actuator = plant.get_joint_actuator(index)
+            if not math.isfinite(actuator.effort_limit()):
+                raise ValueError(
+                    f"{where}: joint {actuator.joint().name()} of model {model_name}"
+                    " has no effort limit; give it one in the model, or set"
+                    " add_actuators: true with effort_limits"
+                )
         return
     joints = _revolute_joints(plant, instance)
     limits = list(arm.effort_limits) or model_effort_limits(

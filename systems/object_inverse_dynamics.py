@@ -47,7 +47,10 @@ def rotation_vector(R) -> np.ndarray:
         return (0.5 + theta * theta / 12.0) * vee
     if theta < math.pi - 1e-4:
         return (theta / (2.0 * math.sin(theta))) * vee
-    # Near pi the axis comes from the symmetric part, its sign from vee.
+    # Near pi, acos loses half the digits (theta to ~1e-8 rad); atan2 of
+    # sin theta = |vee| / 2 and cos theta keeps them. The axis comes from the
+    # symmetric part, its sign from vee.
+    theta = math.atan2(0.5 * math.sqrt(float(vee @ vee)), cosine)
     R = np.asarray(R)
     B = (R + R.T) / 4.0 + np.eye(3) / 2.0  # (1 + cos) I / 2 + (1 - cos) a a^T / 2
     axis = B[np.argmax(np.diag(B))]

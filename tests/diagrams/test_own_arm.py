@@ -188,3 +188,75 @@ def test_a_name_the_model_lacks_exits_2_in_one_line(tmp_path, change, message):
     assert result.returncode == 2
     (line,) = [line for line in result.stderr.splitlines() if "error" in line]
     assert message in line
+
+
+def arm7_without_actuators(folder: Path, effort: str = "0") -> Path:
+    """arm7.sdf with every effort limit set to ``effort`` (0: Drake adds no
+    actuator; none: actuators without a limit)."""
+    text = (PACKAGE_XML.parent / "arm7.sdf").read_text()
+    text = re.sub(r"<effort>[^<]*</effort>", f"<effort>{effort}</effort>", text)
+    if effort == "none":
+        text = re.sub(r"<effort>[^<]*</effort>", "", text)
+    path = folder / f"arm7_effort_{effort}.sdf"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({}, "arms[0]: model arm7 has no actuators"),
+        ({"arms.0.add_actuators": True}, "needs an effort limit > 0 N·m"),
+        (
+            {"arms.0.add_actuators": True, "arms.0.effort_limits": [1.0] * 6},
+            "effort_limits must have one entry per revolute joint (7), got 6",
+        ),
+        ({"arms.0.object_contact_bodies": ["palm"]}, "has no body 'palm'"),
+        (
+            {"unlimited": True},
+            "arms[0]: joint joint1 of model arm7 has no effort limit",
+        ),
+    ],
+)
+def test_actuators_and_contact_bodies_are_checked(tmp_path, changes, message):
+    changes = dict(changes)
+    effort = "none" if changes.pop("unlimited", False) else "0"
+    overrides = {"arms.0.model": arm7_without_actuators(tmp_path, effort).as_uri()}
+    overrides |= changes
+    if "arms.0.object_contact_bodies" in changes:
+        overrides.pop("arms.0.model")
+    scenario = with_overrides(load_scenario(BEAM), overrides)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        build_cooperative_stack(scenario)
+
+
+def test_effort_limits_given_in_the_scenario_actuate_a_bare_model(tmp_path):
+    limits = [320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0]
+    scenario = with_overrides(
+        load_scenario(BEAM),
+        {
+            "arms.0.model": arm7_without_actuators(tmp_path).as_uri(),
+            "arms.0.add_actuators": True,
+            "arms.0.effort_limits": limits,
+            "arms.0.object_contact_bodies": ["ft_tool"],
+            "duration": 0.3,
+        },
+    )
+    stack, result = simulate_case(scenario, name="bare")
+    plant = stack.cooperative.arms[0].controller_plant
+    np.testing.assert_array_equal(plant.GetEffortUpperLimits(), limits)
+    assert result.summary["passed"], result.summary["checks"]
+
+
+def test_an_sdf_s_effort_limits_are_read_from_the_file():
+    from pydrake.multibody.parsing import PackageMap
+
+    from coopdrake.diagrams.arm_model import model_effort_limits
+    from coopdrake.models import configure_package_map, model_url
+
+    limits = model_effort_limits(
+        configure_package_map(PackageMap()),
+        model_url("arm7.sdf"),
+        [f"joint{j}" for j in range(1, 8)] + ["no_such_joint"],
+    )
+    assert limits == [320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0, 0.0]

@@ -40,3 +40,40 @@ def test_a_signal_while_files_are_written_is_held_then_raised(signum, raised):
         signal.signal(signal.SIGTERM, previous)
     assert finished == [True]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_an_unreadable_lock_is_taken_over_and_a_live_one_named(tmp_path, capsys):
+    from coopdrake.experiments.outputs import LOCK_NAME, output_lock
+
+    (tmp_path / LOCK_NAME).write_text("{half a record")
+    with output_lock(tmp_path, "hold"):
+        assert "an unreadable lock" in capsys.readouterr().err
+        with pytest.raises(ValueError, match=f"in use by pid {os.getpid()}"):
+            with output_lock(tmp_path, "sweep"):
+                pass
+    assert not (tmp_path / LOCK_NAME).exists()
+    # pid 1 belongs to another user on most systems: alive, not ours.
+    (tmp_path / LOCK_NAME).write_text('{"pid": 1, "command": "x", "started": "y"}')
+    with pytest.raises(ValueError, match="in use by pid 1"):
+        with output_lock(tmp_path, "hold"):
+            pass
+
+
+def test_a_write_interrupted_by_ctrl_c_leaves_no_temporary_file(tmp_path):
+    def write(temporary):
+        temporary.write_text("partial")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(tmp_path / "x.json", write)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_graph_dot_cannot_render_is_kept_as_dot_with_a_note(tmp_path, monkeypatch):
+    from coopdrake.diagrams import graphviz
+
+    monkeypatch.setattr(graphviz.shutil, "which", lambda name: "/bin/false")
+    written = graphviz._write_graph("digraph { a -> b }", tmp_path / "g")
+    assert written["svg"] is None and "render it with: dot -Tsvg" in written["note"]
+    assert (tmp_path / "g.dot").exists() and not (tmp_path / "g.svg").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.dot"]
