@@ -6,6 +6,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -345,3 +346,22 @@ def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):
     assert "Traceback" not in stderr
     for name in summary["files"]:
         assert (tmp_path / name).exists(), name
+
+
+def test_hold_beam_with_an_empty_beta_runs_the_zero_offset_case(capsys, tmp_path):
+    path = beam_with(tmp_path, "zero.yaml", "beta: []\nduration: 0.3\n")
+    code, out, err = run_main(
+        capsys, "hold-beam", "--scenario", path, "--no-html", "--out", tmp_path / "o"
+    )
+    assert code == 0, err
+    (case,) = json.loads((tmp_path / "o/summary.json").read_text())["cases"]
+    assert case["name"] == "zero_offset_beta" and case["beta"] == [0.5, 0.5]
+
+
+def test_the_module_runs_as_a_program(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "coopdrake.experiments.cli", "--version"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0 and result.stdout.startswith("coopdrake ")

@@ -1,5 +1,6 @@
 """coopdrake squeeze-box: friction grasps that hold, and ones that slip."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -136,3 +137,14 @@ def test_friction_usage_is_the_tangential_force_over_mu_times_the_normal():
     usage = friction_usage(log, 0.6, np.array([True, True]))
     assert usage[0] == pytest.approx(4.0 / (0.6 * 8.0), rel=1e-15)
     assert np.isnan(usage[1])
+
+
+def test_a_scenario_with_contacts_keeps_its_own_arms_and_object():
+    base = squeeze_box_scenario(Scenario(), ContactOptions(object="wedge"))
+    again = squeeze_box_scenario(base, ContactOptions(mu=0.8))
+    assert again.object_model == base.object_model and again.contact.mu == 0.8
+    three = dataclasses.replace(base, arms=[*base.arms, base.arms[0]])
+    with pytest.raises(ValueError, match="squeeze-box uses two arms, the scenario"):
+        squeeze_box_scenario(three, ContactOptions())
+    with pytest.raises(ValueError, match="--object must be one of box, wedge"):
+        squeeze_box_scenario(base, ContactOptions(object="ball"))

@@ -125,6 +125,38 @@ def test_paths_reach_list_entries_and_absent_blocks():
             " {duration: {distribution: normal, mean: 1.0, std: 0.1}}\n",
             "random draws need samples >= 1",
         ),
+        ("[1, 2]\n", "must be a mapping of keys to values"),
+        ("command: hold\ngrid: [1]\n", "grid must map dotted paths to values"),
+        ("command: hold\nscenario: nowhere.yaml\n", "no such file"),
+        ("command: hold\nsamples: 2\nrandom: {duration: 1}\n", "must be a mapping"),
+        (
+            "command: hold\nsamples: 2\nrandom: {duration: {distribution: beta}}\n",
+            "distribution must be one of uniform, normal, got 'beta'",
+        ),
+        (
+            "command: hold\nsamples: 2\nrandom:"
+            " {duration: {distribution: uniform, low: 1, high: 2, mean: 1}}\n",
+            "a uniform distribution takes exactly low and high",
+        ),
+        (
+            "command: hold\nsamples: 2\nrandom:"
+            " {duration: {distribution: uniform, low: a, high: 2}}\n",
+            "low and high must be numbers",
+        ),
+        (
+            "command: hold\nsamples: 2\nrandom:"
+            " {duration: {distribution: uniform, low: 3, high: 2}}\n",
+            "high must be >= low",
+        ),
+        (
+            "command: hold\nsamples: 2\nrandom:"
+            " {duration: {distribution: normal, mean: 1, std: -1}}\n",
+            "std must be >= 0",
+        ),
+        (
+            "command: hold\ngrid: {beta: [[0.5, 0.5], [0.5, 0.5]]}\n",
+            "is the same scenario as case 1",
+        ),
         (
             "command: hold\nsamples: 1\nrandom: {duration: {distribution: beta}}\n",
             "distribution must be one of uniform, normal",
