@@ -366,13 +366,14 @@ class ChecksConfig:
 
 def default_simulator_config() -> SimulatorConfig:
     """Fixed-step explicit Euler at 1 ms, publishing only at the loggers'
-    periods. (Drake's own default, error-controlled RK3, would change the
-    dynamic allocator's results and cost three derivative calls a step.)"""
+    periods (Drake's default, and the only choice in newer Drake, which has
+    no ``publish_every_time_step``). Drake's own default integrator,
+    error-controlled RK3, would change the dynamic allocator's results and
+    cost three derivative calls a step."""
     return SimulatorConfig(
         integration_scheme="explicit_euler",
         max_step_size=1e-3,
         use_error_control=False,
-        publish_every_time_step=False,
     )
 
 

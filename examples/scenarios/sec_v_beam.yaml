@@ -35,4 +35,3 @@ simulator_config:
   integration_scheme: explicit_euler
   max_step_size: 0.001
   use_error_control: false
-  publish_every_time_step: false

@@ -167,7 +167,8 @@ def test_files_of_the_earlier_schema_load_with_their_shorthands():
 def test_the_default_simulator_config_is_fixed_step_explicit_euler():
     config = Scenario().simulator_config
     assert (config.integration_scheme, config.max_step_size) == ("explicit_euler", 1e-3)
-    assert not config.use_error_control and not config.publish_every_time_step
+    assert not config.use_error_control
+    assert not getattr(config, "publish_every_time_step", False)  # gone in newer Drake
     # Drake's own default would change results: RK3 with error control.
     assert SimulatorConfig().integration_scheme == "runge_kutta3"
 

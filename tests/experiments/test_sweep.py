@@ -247,6 +247,8 @@ def test_an_external_cluster_gives_the_same_results(serial_run, tmp_path):
             "--port",
             str(port),
             "--no-dashboard",
+            "--dashboard-address",  # Dask's HTTP listener, even without one
+            "127.0.0.1:0",
         ],
         **quiet,
     )
