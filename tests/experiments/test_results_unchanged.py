@@ -11,6 +11,7 @@ text are not compared.
 """
 
 import json
+from importlib.metadata import version
 from pathlib import Path
 
 import pytest
@@ -22,6 +23,12 @@ PINNED = json.loads((ROOT / "tests/data/pinned_summaries.json").read_text())
 # New fields (which stack ran, which strategy) are not in the pinned summaries.
 NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor", "stack", "allocation"}
 RELATIVE, ABSOLUTE = 1e-9, 1e-14
+#: The pins were recorded with drake 1.51.1, where they hold to 1e-9. Newer
+#: Drake's contact solver and numpy move the same runs by up to 1.2e-6 N
+#: (measured on drake 1.58: internal force 13.1600901 vs 13.1600912 N): there
+#: the comparison is to the physics, 1e-6 relative and 5e-6 absolute.
+PINNED_DRAKE = "1.51."
+CROSS_VERSION = (1e-6, 5e-6)
 
 COMMANDS = {
     "hold-beam": ["hold-beam", "--duration", "1"],
@@ -38,7 +45,14 @@ COMMANDS = {
 }
 
 
-def differences(pinned, found, path="") -> list[str]:
+def tolerances() -> tuple[float, float]:
+    """(relative, absolute): the strict pair on the pinned Drake."""
+    if version("drake").startswith(PINNED_DRAKE):
+        return RELATIVE, ABSOLUTE
+    return CROSS_VERSION
+
+
+def differences(pinned, found, path="", tolerance=None) -> list[str]:
     """Where ``found`` differs from ``pinned`` (numbers beyond the
     tolerances, anything else at all)."""
     if isinstance(pinned, dict):
@@ -49,7 +63,7 @@ def differences(pinned, found, path="") -> list[str]:
             for line in (
                 [f"{path}/{key}: missing"]
                 if key not in pinned or key not in found
-                else differences(pinned[key], found[key], f"{path}/{key}")
+                else differences(pinned[key], found[key], f"{path}/{key}", tolerance)
             )
         ]
     if isinstance(pinned, list):
@@ -58,16 +72,14 @@ def differences(pinned, found, path="") -> list[str]:
         return [
             line
             for index, (a, b) in enumerate(zip(pinned, found, strict=True))
-            for line in differences(a, b, f"{path}[{index}]")
+            for line in differences(a, b, f"{path}[{index}]", tolerance)
         ]
     if isinstance(pinned, bool) or not isinstance(pinned, int | float):
         return [] if pinned == found else [f"{path}: {found!r}, pinned {pinned!r}"]
-    tolerance = RELATIVE * max(abs(pinned), abs(found)) + ABSOLUTE
-    return (
-        []
-        if abs(found - pinned) <= tolerance
-        else [f"{path}: {found}, pinned {pinned}"]
-    )
+    relative, absolute = tolerance or (RELATIVE, ABSOLUTE)
+    if abs(found - pinned) <= relative * max(abs(pinned), abs(found)) + absolute:
+        return []
+    return [f"{path}: {found}, pinned {pinned}"]
 
 
 def test_the_comparison_sees_a_change_of_one_part_in_a_billion():
@@ -84,4 +96,4 @@ def test_summaries_equal_the_pinned_ones(tmp_path, name):
     result = coopdrake(*COMMANDS[name], "--no-html", "--out", tmp_path)
     assert result.returncode in (0, 1), result.stderr
     found = json.loads((tmp_path / "summary.json").read_text())["cases"]
-    assert differences(PINNED[name], found) == []
+    assert differences(PINNED[name], found, tolerance=tolerances()) == []
