@@ -243,7 +243,7 @@ class _Trajectory:
 
 
 def _trajectory_check(allocator, F_O, G, hbar, h_star, duration) -> _Trajectory:
-    times, w_final, phis, arm_wrenches = _simulate(
+    times, w_final, phis, arm_wrenches = simulate_allocator(
         allocator, F_O, wrench_limit_profile(hbar), duration
     )
     grasp_residual = np.abs(G @ arm_wrenches - np.asarray(F_O)[:, None]).max()
@@ -278,7 +278,7 @@ def _ramp_check(allocator, F_O, flow: _Flow, h_star, check: RampCheck):
     ramp = wrench_limit_profile(
         hbar, [(transient, ramp_duration, most_loaded, factor * hbar[most_loaded])]
     )
-    ramp_times, _, _, ramp_wrenches = _simulate(
+    ramp_times, _, _, ramp_wrenches = simulate_allocator(
         allocator, F_O, ramp, transient + ramp_duration + 1.0
     )
     ramp_limits = ramp.vector_values(ramp_times)
@@ -304,10 +304,14 @@ def _finite_difference_jacobian(w, h, hbar, G_perp, K, epsilon, step=1e-6):
     return np.column_stack(columns)
 
 
-def _simulate(allocator_diagram, F_O, limit_profile, duration: float):
-    """Simulates the allocator with constant F_O and a limit profile.
+def simulate_allocator(
+    allocator_diagram, F_O, limit_profile, duration: float, *, period: float = 1e-3,
+    w0=None, max_step: float = 0.01,
+):  # fmt: skip
+    """Simulates the allocator with constant F_O and a limit profile, from
+    w = ``w0`` (None: 0), steps of at most ``max_step`` s.
 
-    Returns (times, final w, phi, h_tilde), sampled every millisecond.
+    Returns (times, final w, phi, h_tilde), sampled every ``period`` s.
     """
     builder = DiagramBuilder()
     allocator = builder.AddSystem(allocator_diagram)
@@ -317,7 +321,6 @@ def _simulate(allocator_diagram, F_O, limit_profile, duration: float):
         wrench.get_output_port(), allocator.GetInputPort("desired_object_wrench")
     )
     builder.Connect(limits.get_output_port(), allocator.GetInputPort("wrench_limits"))
-    period = 1e-3
     phi_log = LogVectorOutput(
         allocator.GetOutputPort("lyapunov_value"), builder, period
     )
@@ -326,12 +329,16 @@ def _simulate(allocator_diagram, F_O, limit_profile, duration: float):
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)
+    dynamic = allocator_diagram.GetSubsystemByName("dynamic_allocator")
+    if w0 is not None:
+        dynamic.GetMyContextFromRoot(
+            simulator.get_mutable_context()
+        ).SetContinuousState(w0)
     # Implicit and error-controlled: small limits make the flow stiff.
-    ResetIntegratorFromFlags(simulator, "radau3", 0.01)
+    ResetIntegratorFromFlags(simulator, "radau3", max_step)
     simulator.get_mutable_integrator().set_target_accuracy(1e-6)
     simulator.AdvanceTo(duration)
     context = simulator.get_context()
-    dynamic = allocator_diagram.GetSubsystemByName("dynamic_allocator")
     w_final = dynamic.GetMyContextFromRoot(context).get_continuous_state_vector()
     wrenches = wrench_log.FindLog(context)
     return (

@@ -703,6 +703,72 @@ def sweep_throughput(quick: bool) -> dict:
     }
 
 
+def case_build(quick: bool) -> dict:
+    """Wall time to build one case's stack: cold (every model file parsed
+    from disk, as without the cache) and warm (the text of the model files
+    cached in the process, as in a sweep worker after its first case);
+    medians."""
+    from coopdrake.diagrams.model_files import caching
+    from coopdrake.diagrams.resolve import resolve_scenario
+    from coopdrake.experiments.case_kinds import case_kind
+
+    scenario = resolve_scenario(Scenario())
+    kind = case_kind(scenario)
+    builds = 3 if quick else 10
+
+    def build_seconds(cached: bool) -> float:
+        walls = []
+        with caching(cached):
+            kind.build(scenario, meshcat=None)
+            for _ in range(builds):
+                start = time.perf_counter()
+                kind.build(scenario, meshcat=None)
+                walls.append(time.perf_counter() - start)
+        return float(np.median(walls))
+
+    return {"cold_ms": 1e3 * build_seconds(False), "warm_ms": 1e3 * build_seconds(True)}
+
+
+def study_throughput(quick: bool) -> dict:
+    """Simulated seconds per wall second of a comparison study (two
+    strategies through the capacity drop, ideal and one error draw) on 1
+    and 2 workers, each from a cold start (the local cluster's start-up
+    included: what a user waits for)."""
+    import tempfile
+
+    from coopdrake.experiments.compare import finish_study, load_study
+    from coopdrake.experiments.sweep import run_sweep
+
+    seconds = simulated_seconds(1.5 if quick else 2.0)
+    rates = {}
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "study.yaml"
+        path.write_text(
+            "strategies: {zero_offset: !WeightedInverse {}, qp: !LimitQP {}}\n"
+            "scenarios: {drop: {command: capacity-drop, overrides:"
+            f" {{duration: {seconds}}}}}}}\ntrials: 1\n"
+        )
+        study = load_study(path)
+        for workers in (1, 2):
+            start = time.perf_counter()
+            run_sweep(
+                study.sweep,
+                Path(folder) / f"out{workers}",
+                workers=workers,
+                finish=lambda sweep, out, interrupted: finish_study(
+                    study, out, interrupted=interrupted
+                ),
+            )
+            wall = time.perf_counter() - start
+            rates[workers] = len(study.sweep.cases) * seconds / wall
+    return {
+        "cases": len(study.sweep.cases),
+        "sim_seconds_per_case": seconds,
+        "one_worker_sim_per_wall": rates[1],
+        "two_workers_sim_per_wall": rates[2],
+    }
+
+
 def hold_force(quick: bool) -> dict:
     """The exact SOCP against the paper's closed-form direction method."""
     calls = 20 if quick else 100
@@ -752,6 +818,7 @@ TARGETS = (
     ("static control compute <= 150 µs mean per step", "control_static", 150.0),
     ("full stack wall ratio <= 1.6 (static)", "wall_ratio_lean", 1.6),
     ("full stack wall ratio <= 1.9 (dynamic)", "wall_ratio_dynamic", 1.9),
+    ("warm per-case build <= 60 ms", "warm_build_ms", 60.0),
 )
 
 
@@ -770,6 +837,7 @@ def check_targets(results: dict) -> list[dict]:
         "control_static": results["control_compute"]["static"]["mean_us"],
         "wall_ratio_lean": results["full_stack"]["wall_ratio_paired"],
         "wall_ratio_dynamic": results["full_stack"]["wall_ratio_dynamic"],
+        "warm_build_ms": results["case_build"]["warm_ms"],
     }
     checks = []
     for text, key, bound in TARGETS:
@@ -782,6 +850,7 @@ def check_targets(results: dict) -> list[dict]:
             "control_static",
             "wall_ratio_lean",
             "wall_ratio_dynamic",
+            "warm_build_ms",
         ):
             met = value <= bound
         else:
@@ -835,6 +904,15 @@ def format_table(results: dict) -> str:
             f" {row['paper_cost']:.4f} N^2), SOCP {row['socp_us']:.0f} µs (cost"
             f" {row['socp_cost']:.4f} N^2)."
         )
+    build, study = results["case_build"], results["study"]
+    lines.append(
+        f"Per-case build (the Sec. V beam): cold {build['cold_ms']:.0f} ms (every"
+        f" model file parsed from disk), warm {build['warm_ms']:.0f} ms (model"
+        f" text cached in the worker). Comparison study, {study['cases']} cases of"
+        f" {study['sim_seconds_per_case']:g} s from a cold start: 1 worker"
+        f" {study['one_worker_sim_per_wall']:.2f}, 2 workers"
+        f" {study['two_workers_sim_per_wall']:.2f} simulated s per wall s."
+    )
     sweep = results["sweep"]
     lines.append(
         f"Sweep, {sweep['cases']} holds of {sweep['sim_seconds_per_case']:g} s, warm"
@@ -943,6 +1021,8 @@ def _run(quick: bool, *, profile: bool, mode: str | None) -> dict:
     results["hold_force"] = hold_force(quick)
     results["sweep"] = sweep_throughput(quick)
     results["squeeze"] = squeeze_case(quick)
+    results["case_build"] = case_build(quick)
+    results["study"] = study_throughput(quick)
     results["roundoff_sensitivity"] = roundoff_sensitivity(quick)
     results["control_compute"] = control_compute(quick)
     results["control_budget"] = control_budget(quick)

@@ -21,6 +21,8 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint, RevoluteJoint
 
+from coopdrake.diagrams.model_files import add_model
+
 #: How many names an error message lists as examples.
 NAMES_SHOWN = 6
 
@@ -110,7 +112,7 @@ def add_arm(plant, parser, arm, X_WA: RigidTransform, *, where: str, rename: boo
         ValueError: one line naming the arm's field, the model and a few of
             the names it has, or the missing actuators.
     """
-    (instance,) = parser.AddModels(url=arm.model)
+    instance = add_model(parser, arm.model)
     model_name = plant.GetModelInstanceName(instance)
     if rename:
         plant.RenameModelInstance(instance, arm.name)

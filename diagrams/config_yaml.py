@@ -44,6 +44,25 @@ def compose(text: str) -> yaml.MappingNode:
     return node
 
 
+def read_file(path) -> tuple[str, yaml.MappingNode]:
+    """A YAML file's text and node tree (``compose``).
+
+    Raises:
+        ValueError: no such file, or a document that expands into more than
+            MAX_NODES values (YAML aliases).
+        yaml.YAMLError: malformed YAML.
+    """
+    if not path.is_file():
+        raise ValueError("no such file")
+    text = path.read_text()
+    node = compose(text)
+    if node_size(node) > MAX_NODES:
+        raise ValueError(
+            f"expands into more than {MAX_NODES} values (YAML aliases?); refused"
+        )
+    return text, node
+
+
 def node_size(node: yaml.Node, limit: int = MAX_NODES) -> int:
     """How many values ``node`` expands into, aliases counted every time they
     are used; stops counting past ``limit``."""

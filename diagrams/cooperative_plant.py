@@ -40,6 +40,7 @@ from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.solvers import SnoptSolver, SolverOptions
 
 from coopdrake.diagrams.arm_model import add_arm
+from coopdrake.diagrams.model_files import add_model
 from coopdrake.diagrams.scenario import ArmConfig, Scenario
 from coopdrake.models import configure_parser
 from coopdrake.systems.grasp_wrench_sensor import GraspWrenchSensor
@@ -116,7 +117,7 @@ class CooperativePlant:
 
 def _add_model(parser: Parser, url: str, what: str):
     try:
-        (instance,) = parser.AddModels(url=url)
+        instance = add_model(parser, url)
     except RuntimeError as error:
         raise ValueError(f"{what}: {url} does not resolve: {error}") from error
     return instance
@@ -350,6 +351,23 @@ def _object_grasp_points(object_model: str, grasps: tuple, packages: tuple) -> t
     arms = [ArmConfig(name=name, grasp_frame=frame) for name, frame in grasps]
     X_OGs = grasp_frames(plant, instance, arms)
     return tuple(tuple(X_OG.translation()) for X_OG in X_OGs)
+
+
+def object_mass(scenario: Scenario) -> float:
+    """The object's true mass (kg): the model's, or ``object_mass`` when set."""
+    if scenario.object_mass is not None:
+        return scenario.object_mass
+    return _object_model_mass(scenario.object_model, tuple(scenario.package_paths))
+
+
+@functools.lru_cache(maxsize=32)
+def _object_model_mass(object_model: str, packages: tuple) -> float:
+    plant = MultibodyPlant(0.0)
+    instance = _add_model(
+        configure_parser(Parser(plant), packages), object_model, "object_model"
+    )
+    (body,) = [plant.get_body(index) for index in plant.GetBodyIndices(instance)]
+    return float(body.default_mass())
 
 
 def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:

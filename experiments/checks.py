@@ -61,6 +61,22 @@ def sample_windows(times, *, time_step: float, motion_end: float, window: float)
     return Windows(stepped=stepped, at_rest=at_rest if at_rest.any() else last_window)
 
 
+def motion_end(scenario) -> float:
+    """When the commanded motion ends (s); 0 for a hold."""
+    carry = scenario.carry
+    return 0.0 if carry is None else carry.start + carry.duration
+
+
+def case_windows(scenario, times) -> Windows:
+    """The Windows of a case's samples at ``times`` (s)."""
+    return sample_windows(
+        times,
+        time_step=scenario.time_step,
+        motion_end=motion_end(scenario),
+        window=scenario.checks.averaging_window_s,
+    )
+
+
 #: A rest mean needs at least this many samples in the averaging window.
 MIN_REST_SAMPLES = 10
 

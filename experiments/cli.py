@@ -6,6 +6,8 @@
     coopdrake sweep SWEEP.yaml [--out DIR] [--workers N] [--scheduler ADDRESS]
                     [--resume] [--save-logs]
     coopdrake robustness [--trials K] [--seed S] [--workers N] ...
+    coopdrake compare STUDY.yaml [--trials K] [--seed S] [--workers N] ...
+    coopdrake stability [--scenario FILE] [--gains K ...] [--rates R ...] ...
 
 Every simulating command also takes --scenario FILE, --duration S, --out DIR,
 --log-period S and --no-html (``coopdrake <command> --help`` lists them with
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import coopdrake
 from coopdrake.experiments.commands import EXPERIMENTS
+from coopdrake.experiments.compare import add_compare_arguments, run_compare_command
 from coopdrake.experiments.outputs import (
     INTERRUPTED_EXIT_CODES,
     handle_sigterm,
@@ -34,6 +37,10 @@ from coopdrake.experiments.robustness import (
     run_robustness_command,
 )
 from coopdrake.experiments.runner import DEFAULT_OUT, EXIT_BAD_INPUT, run_experiment
+from coopdrake.experiments.stability_study import (
+    add_stability_arguments,
+    run_stability_command,
+)
 from coopdrake.experiments.sweep import add_sweep_arguments, run_sweep_command
 
 #: What argparse takes for a negative number rather than an option:
@@ -115,6 +122,8 @@ def make_parser() -> argparse.ArgumentParser:
     for add_arguments, run in (
         (add_sweep_arguments, run_sweep_command),
         (add_robustness_arguments, run_robustness_command),
+        (add_compare_arguments, run_compare_command),
+        (add_stability_arguments, run_stability_command),
     ):
         add_arguments(commands, formatter_class=_HelpFormatter).set_defaults(run=run)
     return parser

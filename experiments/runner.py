@@ -33,7 +33,7 @@ from coopdrake.diagrams.visualization import (
     write_replay,
 )
 from coopdrake.experiments.case_kinds import CaseKind, case_kind, format_cases
-from coopdrake.experiments.checks import sample_windows
+from coopdrake.experiments.checks import case_windows
 from coopdrake.experiments.commands import plan_cases
 from coopdrake.experiments.outputs import (
     INTERRUPTED_EXIT_CODES,
@@ -63,12 +63,6 @@ class CaseResult:
     name: str
     summary: dict
     log: dict
-
-
-def motion_end(scenario: Scenario) -> float:
-    """When the commanded motion ends (s); 0 for a hold."""
-    carry = scenario.carry
-    return 0.0 if carry is None else carry.start + carry.duration
 
 
 def simulate_case(
@@ -104,12 +98,7 @@ def simulate_case(
 def summarize(kind: CaseKind, stack, log: dict, *, name: str, wall_seconds: float):
     """The summary of one case (see the module docstring)."""
     scenario = stack.scenario
-    windows = sample_windows(
-        log["time"],
-        time_step=scenario.time_step,
-        motion_end=motion_end(scenario),
-        window=scenario.checks.averaging_window_s,
-    )
+    windows = case_windows(scenario, log["time"])
     checks, fields = kind.evaluate(stack, log, windows)
     return {
         "name": name,

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from coopdrake.diagrams.config_yaml import MAX_NODES, compose, node_size
+from coopdrake.diagrams.config_yaml import read_file
 from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     Scenario,
@@ -101,11 +101,19 @@ class SweepCase:
 
 @dataclass
 class Sweep:
+    """The cases of a sweep and what each reports.
+
+    ``measure``: None, or a module-level function (Dask pickles it by name)
+    called in the worker as measure(stack, result) after each case; its
+    plain-JSON dict becomes the summary's ``metrics``.
+    """
+
     command: str
     text: str
     grid_paths: list[str]
     random_paths: list[str]
     cases: list[SweepCase] = field(default_factory=list)
+    measure: object = None
 
 
 # The sweep file.
@@ -181,14 +189,7 @@ def load_sweep(path: Path, *, max_cases: int = DEFAULT_MAX_CASES, progress=None)
     """
     path = Path(path)
     try:
-        if not path.is_file():
-            raise ValueError("no such file")
-        text = path.read_text()
-        node = compose(text)
-        if node_size(node) > MAX_NODES:
-            raise ValueError(
-                f"expands into more than {MAX_NODES} values (YAML aliases?); refused"
-            )
+        text, _ = read_file(path)
         data = yaml.safe_load(text)
         return _expand(
             _checked_sweep(data), text, path.resolve().parent, max_cases, progress
@@ -256,7 +257,7 @@ def _expand(data: dict, text: str, folder: Path, max_cases: int, progress) -> Sw
     (_, base), *more = EXPERIMENTS[command].cases(base, None)
     if more:
         raise ValueError(f"command {command} makes {len(more) + 1} cases")
-    base = _with_values(base, data["overrides"], "overrides")
+    base = with_values(base, data["overrides"], "overrides")
     sweep = Sweep(command, text, list(grid), list(random))
     known = {}
     points = itertools.product(*grid.values()) if grid else [()]
@@ -266,7 +267,7 @@ def _expand(data: dict, text: str, folder: Path, max_cases: int, progress) -> Sw
             values = dict(zip(grid, point, strict=True))
             values |= _draws(random, np.random.default_rng(case_seed))
             where = f"case {len(sweep.cases) + 1} ({_describe(values)})"
-            scenario = _with_values(base, values, where)
+            scenario = with_values(base, values, where)
             add_case(sweep, scenario, values, case_seed, where, known=known)
     return sweep
 
@@ -314,7 +315,7 @@ def _describe(values: dict) -> str:
     return ", ".join(f"{key} = {json.dumps(value)}" for key, value in values.items())
 
 
-def _with_values(base: Scenario, values: dict, where: str) -> Scenario:
+def with_values(base: Scenario, values: dict, where: str) -> Scenario:
     """The base scenario with ``values`` (dotted path -> value) layered on
     it (``with_overrides``), type-checked and validated."""
     try:
@@ -328,9 +329,10 @@ def _with_values(base: Scenario, values: dict, where: str) -> Scenario:
 
 
 def run_case_task(
-    scenario_yaml: str, case_id: str, log_path: str | None = None
+    scenario_yaml: str, case_id: str, log_path: str | None = None, measure=None
 ) -> dict:
-    """Builds and simulates one case from its scenario text; returns JSON.
+    """Builds and simulates one case from its scenario text; returns JSON
+    (with ``measure``, see ``Sweep``, its metrics in the summary).
 
     Runs in a Dask worker or in-process. Never raises for a case that fails:
     the error is returned as ``error`` (its type and message) with the
@@ -340,6 +342,8 @@ def run_case_task(
     try:
         scenario = load_scenario(data=scenario_yaml)
         stack, result = simulate_case(scenario, name=case_id)
+        if measure is not None:
+            result.summary["metrics"] = measure(stack, result)
         if log_path is not None:
             save_log_npz(Path(log_path), result.log, stack.signal_columns())
         return {
@@ -419,9 +423,11 @@ def _failed_outcome(case, error) -> dict:
     }
 
 
-def _dask_results(cases, tasks, *, workers: int, scheduler: str | None, security):
-    """Yields (case, outcome, attempts) as Dask tasks finish; cancels them
-    on exit."""
+def dask_map(function, tasks: dict, *, workers: int, scheduler: str | None, security):
+    """Runs function(*arguments) for each key -> arguments of ``tasks`` on a
+    local cluster of ``workers`` processes (or the ``scheduler``'s cluster);
+    yields (key, result, attempts) as they finish (an exception raised in
+    the task, e.g. KilledWorker, as the result); cancels them on exit."""
     import dask
     from dask.distributed import Client, as_completed
 
@@ -432,26 +438,36 @@ def _dask_results(cases, tasks, *, workers: int, scheduler: str | None, security
         )
     try:
         futures = {
-            client.submit(
-                run_case_task, *task, key=f"case-{case.case_id}", pure=False
-            ): case
-            for case, task in zip(cases, tasks, strict=True)
+            client.submit(function, *arguments, key=key, pure=False): key
+            for key, arguments in tasks.items()
         }
         try:
             for future in as_completed(futures):
-                case = futures[future]
                 attempts = client.run_on_scheduler(_task_attempts, key=future.key)
                 try:
-                    outcome = future.result()
+                    result = future.result()
                 except Exception as error:  # noqa: BLE001 - e.g. KilledWorker
-                    outcome = _failed_outcome(case, error)
-                yield case, outcome, attempts
+                    result = error
+                yield futures[future], result, attempts
         finally:
             client.cancel(list(futures))
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _dask_results(cases, tasks, *, workers: int, scheduler: str | None, security):
+    """Yields (case, outcome, attempts) as the cases' tasks finish."""
+    by_key = {f"case-{case.case_id}": case for case in cases}
+    keyed = dict(zip(by_key, tasks, strict=True))
+    for key, result, attempts in dask_map(
+        run_case_task, keyed, workers=workers, scheduler=scheduler, security=security
+    ):
+        case = by_key[key]
+        if isinstance(result, Exception):
+            result = _failed_outcome(case, result)
+        yield case, result, attempts
 
 
 def run_sweep(
@@ -463,8 +479,12 @@ def run_sweep(
     security=None,
     resume: bool = False,
     save_logs: bool = False,
+    finish=None,
 ) -> dict:
     """Runs the sweep's cases into out_dir; returns the sweep summary.
+
+    ``finish(sweep, out_dir, interrupted)`` writes the tables and plots from
+    cases/ and returns the summary (default: ``finish_sweep``).
 
     With ``resume``, cases that already have ``cases/<id>.json`` are kept and
     not run again. Ctrl-C (or SIGTERM) stops scheduling, keeps every
@@ -480,6 +500,7 @@ def run_sweep(
             case.scenario_yaml,
             case.case_id,
             str(cases_dir / f"{case.case_id}.npz") if save_logs else None,
+            sweep.measure,
         )
         for case in todo
     ]
@@ -500,13 +521,15 @@ def run_sweep(
             record = case_record(case, outcome, attempts)
             write_json(cases_dir / f"{case.case_id}.json", record)
             failed += not record["passed"]
-            bar.set_postfix(failed=failed)
+            bar.set_postfix(checks_failed=failed)
             bar.update()
     except KeyboardInterrupt as interruption:
         interrupted = signal_name(interruption)
     finally:
         bar.close()
-    return finish_sweep(sweep, out_dir, interrupted=interrupted)
+    if finish is None:
+        return finish_sweep(sweep, out_dir, interrupted=interrupted)
+    return finish(sweep, out_dir, interrupted)
 
 
 def _cases_to_run(sweep: Sweep, cases_dir: Path, *, resume: bool) -> list:
@@ -595,8 +618,8 @@ def result_rows(sweep: Sweep, records: list[dict]) -> list[dict]:
     return rows
 
 
-def write_tables(rows: list[dict], out_dir: Path) -> None:
-    """results.parquet and results.csv (lists as JSON text in the CSV)."""
+def write_tables(rows: list[dict], out_dir: Path, *, name: str = "results") -> None:
+    """<name>.parquet and <name>.csv (lists as JSON text in the CSV)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -612,7 +635,7 @@ def write_tables(rows: list[dict], out_dir: Path) -> None:
                 for r in rows
             ]
         )
-    atomic_write(out_dir / "results.parquet", lambda path: pq.write_table(table, path))
+    atomic_write(out_dir / f"{name}.parquet", lambda path: pq.write_table(table, path))
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=columns)
     writer.writeheader()
@@ -623,7 +646,7 @@ def write_tables(rows: list[dict], out_dir: Path) -> None:
                 for k, v in row.items()
             }
         )
-    write_text(out_dir / "results.csv", text.getvalue())
+    write_text(out_dir / f"{name}.csv", text.getvalue())
 
 
 def exit_code(summary: dict) -> int:

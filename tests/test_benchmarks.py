@@ -45,7 +45,7 @@ def test_the_report_has_the_issue_s_shape(results):
     )
     assert len(stack["wall_ratio_rounds"]) == 3
     assert stack["wall_ratio"] == sorted(stack["wall_ratio_rounds"])[1]
-    assert len(results["targets"]) == 12
+    assert len(results["targets"]) == 13
     compute = results["control_compute"]
     for name in ("static", "dynamic", "squeeze"):
         assert set(compute[name]) >= {"mean_us", "p99_us", "max_us"}
@@ -67,6 +67,11 @@ def test_the_report_has_the_issue_s_shape(results):
     assert 0.0 < roundoff["max_summary_change"] < 1e-3
     assert roundoff["where"].startswith(("/checks", "/arms", "/internal", "/object"))
     assert results["sweep"]["same_results"]
+    # A warm build skips the per-file parse a cold one pays (the cache).
+    assert 0 < results["case_build"]["warm_ms"] < results["case_build"]["cold_ms"]
+    study = results["study"]
+    assert study["cases"] == 4
+    assert min(study["one_worker_sim_per_wall"], study["two_workers_sim_per_wall"]) > 0
     assert "| target | value | met |" in format_table(results)
 
 

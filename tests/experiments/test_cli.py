@@ -169,6 +169,8 @@ def test_help_describes_every_option_with_its_default():
         "sweep",
         "robustness",
         "squeeze-box",
+        "compare",
+        "stability",
     }
     for command in commands.values():
         formatter = command._get_formatter()

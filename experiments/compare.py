@@ -1,0 +1,493 @@
+"""``coopdrake compare``: allocation strategies side by side on shared
+scenarios, ideal and under drawn errors, in one table.
+
+A study file (YAML)::
+
+    strategies:                 # name -> an allocation block (a tagged union)
+      zero_offset: !WeightedInverse {}
+      dynamic: !DynamicNullSpace {}
+      qp: !LimitQP {max_rate: [50, 50, 50, 5, 5, 5]}
+    scenarios:                  # name -> command, scenario file, overrides
+      beam: {command: hold, scenario: ../scenarios/sec_v_beam.yaml}
+      drop: {command: capacity-drop, overrides: {duration: 3.0}}
+    trials: 8                   # error draws per (strategy, scenario)
+    seed: 0
+
+Every (strategy, scenario, trial) is one case on the sweep engine. Trial 0
+is the ideal run; trial k >= 1 draws its errors from the scenario's
+``robustness`` block (``robustness.draw_errors``), seeded by (seed, scenario,
+trial) and never by the strategy: every strategy of a trial meets the same
+errors (a paired comparison). A strategy replaces the scenario's own
+allocation; the command is applied after it (``capacity-drop`` scripts the
+strategy's limits), then the overrides. A strategy that takes no limits has
+the configuration limits (eq. (15)) monitored beside it, so every case
+reports its limit ratios.
+
+Each case reports the metrics of ``experiments/metrics.py``. Outputs:
+``comparison.md`` (per scenario, a row per strategy: the ideal value and
+the median and 5-95 % range over the trials of each metric),
+``comparison.csv`` / ``.parquet`` (a row per case), ``plots/<metric>.png``
+and ``study.json`` (counts, versions, the resolved study). A strategy that
+exceeds a limit is a finding, a row of the table; the study fails (exit 1)
+only when a case raised or produced a non-finite metric.
+"""
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from coopdrake.diagrams.config_yaml import load_typed, mapping_get, read_file, to_text
+from coopdrake.diagrams.scenario import (
+    ConfigurationLimits,
+    Scenario,
+    load_scenario,
+    yaml_error_message,
+)
+from coopdrake.experiments.checks import limits_config
+from coopdrake.experiments.commands import EXPERIMENTS
+from coopdrake.experiments.metrics import METRICS, case_metrics
+from coopdrake.experiments.outputs import (
+    check_writable,
+    output_lock,
+    report_interruption,
+    versions,
+    write_json,
+    write_text,
+)
+from coopdrake.experiments.robustness import draw_errors, spread
+from coopdrake.experiments.runner import DEFAULT_OUT, EXIT_FAILED, EXIT_PASSED
+from coopdrake.experiments.sweep import (
+    SWEEP_COMMANDS,
+    Sweep,
+    add_case,
+    add_engine_arguments,
+    check_engine_arguments,
+    derived_seed,
+    exit_code,
+    finished_records,
+    run_sweep,
+    with_values,
+    write_tables,
+)
+
+STUDY_KEYS = ("strategies", "scenarios", "trials", "seed")
+SCENARIO_KEYS = ("command", "scenario", "overrides")
+#: The columns of comparison.csv before the metrics.
+CASE_COLUMNS = ("strategy", "scenario", "trial", "allocation", "command")
+
+
+@dataclass
+class StudyScenario:
+    """One scenario entry of a study: a command, its base scenario (loaded
+    from the file, or the default Sec. V beam) and overrides."""
+
+    name: str
+    command: str
+    base: Scenario
+    overrides: dict
+
+
+@dataclass
+class Study:
+    """A loaded study: its strategies (name -> allocation config), scenarios,
+    trials and seed, and the sweep of its cases."""
+
+    text: str
+    strategies: dict
+    scenarios: list[StudyScenario]
+    trials: int
+    seed: int
+    sweep: Sweep
+
+
+def load_study(path: Path, *, trials: int | None = None, seed: int | None = None):
+    """Reads a study file and expands it into resolved cases (a Study).
+
+    ``trials`` and ``seed`` replace the file's when given.
+
+    Raises:
+        ValueError: one line naming the file, the field and the rule.
+    """
+    path = Path(path)
+    try:
+        text, node = read_file(path)
+        study = _checked_study(node, text, path.resolve().parent, trials, seed)
+        study.sweep = study_sweep(study)
+        return study
+    except yaml.YAMLError as error:
+        message = yaml_error_message(error)
+        raise ValueError(f"study file {path}: malformed YAML: {message}") from error
+    except ValueError as error:
+        message = " ".join(str(error).split())
+        raise ValueError(f"study file {path}: {message}") from error
+
+
+def _checked_study(node, text: str, folder: Path, trials, seed) -> Study:
+    unknown = [key.value for key, _ in node.value if key.value not in STUDY_KEYS]
+    if unknown:
+        raise ValueError(
+            f"unknown keys {unknown} (the keys of a study are {', '.join(STUDY_KEYS)})"
+        )
+    plain = {
+        key.value: yaml.safe_load(to_text(value))
+        for key, value in node.value
+        if key.value != "strategies"
+    }
+    trials = plain.get("trials", 8) if trials is None else trials
+    seed = plain.get("seed", 0) if seed is None else seed
+    for name, value in (("trials", trials), ("seed", seed)):
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+            raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+    strategies = _strategies(mapping_get(node, "strategies"))
+    scenarios = [
+        _study_scenario(name, entry, folder)
+        for name, entry in _mapping(plain.get("scenarios"), "scenarios").items()
+    ]
+    return Study(text, strategies, scenarios, trials, seed, sweep=None)
+
+
+def _mapping(value, name: str) -> dict:
+    if not (isinstance(value, dict) and value):
+        raise ValueError(f"{name} must be a non-empty mapping of names to entries")
+    return value
+
+
+def _strategies(node) -> dict:
+    """name -> allocation config, each typed as the scenario's ``allocation``
+    (a tagged union: ``!WeightedInverse {}``, ``!LimitQP {...}``)."""
+    if not (isinstance(node, yaml.MappingNode) and node.value):
+        raise ValueError(
+            "strategies must be a non-empty mapping of names to"
+            " allocation blocks (!WeightedInverse {}, ...)"
+        )
+    strategies = {}
+    for key, value in node.value:
+        if value.tag in ("tag:yaml.org,2002:map", "tag:yaml.org,2002:null"):
+            raise ValueError(
+                f"strategies.{key.value}: needs a strategy tag (!WeightedInverse,"
+                " !DynamicNullSpace, !MoorePenrose, !LimitQP, !MinimumEffort,"
+                " !Custom)"
+            )
+        block = yaml.MappingNode("tag:yaml.org,2002:map", [])
+        block.value.append(
+            (yaml.ScalarNode("tag:yaml.org,2002:str", "allocation"), value)
+        )
+        try:
+            strategies[key.value] = load_typed(Scenario, block).allocation
+        except ValueError as error:
+            raise ValueError(f"strategies.{key.value}: {error}") from error
+    return strategies
+
+
+def _study_scenario(name: str, entry, folder: Path) -> StudyScenario:
+    where = f"scenarios.{name}"
+    if not isinstance(entry, dict):
+        raise ValueError(f"{where} must be a mapping of {', '.join(SCENARIO_KEYS)}")
+    unknown = sorted(set(entry) - set(SCENARIO_KEYS))
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown keys {unknown} (known: {', '.join(SCENARIO_KEYS)})"
+        )
+    command = entry.get("command")
+    if command not in SWEEP_COMMANDS:
+        raise ValueError(
+            f"{where}.command must be one of {', '.join(SWEEP_COMMANDS)} (the"
+            f" welded-grasp commands that take an allocation strategy), got"
+            f" {command!r}"
+        )
+    base = Scenario()
+    if entry.get("scenario") is not None:
+        base = load_scenario(folder / str(entry["scenario"]))
+    if base.contact is not None:
+        raise ValueError(
+            f"{where}: the scenario has point contacts (contact:), whose hold"
+            " forces come from the friction cones, not from an allocation strategy"
+        )
+    overrides = entry.get("overrides") or {}
+    if not isinstance(overrides, dict):
+        raise ValueError(f"{where}.overrides must map dotted paths to values")
+    return StudyScenario(name, command, base, overrides)
+
+
+def with_strategy(base: Scenario, strategy) -> Scenario:
+    """``base`` allocating with ``strategy`` instead of its own allocation."""
+    return dataclasses.replace(
+        base, allocation=strategy, beta=None, lam=[], dynamic_allocation=None
+    )
+
+
+def case_scenario(entry: StudyScenario, strategy, errors) -> Scenario:
+    """The scenario of one case: the strategy, then the command, then the
+    overrides and the trial's errors; configuration limits monitored when
+    the strategy takes none."""
+    scenario = with_strategy(entry.base, strategy)
+    ((_, scenario),) = EXPERIMENTS[entry.command].cases(scenario, None)
+    scenario = with_values(scenario, entry.overrides, f"scenarios.{entry.name}")
+    if limits_config(scenario) is None:
+        scenario = dataclasses.replace(scenario, monitored_limits=ConfigurationLimits())
+    return dataclasses.replace(scenario, errors=errors)
+
+
+def trial_errors(study: Study, scenario_index: int, trial: int):
+    """The errors of one trial of one scenario, the same for every strategy:
+    none for trial 0, else drawn with the seed (study seed, scenario, trial)."""
+    entry = study.scenarios[scenario_index]
+    if trial == 0:
+        return dataclasses.replace(entry.base.errors, arms=[], object_mass=0.0)
+    trial_seed = derived_seed(study.seed, scenario_index, trial)
+    return draw_errors(entry.base, np.random.default_rng(trial_seed), trial_seed)
+
+
+def study_sweep(study: Study) -> Sweep:
+    """Every (strategy, scenario, trial) as one case of a sweep."""
+    sweep = Sweep("compare", study.text, ["strategy", "scenario", "trial"], [])
+    sweep.measure = measure_case
+    known = {}
+    for index, entry in enumerate(study.scenarios):
+        for trial in range(study.trials + 1):
+            errors = trial_errors(study, index, trial)
+            for name, strategy in study.strategies.items():
+                where = f"strategy {name}, scenario {entry.name}, trial {trial}"
+                scenario = case_scenario(entry, strategy, errors)
+                values = {"strategy": name, "scenario": entry.name, "trial": trial}
+                values |= {"command": entry.command}
+                seed = derived_seed(study.seed, index, trial)
+                add_case(sweep, scenario, values, seed, where, known=known)
+    return sweep
+
+
+def measure_case(stack, result) -> dict:
+    """The metrics of one finished case (runs in the worker)."""
+    arms = stack.cooperative.arms
+    metrics = case_metrics(
+        stack.scenario,
+        result.log,
+        [arm.name for arm in arms],
+        [arm.controller_plant.GetEffortUpperLimits() for arm in arms],
+    )
+    return {name: float(value) for name, value in metrics.items()}
+
+
+# Reports.
+
+
+def comparison_rows(records: list[dict]) -> list[dict]:
+    """One row per finished case: the case's place, each metric, outcome."""
+    names = list(METRICS)
+    extra = sorted(
+        {
+            name
+            for record in records
+            if record["summary"]
+            for name in record["summary"]["metrics"]
+            if name not in METRICS
+        }
+    )
+    rows = []
+    for record in records:
+        summary = record["summary"] or {}
+        metrics = summary.get("metrics", {})
+        row = {
+            key: record["values"][key] for key in CASE_COLUMNS if key != "allocation"
+        }
+        row["allocation"] = summary.get("allocation")
+        for name in names + extra:
+            row[name] = metrics.get(name, math.nan)
+        row["checks_passed"] = record["passed"]
+        row["case_id"] = record["case_id"]
+        row["wall_seconds"] = record["wall_seconds"]
+        row["error"] = record["error"]
+        rows.append({key: row[key] for key in (*CASE_COLUMNS, *row) if key in row})
+    return rows
+
+
+def problems(rows: list[dict]) -> list[str]:
+    """One line per case that raised or has a non-finite metric."""
+    lines = []
+    for row in rows:
+        where = f"{row['strategy']} on {row['scenario']}, trial {row['trial']}"
+        if row["error"]:
+            lines.append(f"{where}: raised {row['error']}")
+            continue
+        bad = [name for name in METRICS if not math.isfinite(row[name])]
+        if bad:
+            lines.append(f"{where}: non-finite {', '.join(bad)}")
+    return lines
+
+
+def _cell(values: list[float], ideal: float | None) -> str:
+    text = "–" if ideal is None else f"{ideal:.4g}"
+    if values:
+        band = spread(values)
+        text += f" · {band['median']:.4g} [{band['p5']:.4g}, {band['p95']:.4g}]"
+    return text
+
+
+def comparison_table(rows: list[dict], study: Study) -> str:
+    """comparison.md: per scenario, a row per strategy; each cell the ideal
+    value, then the median [5 %, 95 %] over the trials with errors."""
+    lines = [
+        "# Allocation strategies compared",
+        "",
+        f"{len(study.strategies)} strategies, {len(study.scenarios)} scenarios,"
+        f" trial 0 ideal and {study.trials} error draws each (seed {study.seed}).",
+        "Each cell: ideal · median [5 %, 95 %] over the draws.",
+    ]
+    header = "| strategy | " + " | ".join(METRICS) + " |"
+    units = "| | " + " | ".join(unit or "–" for unit in METRICS.values()) + " |"
+    for entry in study.scenarios:
+        lines += ["", f"## {entry.name} ({entry.command})", "", header, units]
+        lines.append("|---" * (len(METRICS) + 1) + "|")
+        for strategy in study.strategies:
+            mine = [
+                r for r in rows
+                if r["scenario"] == entry.name and r["strategy"] == strategy
+                and not r["error"]
+            ]  # fmt: skip
+            cells = []
+            for metric in METRICS:
+                ideal = [r[metric] for r in mine if r["trial"] == 0]
+                drawn = [r[metric] for r in mine if r["trial"] > 0]
+                cells.append(_cell(drawn, ideal[0] if ideal else None))
+            lines.append(f"| {strategy} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_metric(rows: list[dict], study: Study, metric: str, path: Path) -> None:
+    """Per scenario, the strategies side by side: box plots of ``metric``
+    over the trials with errors, the ideal run as a cross."""
+    from coopdrake.experiments.sweep_plots import _pyplot, _save
+
+    plt = _pyplot()
+    count = len(study.scenarios)
+    figure, axes = plt.subplots(1, count, figsize=(4.0 * count, 3.8), squeeze=False)
+    names = list(study.strategies)
+    for ax, entry in zip(axes[0], study.scenarios, strict=True):
+        mine = [r for r in rows if r["scenario"] == entry.name and not r["error"]]
+        drawn = [
+            [r[metric] for r in mine if r["strategy"] == s and r["trial"] > 0]
+            for s in names
+        ]
+        if any(drawn):
+            ax.boxplot(drawn, positions=range(1, len(names) + 1))
+        for position, strategy in enumerate(names, start=1):
+            ideal = [
+                r[metric] for r in mine if r["strategy"] == strategy and r["trial"] == 0
+            ]
+            ax.plot(
+                [position] * len(ideal),
+                ideal,
+                "rx",
+                label="ideal" if position == 1 else None,
+            )
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=30, fontsize=8)
+        ax.set_title(f"{entry.name} ({entry.command})", fontsize=10)
+        unit = METRICS.get(metric, "")
+        ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
+        ax.grid(True, alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    figure.tight_layout()
+    _save(plt, figure, path)
+
+
+def finish_study(study: Study, out_dir: Path, *, interrupted: str | None) -> dict:
+    """comparison.md/.csv/.parquet, plots/ and study.json from cases/."""
+    records = finished_records(study.sweep, out_dir)
+    rows = comparison_rows(records)
+    write_tables(rows, out_dir, name="comparison")
+    write_text(out_dir / "comparison.md", comparison_table(rows, study))
+    if rows:
+        (out_dir / "plots").mkdir(parents=True, exist_ok=True)
+        for metric in METRICS:
+            plot_metric(rows, study, metric, out_dir / "plots" / f"{metric}.png")
+    lines = problems(rows)
+    summary = {
+        "command": "compare",
+        "versions": versions(),
+        "study": study.text,
+        "strategies": {
+            name: f"!{type(config).__name__}"
+            for name, config in study.strategies.items()
+        },
+        "scenarios": {e.name: e.command for e in study.scenarios},
+        "trials": study.trials,
+        "seed": study.seed,
+        "cases": len(study.sweep.cases),
+        "finished": len(records),
+        "failed": len(lines),
+        "errors": sum(bool(row["error"]) for row in rows),
+        "problems": lines,
+        "retried": sum(record.get("attempts", 1) > 1 for record in records),
+        "interrupted": interrupted is not None,
+        "signal": interrupted,
+        "passed": not interrupted and len(records) == len(study.sweep.cases)
+        and not lines,
+    }  # fmt: skip
+    write_json(out_dir / "study.json", summary)
+    return summary
+
+
+# The command.
+
+
+def add_compare_arguments(commands, *, formatter_class):
+    """The ``compare`` subcommand; returns its parser."""
+    compare = commands.add_parser(
+        "compare",
+        help="allocation strategies side by side on shared scenarios, ideal and"
+        " with errors",
+        description="Runs every (strategy, scenario, trial) of a study file (see"
+        " experiments/compare.py) on the sweep engine and writes one table.",
+        formatter_class=formatter_class,
+    )
+    compare.add_argument("file", type=Path, metavar="STUDY.yaml", help="study file")
+    compare.add_argument(
+        "--trials",
+        type=int,
+        metavar="K",
+        help="error draws per case (default: the study's)",
+    )
+    compare.add_argument(
+        "--seed", type=int, metavar="S", help="seed of the draws (default: the study's)"
+    )
+    add_engine_arguments(compare, DEFAULT_OUT / "compare")
+    return compare
+
+
+def run_compare_command(arguments) -> int:
+    """The compare command: load, run on the sweep engine, report."""
+    security = check_engine_arguments(arguments)
+    for flag in ("trials", "seed"):
+        value = getattr(arguments, flag)
+        if value is not None and value < 0:
+            raise ValueError(f"--{flag} must be >= 0, got {value}")
+    study = load_study(arguments.file, trials=arguments.trials, seed=arguments.seed)
+    print(f"planning {len(study.sweep.cases):,} cases", flush=True)
+    check_writable(arguments.out)
+    with output_lock(arguments.out, "compare"):
+        summary = run_sweep(
+            study.sweep,
+            arguments.out,
+            workers=arguments.workers,
+            scheduler=arguments.scheduler,
+            security=security,
+            resume=arguments.resume,
+            finish=lambda sweep, out, interrupted: finish_study(
+                study, out, interrupted=interrupted
+            ),
+        )
+    print(
+        f"{summary['finished']} of {summary['cases']} cases finished;"
+        f" wrote {arguments.out}/comparison.md"
+    )
+    for line in summary["problems"]:
+        print(f"coopdrake: {line}", file=sys.stderr)
+    report_interruption(summary)
+    if summary["interrupted"]:
+        return exit_code(summary)
+    return EXIT_PASSED if summary["passed"] else EXIT_FAILED

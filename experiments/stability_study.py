@@ -1,0 +1,301 @@
+"""``coopdrake stability``: how fast may a limit fall? The rate bound of
+``systems/limit_rate_bound.py`` against simulations of the allocator
+subsystem, the global convexity certificate, and today's local checks.
+
+The case is the scenario's capacity drop (``commands.capacity_drop_scenario``:
+by default arm 2's f_z limit from 40 N to 12 N, the Sec. V beam at rest),
+the drop made a linear ramp. For each gain K (N/s): the derived bound, and
+the measured boundary (the smallest fall rate whose peak |h_k| / hbar_k
+exceeds 1 + eps, bisected to 5 %), and the peak ratio at each of the given
+rates (default: nine from a quarter to four times the bound). The gains run
+as tasks on the sweep engine (``--workers``).
+
+Outputs: ``stability.md``, ``stability.json`` (per gain ``{"K", "rate_bound",
+"measured_boundary", ...}``, rates in N/s) and ``stability.png`` (peak ratio
+against fall rate per K, the bounds drawn). Exit 0 when every check holds,
+1 when a bound and its simulations disagree by more than 25 %, the
+certificate finds a negative curvature, or a local check fails.
+"""
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from coopdrake.analysis.limit_ramps import (
+    RampCase,
+    hessian_certificate,
+    measured_boundary,
+    predicted_boundary,
+    ramp_peak,
+)
+from coopdrake.analysis.stability import check_stability
+from coopdrake.diagrams.cooperative_plant import object_grasp_points, object_mass
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import Scenario, load_scenario
+from coopdrake.experiments.commands import capacity_drop_scenario
+from coopdrake.experiments.outputs import (
+    check_writable,
+    output_lock,
+    versions,
+    write_json,
+    write_text,
+)
+from coopdrake.experiments.runner import DEFAULT_OUT, EXIT_FAILED, EXIT_PASSED
+from coopdrake.experiments.sweep import (
+    _default_workers,
+    add_engine_arguments,
+    check_engine_arguments,
+    dask_map,
+)
+
+#: Gains of the study unless --gains says otherwise, N/s.
+DEFAULT_GAINS = (25.0, 100.0, 400.0)
+#: A bound and its measured boundary agree when within this fraction.
+AGREEMENT = 0.25
+#: The certificate: (arms, samples) and the most negative relative curvature.
+CERTIFICATE_SAMPLES = ((2, 1000), (3, 1000))
+CERTIFICATE_TOLERANCE = 1e-9
+AXES = ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z")
+GRAVITY_W = np.array([0.0, 0.0, -9.81])
+
+
+def ramp_case(base: Scenario) -> tuple[RampCase, float]:
+    """The scenario's capacity drop as a ramp case (its first limit change)
+    and the scenario's own gain K."""
+    scenario = resolve_scenario(capacity_drop_scenario(base))
+    dynamic = scenario.dynamic_allocation
+    limits = dynamic.limits
+    if not getattr(limits, "limit_changes", None):
+        raise ValueError(
+            "stability needs scripted limits with a limit change"
+            " (dynamic_allocation.limits: !ScriptedLimits)"
+        )
+    change = limits.limit_changes[0]
+    index = 6 * (change.arm - 1) + AXES.index(change.axis)
+    initial = np.array(limits.initial_limits, dtype=float)
+    if not change.value < initial[index]:
+        raise ValueError(
+            f"the limit change must lower limit {index} ({initial[index]:g}), got"
+            f" {change.value:g}"
+        )
+    R_WO = scenario.X_WO.GetDeterministicValue().rotation()
+    weight_O = R_WO.inverse().multiply(-object_mass(scenario) * GRAVITY_W)
+    case = RampCase(
+        p_OGs_O=object_grasp_points(scenario),
+        beta=tuple(scenario.beta),
+        F_O=np.r_[weight_O, np.zeros(3)],
+        initial_limits=initial,
+        index=index,
+        final_limit=float(change.value),
+        epsilon=dynamic.epsilon,
+    )
+    return case, dynamic.K
+
+
+def case_to_json(case: RampCase) -> dict:
+    return {
+        key: value.tolist() if isinstance(value, np.ndarray) else value
+        for key, value in dataclasses.asdict(case).items()
+    }
+
+
+def case_from_json(data: dict) -> RampCase:
+    arrays = {"p_OGs_O", "F_O", "initial_limits"}
+    return RampCase(
+        **{k: np.array(v) if k in arrays else v for k, v in data.items()}
+        | {"beta": tuple(data["beta"])}
+    )
+
+
+def gain_task(case_json: dict, K: float, rates: list | None) -> dict:
+    """One gain's bound, measured boundary and peak ratios (runs in a
+    worker; plain data in and out)."""
+    case = case_from_json(case_json)
+    bound = predicted_boundary(case, K)
+    found = measured_boundary(case, K, bound)
+    points = rates or list(bound * np.geomspace(0.25, 4.0, 9))
+    error = found["boundary"] / bound - 1.0
+    return {
+        "K": K,
+        "rate_bound": bound,
+        "measured_boundary": found["boundary"],
+        "bracket": [found["low"], found["high"]],
+        "relative_error": error,
+        "agrees": abs(error) <= AGREEMENT,
+        "bisection_runs": len(found["runs"]),
+        "points": [ramp_peak(case, K, rate) for rate in points],
+    }
+
+
+def run_gains(case: RampCase, gains, rates, *, workers, scheduler, security):
+    """gain_task of every gain: in this process with one worker, else on
+    Dask; in the order of ``gains``."""
+    tasks = {f"gain-{K:g}": (case_to_json(case), K, rates) for K in gains}
+    if (workers or _default_workers()) == 1 and scheduler is None:
+        return [gain_task(*arguments) for arguments in tasks.values()]
+    results = {}
+    for key, result, _ in dask_map(
+        gain_task, tasks, workers=workers or _default_workers(),
+        scheduler=scheduler, security=security,
+    ):  # fmt: skip
+        if isinstance(result, Exception):
+            raise result
+        results[key] = result
+    return [results[key] for key in tasks]
+
+
+def local_checks(case: RampCase, K: float) -> dict:
+    """Today's checks at the final limits (``analysis/stability.py``)."""
+    limits = case.initial_limits.copy()
+    limits[case.index] = case.final_limit
+    report = check_stability(
+        case.p_OGs_O, list(case.beta), case.F_O, limits, K=K, epsilon=case.epsilon
+    )
+    return {"K": K, "stable": report.is_stable, "report": report.format()}
+
+
+def format_report(result: dict) -> str:
+    case = result["case"]
+    lines = [
+        "# Stability of the dynamic allocator",
+        "",
+        f"Limit {case['index']} falls linearly from"
+        f" {case['initial_limits'][case['index']]:g} to {case['final_limit']:g}"
+        f" (eps = {case['epsilon']:g}); boundary: the smallest fall rate whose"
+        " peak |h_k| / hbar_k exceeds 1 + eps (bisected to 5 %).",
+        "",
+        "| K (N/s) | bound (N/s) | measured boundary (N/s) | measured / bound |"
+        " agrees (25 %) |",
+        "|---|---|---|---|---|",
+    ]
+    for gain in result["gains"]:
+        lines.append(
+            f"| {gain['K']:g} | {gain['rate_bound']:.1f} |"
+            f" {gain['measured_boundary']:.1f} |"
+            f" {1.0 + gain['relative_error']:.3f} |"
+            f" {'yes' if gain['agrees'] else 'no'} |"
+        )
+    lines += ["", "Convexity of w -> phi(h + G_perp w), the global certificate:"]
+    lines.append("")
+    for check in result["certificate"]:
+        lines.append(
+            f"- {check['arms']} arms, {check['samples']} sampled states: smallest"
+            f" relative Hessian eigenvalue {check['min_relative_eigenvalue']:.2e}"
+            f" ({'holds' if check['holds'] else 'FAILS'})"
+        )
+    local = result["local"]
+    lines += ["", f"Local checks at the final limits, K = {local['K']:g}:", "", "```"]
+    lines += [local["report"], "```"]
+    return "\n".join(lines) + "\n"
+
+
+def plot_study(result: dict, path: Path) -> None:
+    """Peak ratio against fall rate per K, the bounds as dashed lines."""
+    from coopdrake.experiments.sweep_plots import _pyplot, _save
+
+    plt = _pyplot()
+    figure, ax = plt.subplots(figsize=(7.0, 4.2))
+    for gain in result["gains"]:
+        points = sorted(gain["points"], key=lambda point: point["rate"])
+        (line,) = ax.semilogx(
+            [p["rate"] for p in points], [p["peak_ratio"] for p in points], "o-",
+            label=f"K = {gain['K']:g} N/s",
+        )  # fmt: skip
+        ax.axvline(gain["rate_bound"], color=line.get_color(), linestyle="--")
+    epsilon = result["case"]["epsilon"]
+    ax.axhline(1.0 + epsilon, color="k", linewidth=0.8, label="1 + eps")
+    ax.set_xlabel("limit fall rate (N/s)")
+    ax.set_ylabel("peak |h_k| / hbar_k (allocated, O frame)")
+    ax.set_title("Allocation against a falling limit; dashed: derived bounds")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    _save(plt, figure, path)
+
+
+def check_numbers(values, flag: str) -> list[float] | None:
+    """The values of ``flag`` (None: not given), each finite and > 0."""
+    if values is None:
+        return None
+    for value in values:
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{flag} must be finite and > 0, got {value:g}")
+    return [float(value) for value in values]
+
+
+def add_stability_arguments(commands, *, formatter_class):
+    """The ``stability`` subcommand; returns its parser."""
+    stability = commands.add_parser(
+        "stability",
+        help="how fast a limit may fall: the derived rate bound against"
+        " simulations, and the convexity certificate",
+        description="Ramps the scenario's capacity drop at many rates on the"
+        " allocator subsystem, compares the smallest rate that overloads the"
+        " arm with the derived bound per gain, and checks the convexity of phi.",
+        formatter_class=formatter_class,
+    )
+    stability.add_argument(
+        "--scenario", type=Path, metavar="FILE",
+        help="scenario YAML file whose capacity drop is ramped (default: the"
+        " Sec. V beam, arm 2's f_z limit 40 -> 12 N)",
+    )  # fmt: skip
+    stability.add_argument(
+        "--gains", type=float, nargs="+", metavar="K",
+        help="allocator gains, N/s (default:"
+        f" {' '.join(f'{gain:g}' for gain in DEFAULT_GAINS)})",
+    )  # fmt: skip
+    stability.add_argument(
+        "--rates", type=float, nargs="+", metavar="R",
+        help="fall rates to plot for every gain, N/s (default: nine from 1/4 to"
+        " 4 times each gain's bound)",
+    )  # fmt: skip
+    add_engine_arguments(stability, DEFAULT_OUT / "stability")
+    return stability
+
+
+def run_stability_command(arguments) -> int:
+    """The stability command: plan, run, report; the exit code."""
+    security = check_engine_arguments(arguments)
+    gains = check_numbers(arguments.gains, "--gains") or list(DEFAULT_GAINS)
+    rates = check_numbers(arguments.rates, "--rates")
+    base = (
+        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
+    )
+    case, scenario_K = ramp_case(base)
+    check_writable(arguments.out)
+    with output_lock(arguments.out, "stability"):
+        gain_results = run_gains(
+            case, gains, rates, workers=arguments.workers,
+            scheduler=arguments.scheduler, security=security,
+        )  # fmt: skip
+        certificate = [
+            hessian_certificate(arms, samples) for arms, samples in CERTIFICATE_SAMPLES
+        ]
+        for check in certificate:
+            check["holds"] = check["min_relative_eigenvalue"] >= -CERTIFICATE_TOLERANCE
+        local = local_checks(case, scenario_K)
+        result = {
+            "command": "stability",
+            "versions": versions(),
+            "case": case_to_json(case),
+            "gains": gain_results,
+            "certificate": certificate,
+            "local": local,
+        }
+        result["passed"] = (
+            all(gain["agrees"] for gain in gain_results)
+            and all(check["holds"] for check in certificate)
+            and local["stable"]
+        )
+        arguments.out.mkdir(parents=True, exist_ok=True)
+        write_json(arguments.out / "stability.json", result)
+        text = format_report(result)
+        write_text(arguments.out / "stability.md", text)
+        plot_study(result, arguments.out / "stability.png")
+    print(text)
+    if not result["passed"]:
+        print("coopdrake: the stability checks failed (stability.md)", file=sys.stderr)
+    return EXIT_PASSED if result["passed"] else EXIT_FAILED

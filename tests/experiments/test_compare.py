@@ -1,0 +1,193 @@
+"""``coopdrake compare``: the strategies' physics in the ideal rows, paired
+error draws, repeatable tables (to the bit, on 1 or 2 workers), bad study
+files, and a study that fails only when a case cannot be measured."""
+
+import json
+import math
+
+import pyarrow.parquet as pq
+import pytest
+
+from coopdrake.diagrams.scenario import load_scenario
+from coopdrake.experiments.checks import limits_config
+from coopdrake.experiments.cli import main
+from coopdrake.experiments.compare import load_study
+from coopdrake.experiments.metrics import METRICS
+
+STRATEGIES = """strategies:
+  zero_offset: !WeightedInverse {}
+  moore_penrose: !MoorePenrose {}
+  dynamic: !DynamicNullSpace {}
+  qp: !LimitQP {}
+  minimum_effort: !MinimumEffort {}
+"""
+#: The capacity drop, short: the limit falls at 1 s, settles by 1.5 s.
+DROP = """scenarios:
+  drop: {command: capacity-drop, overrides: {duration: 2.0, log_period: 0.02}}
+"""
+
+
+def write_study(tmp_path, text: str, name: str = "study.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def rows_by_case(out) -> dict:
+    table = pq.read_table(out / "comparison.parquet").to_pylist()
+    return {(row["strategy"], row["scenario"], row["trial"]): row for row in table}
+
+
+@pytest.fixture(scope="module")
+def drop_study(tmp_path_factory):
+    """Every strategy through the capacity drop, ideal and one error draw."""
+    folder = tmp_path_factory.mktemp("compare")
+    study = write_study(folder, STRATEGIES + DROP + "trials: 1\nseed: 3\n")
+    out = folder / "out"
+    code = main(["compare", str(study), "--workers", "1", "--out", str(out)])
+    return code, out
+
+
+def test_the_ideal_rows_show_each_strategy_s_physics(drop_study):
+    code, out = drop_study
+    assert code == 0
+    rows = rows_by_case(out)
+    ideal = {strategy: rows[(strategy, "drop", 0)] for strategy, _, _ in rows}
+    # Limits ignored: the dropped 12 N limit is exceeded by the static share.
+    for strategy in ("zero_offset", "moore_penrose"):
+        assert ideal[strategy]["limit_ratio_settled"] >= 1.3
+        assert ideal[strategy]["time_over_limit_s"] > 0.4
+    assert ideal["dynamic"]["limit_ratio_settled"] <= 1.05
+    assert ideal["qp"]["limit_ratio_settled"] <= 1.0 + 1e-6
+    assert ideal["qp"]["qp_infeasible_s"] == 0.0
+    efforts = {strategy: row["effort_at_rest"] for strategy, row in ideal.items()}
+    assert min(efforts, key=efforts.get) == "minimum_effort"
+    # The zero-offset weights leave no internal force (eq. (12)); the
+    # null-space allocation moves load between the arms through one.
+    assert ideal["zero_offset"]["internal_force_N"] < 1e-3
+    assert ideal["dynamic"]["internal_force_N"] > 1.0
+    assert ideal["zero_offset"]["allocation"] == "WeightedInverse"
+    for row in rows.values():
+        assert all(math.isfinite(row[name]) for name in METRICS)
+        assert row["error"] == ""
+
+
+def test_the_study_writes_its_table_csv_plots_and_record(drop_study):
+    _, out = drop_study
+    table = (out / "comparison.md").read_text()
+    assert "## drop (capacity-drop)" in table
+    assert table.count("| zero_offset |") == 1
+    header = (out / "comparison.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["strategy", "scenario", "trial", "allocation", "command"]
+    assert set(METRICS) <= set(header)
+    assert {p.name for p in (out / "plots").glob("*.png")} == {
+        f"{name}.png" for name in METRICS
+    }
+    record = json.loads((out / "study.json").read_text())
+    assert record["cases"] == record["finished"] == 10
+    assert record["passed"] and record["problems"] == []
+    assert record["strategies"]["qp"] == "!LimitQP"
+    assert "drake" in record["versions"]
+
+
+def test_a_rerun_on_two_workers_gives_the_same_table_to_the_bit(tmp_path, drop_study):
+    _, first = drop_study
+    subset = """strategies:
+  zero_offset: !WeightedInverse {}
+  dynamic: !DynamicNullSpace {}
+"""
+    study = write_study(tmp_path, subset + DROP + "trials: 1\nseed: 3\n")
+    out = tmp_path / "out"
+    assert main(["compare", str(study), "--workers", "2", "--out", str(out)]) == 0
+    again, before = rows_by_case(out), rows_by_case(first)
+    assert len(again) == 4
+    for key, row in again.items():
+        assert row["case_id"] == before[key]["case_id"]
+        for name in METRICS:
+            assert row[name] == before[key][name], (key, name)
+
+
+def test_every_strategy_of_a_trial_meets_the_same_errors(tmp_path):
+    study = write_study(
+        tmp_path,
+        STRATEGIES
+        + DROP.replace("drop:", "beam: {command: hold}\n  drop:")
+        + "trials: 2\nseed: 5\n",
+    )
+    loaded = load_study(study)
+    errors = {}
+    for case in loaded.sweep.cases:
+        scenario = load_scenario(data=case.scenario_yaml)
+        # Every case reports limit ratios: monitored when not taken.
+        assert limits_config(scenario) is not None
+        key = (case.values["scenario"], case.values["trial"])
+        errors.setdefault(key, []).append(scenario.errors)
+    assert len(errors) == 6 and all(len(e) == 5 for e in errors.values())
+    for (_, trial), drawn in errors.items():
+        assert all(e == drawn[0] for e in drawn[1:])  # paired
+        assert (drawn[0].arms == []) == (trial == 0)
+    assert errors[("drop", 1)][0] != errors[("drop", 2)][0]
+    assert errors[("drop", 1)][0] != errors[("beam", 1)][0]
+    grasp = errors[("drop", 1)][0].arms[0].grasp_position
+    assert 0.0 < max(map(abs, grasp)) < 5 * 0.002  # sigma 2 mm
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            STRATEGIES + "scenarios:\n  x: {command: fly}\n",
+            "scenarios.x.command must be",
+        ),
+        (
+            STRATEGIES + "scenarios:\n  x: {command: squeeze-box}\n",
+            "scenarios.x.command must be one of hold",
+        ),
+        ("strategies: {}\n" + DROP, "strategies must be a non-empty mapping"),
+        (STRATEGIES + DROP + "trials: -1\n", "trials must be a whole number >= 0"),
+        (STRATEGIES + "scenarios: {}\n", "scenarios must be a non-empty mapping"),
+        (
+            "strategies:\n  plain: {beta: [0.5, 0.5]}\n" + DROP,
+            "strategies.plain: needs",
+        ),
+        ("strategies:\n  x: !Fancy {}\n" + DROP, "unknown tag !Fancy"),
+        (STRATEGIES + DROP + "trails: 2\n", "unknown keys ['trails']"),
+        (
+            "strategies:\n  w: !WeightedInverse {beta: [0.2, 0.3, 0.5]}\n" + DROP,
+            "strategy w, scenario drop, trial 0",
+        ),
+        (
+            STRATEGIES + "scenarios:\n  x: {command: hold, scenario: grip.yaml}\n",
+            "point contacts",
+        ),
+    ],
+)
+def test_a_bad_study_exits_2_with_one_line(tmp_path, capsys, text, message):
+    (tmp_path / "grip.yaml").write_text("contact: {}\n")
+    study = write_study(tmp_path, text)
+    assert main(["compare", str(study), "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err
+    assert message in error and error.count("\n") == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_negative_trials_on_the_command_line_exit_2(tmp_path, capsys):
+    study = write_study(tmp_path, STRATEGIES + DROP)
+    assert main(["compare", str(study), "--trials", "-2"]) == 2
+    assert "--trials must be >= 0" in capsys.readouterr().err
+
+
+def test_a_case_that_cannot_be_measured_fails_the_study_naming_it(tmp_path, capsys):
+    # Ends at 1.2 s, before the dropped limit may have settled (1.5 s).
+    text = """strategies:
+  zero_offset: !WeightedInverse {}
+scenarios:
+  short: {command: capacity-drop, overrides: {duration: 1.2, log_period: 0.02}}
+trials: 0
+"""
+    study = write_study(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["compare", str(study), "--workers", "1", "--out", str(out)]) == 1
+    error = capsys.readouterr().err
+    assert "zero_offset on short, trial 0: non-finite limit_ratio_settled" in error
+    assert json.loads((out / "study.json").read_text())["failed"] == 1
