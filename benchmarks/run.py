@@ -731,7 +731,8 @@ def case_build(quick: bool) -> dict:
 
 def study_throughput(quick: bool) -> dict:
     """Simulated seconds per wall second of a comparison study (two
-    strategies through the capacity drop, ideal and one error draw) on 1
+    strategies through the capacity drop, ideal and, unless quick, one error
+    draw) on 1
     and 2 workers, each from a cold start (the local cluster's start-up
     included: what a user waits for)."""
     import tempfile
@@ -746,7 +747,7 @@ def study_throughput(quick: bool) -> dict:
         path.write_text(
             "strategies: {zero_offset: !WeightedInverse {}, qp: !LimitQP {}}\n"
             "scenarios: {drop: {command: capacity-drop, overrides:"
-            f" {{duration: {seconds}}}}}}}\ntrials: 1\n"
+            f" {{duration: {seconds}}}}}}}\ntrials: {0 if quick else 1}\n"
         )
         study = load_study(path)
         for workers in (1, 2):

@@ -118,6 +118,7 @@ def gain_task(case_json: dict, K: float, rates: list | None) -> dict:
     found = measured_boundary(case, K, bound)
     points = rates or list(bound * np.geomspace(0.25, 4.0, 9))
     error = found["boundary"] / bound - 1.0
+    # The bound errs high by ~2 % on the capacity drop (docs/stability.md).
     return {
         "K": K,
         "rate_bound": bound,
@@ -186,6 +187,18 @@ def format_report(result: dict) -> str:
             f" relative Hessian eigenvalue {check['min_relative_eigenvalue']:.2e}"
             f" ({'holds' if check['holds'] else 'FAILS'})"
         )
+    carry = result.get("carry")
+    if carry is not None:
+        lines += [
+            "",
+            f"Carry: the limit falls at up to {carry['largest_fall_rate']:.1f} N/s in"
+            f" the {carry['reference_duration']:g} s carry (peak ratio"
+            f" {carry['reference_peak_ratio']:.3f}); shortest carry within (1 + eps)"
+            f" hbar: predicted {carry['predicted_shortest_s']:.2f} s, measured"
+            f" {carry['measured_shortest_s']:.2f} s (bisected to 5 %; measured /"
+            f" predicted {1.0 + carry['relative_error']:.3f},"
+            f" {'agrees' if carry['agrees'] else 'DISAGREES'} within 25 %).",
+        ]
     local = result["local"]
     lines += ["", f"Local checks at the final limits, K = {local['K']:g}:", "", "```"]
     lines += [local["report"], "```"]
@@ -214,6 +227,147 @@ def plot_study(result: dict, path: Path) -> None:
     ax.legend(fontsize=8)
     figure.tight_layout()
     _save(plt, figure, path)
+
+
+# The carry: a limit that falls because the arm reaches out.
+
+
+#: Simulated seconds after the carry (the ratio falls once the arm stops).
+CARRY_TAIL_S = 0.5
+
+
+def carry_scenario_at(base: Scenario, duration: float) -> Scenario:
+    """``base``'s carry lasting ``duration`` s, the run ending CARRY_TAIL_S
+    after it."""
+    carry = base.carry
+    return resolve_scenario(
+        dataclasses.replace(
+            base,
+            carry=dataclasses.replace(carry, duration=duration),
+            duration=carry.start + duration + CARRY_TAIL_S,
+        )
+    )
+
+
+def carry_task(scenario_yaml: str, duration: float) -> dict:
+    """One carry of ``duration`` s on the full stack (runs in a worker): the
+    weakening arm's f_z entry k, its peak allocated |h_k| / hbar_k from the
+    carry's start, and what the prediction needs from the run (the limit's
+    profile during the carry and the allocation at its start)."""
+    from coopdrake.experiments.checks import weakening_arm
+    from coopdrake.experiments.runner import simulate_case
+
+    scenario = carry_scenario_at(load_scenario(data=scenario_yaml), duration)
+    _, result = simulate_case(scenario, name="carry")
+    log, start = result.log, scenario.carry.start
+    arm = weakening_arm(log, log["time"] >= scenario.time_step)
+    if arm is None:
+        raise ValueError("no arm's f_z limit falls by a tenth in the carry")
+    k = 6 * arm + 2
+    moving = log["time"] >= start - 1e-9
+    ratio = np.abs(log["arm_wrenches"][moving, k]) / log["wrench_limits"][moving, k]
+    first = int(np.argmax(moving))
+    during = moving & (log["time"] <= start + duration + 1e-9)
+    return {
+        "duration": duration,
+        "index": k,
+        "peak_ratio": float(ratio.max()),
+        "times": log["time"][during].tolist(),
+        "limits": log["wrench_limits"][during, k].tolist(),
+        "h_tilde_start": log["arm_wrenches"][first].tolist(),
+        "limits_start": log["wrench_limits"][first].tolist(),
+    }
+
+
+def predicted_shortest_carry(scenario: Scenario, run: dict) -> float:
+    """The shortest carry duration (s) the bound allows, from one run's
+    logged limit profile (``slowest_overload_stretch`` times its duration)."""
+    from coopdrake.systems.dynamic_allocator import null_space_projector
+    from coopdrake.systems.limit_rate_bound import (
+        ramp_coefficients,
+        slowest_overload_stretch,
+    )
+
+    dynamic = scenario.dynamic_allocation
+    G_perp = null_space_projector(object_grasp_points(scenario), scenario.beta)
+    M_kk, c, rho0 = ramp_coefficients(
+        np.array(run["h_tilde_start"]), np.array(run["limits_start"]),
+        run["index"], G_perp, dynamic.K, dynamic.epsilon,
+    )  # fmt: skip
+    stretch = slowest_overload_stretch(
+        run["times"], run["limits"], M_kk, c, rho0, dynamic.epsilon
+    )
+    return stretch * run["duration"]
+
+
+def measured_shortest_carry(scenario: Scenario, guess: float, run_carry) -> dict:
+    """The shortest carry duration (s) whose peak ratio stays within 1 + eps,
+    bisected (geometrically) to 5 % from ``guess``; ``run_carry(duration)``
+    returns carry_task's result."""
+    bound = 1.0 + scenario.dynamic_allocation.epsilon
+    runs = []
+
+    def tracks(duration):
+        runs.append(run_carry(duration))
+        return runs[-1]["peak_ratio"] <= bound
+
+    fast, slow = guess / 1.5, guess * 1.5
+    while tracks(fast):
+        fast, slow = fast / 1.5, fast
+    while not tracks(slow):
+        fast, slow = slow, slow * 1.5
+    while slow / fast > 1.05:
+        middle = math.sqrt(fast * slow)
+        if tracks(middle):
+            slow = middle
+        else:
+            fast = middle
+    peaks = [{"duration": r["duration"], "peak_ratio": r["peak_ratio"]} for r in runs]
+    return {"shortest": math.sqrt(fast * slow), "fast": fast, "slow": slow,
+            "runs": peaks}  # fmt: skip
+
+
+def carry_study(base: Scenario) -> dict:
+    """The carry-speed consequence: predicted (from the logged fall of the
+    limit at the scenario's own duration) and measured shortest carry."""
+    if base.carry is None or base.dynamic_allocation is None:
+        raise ValueError(
+            "the carry scenario needs carry: and dynamic_allocation: blocks"
+        )
+    from coopdrake.diagrams.scenario import scenario_to_yaml
+
+    text = scenario_to_yaml(base)
+    reference = carry_task(text, base.carry.duration)
+    scenario = resolve_scenario(base)
+    predicted = predicted_shortest_carry(scenario, reference)
+    found = measured_shortest_carry(
+        scenario, predicted, lambda duration: carry_task(text, duration)
+    )
+    error = found["shortest"] / predicted - 1.0
+    return {
+        "reference_duration": base.carry.duration,
+        "reference_peak_ratio": reference["peak_ratio"],
+        "largest_fall_rate": float(
+            -np.min(np.gradient(reference["limits"], reference["times"]))
+        ),
+        "predicted_shortest_s": predicted,
+        "measured_shortest_s": found["shortest"],
+        "bracket_s": [found["fast"], found["slow"]],
+        "relative_error": error,
+        "agrees": abs(error) <= AGREEMENT,
+        "runs": found["runs"],
+    }
+
+
+def study_passed(result: dict) -> bool:
+    """Every bound agrees with its simulations, the certificate holds and
+    the local checks pass."""
+    return (
+        all(gain["agrees"] for gain in result["gains"])
+        and all(check["holds"] for check in result["certificate"])
+        and result["local"]["stable"]
+        and (result.get("carry") is None or result["carry"]["agrees"])
+    )
 
 
 def check_numbers(values, flag: str) -> list[float] | None:
@@ -252,6 +406,13 @@ def add_stability_arguments(commands, *, formatter_class):
         help="fall rates to plot for every gain, N/s (default: nine from 1/4 to"
         " 4 times each gain's bound)",
     )  # fmt: skip
+    stability.add_argument(
+        "--carry", type=Path, metavar="FILE",
+        help="also a carry scenario (carry: and dynamic_allocation: blocks)"
+        " whose limit falls as the arm reaches out: the shortest carry"
+        " duration the bound predicts against the one found by bisection"
+        " (default: none)",
+    )  # fmt: skip
     add_engine_arguments(stability, DEFAULT_OUT / "stability")
     return stability
 
@@ -265,6 +426,13 @@ def run_stability_command(arguments) -> int:
         Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
     )
     case, scenario_K = ramp_case(base)
+    carry_base = None if arguments.carry is None else load_scenario(arguments.carry)
+    if carry_base is not None and (
+        carry_base.carry is None or carry_base.dynamic_allocation is None
+    ):
+        raise ValueError(
+            f"--carry {arguments.carry}: needs carry: and dynamic_allocation: blocks"
+        )
     check_writable(arguments.out)
     with output_lock(arguments.out, "stability"):
         gain_results = run_gains(
@@ -277,6 +445,7 @@ def run_stability_command(arguments) -> int:
         for check in certificate:
             check["holds"] = check["min_relative_eigenvalue"] >= -CERTIFICATE_TOLERANCE
         local = local_checks(case, scenario_K)
+        carry = None if carry_base is None else carry_study(carry_base)
         result = {
             "command": "stability",
             "versions": versions(),
@@ -284,12 +453,9 @@ def run_stability_command(arguments) -> int:
             "gains": gain_results,
             "certificate": certificate,
             "local": local,
+            "carry": carry,
         }
-        result["passed"] = (
-            all(gain["agrees"] for gain in gain_results)
-            and all(check["holds"] for check in certificate)
-            and local["stable"]
-        )
+        result["passed"] = study_passed(result)
         arguments.out.mkdir(parents=True, exist_ok=True)
         write_json(arguments.out / "stability.json", result)
         text = format_report(result)

@@ -109,3 +109,45 @@ def limit_fall_rate_bound(h_tilde, hbar, k, G_perp, K, epsilon, final_limit):
     while excess(low) > 0.0:
         low *= 0.5
     return brentq(excess, low, high, xtol=RATE_TOLERANCE * r_inf)
+
+
+def ratio_along_profile(times, limits, M_kk, c, rho0, epsilon, *, stretch=1.0):
+    """The largest rho while limit k follows a sampled profile (``times`` s,
+    ``limits`` N, e.g. logged from a carry), played ``stretch`` times slower:
+    the same model in time, d rho/dt = (rho r - (M_kk gamma(rho) + c)) /
+    hbar_k, with r = -d hbar_k/dt."""
+    times = (np.asarray(times, dtype=float) - times[0]) * stretch
+    limits = np.asarray(limits, dtype=float)
+    fall_rates = -np.gradient(limits, times)
+
+    def slope(time, y):
+        limit = np.interp(time, times, limits)
+        rate = np.interp(time, times, fall_rates)
+        return [(y[0] * rate - (M_kk * ratio_weight(y[0], epsilon) + c)) / limit]
+
+    solution = solve_ivp(
+        slope, (0.0, times[-1]), [rho0], method="Radau", rtol=1e-8, atol=1e-10,
+        max_step=times[-1] / 400.0,
+    )  # fmt: skip
+    return float(solution.y[0].max())
+
+
+def slowest_overload_stretch(times, limits, M_kk, c, rho0, epsilon) -> float:
+    """The stretch of the profile (``ratio_along_profile``) at which rho just
+    reaches 1 + eps: played slower than that, the allocation tracks it (0
+    when no speed overloads the arm)."""
+
+    def excess(stretch):
+        return ratio_along_profile(
+            times, limits, M_kk, c, rho0, epsilon, stretch=stretch
+        ) - (1.0 + epsilon)
+
+    limits = np.asarray(limits, dtype=float)
+    if rho0 * limits[0] / limits.min() <= 1.0 + epsilon:
+        return 0.0  # even an instant fall leaves the old wrench within bounds
+    low, high = 1.0, 1.0
+    while excess(low) <= 0.0:
+        low /= 2.0
+    while excess(high) > 0.0:
+        high *= 2.0
+    return brentq(excess, low, high, xtol=1e-4 * low)

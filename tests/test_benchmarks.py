@@ -70,7 +70,7 @@ def test_the_report_has_the_issue_s_shape(results):
     # A warm build skips the per-file parse a cold one pays (the cache).
     assert 0 < results["case_build"]["warm_ms"] < results["case_build"]["cold_ms"]
     study = results["study"]
-    assert study["cases"] == 4
+    assert study["cases"] == 2  # quick: the ideal runs only
     assert min(study["one_worker_sim_per_wall"], study["two_workers_sim_per_wall"]) > 0
     assert "| target | value | met |" in format_table(results)
 

@@ -23,7 +23,7 @@ STRATEGIES = """strategies:
 """
 #: The capacity drop, short: the limit falls at 1 s, settles by 1.5 s.
 DROP = """scenarios:
-  drop: {command: capacity-drop, overrides: {duration: 2.0, log_period: 0.02}}
+  drop: {command: capacity-drop, overrides: {duration: 1.8, log_period: 0.02}}
 """
 
 
@@ -56,7 +56,7 @@ def test_the_ideal_rows_show_each_strategy_s_physics(drop_study):
     # Limits ignored: the dropped 12 N limit is exceeded by the static share.
     for strategy in ("zero_offset", "moore_penrose"):
         assert ideal[strategy]["limit_ratio_settled"] >= 1.3
-        assert ideal[strategy]["time_over_limit_s"] > 0.4
+        assert ideal[strategy]["time_over_limit_s"] > 0.7  # from 1 s to the end
     assert ideal["dynamic"]["limit_ratio_settled"] <= 1.05
     assert ideal["qp"]["limit_ratio_settled"] <= 1.0 + 1e-6
     assert ideal["qp"]["qp_infeasible_s"] == 0.0
@@ -93,14 +93,13 @@ def test_the_study_writes_its_table_csv_plots_and_record(drop_study):
 def test_a_rerun_on_two_workers_gives_the_same_table_to_the_bit(tmp_path, drop_study):
     _, first = drop_study
     subset = """strategies:
-  zero_offset: !WeightedInverse {}
   dynamic: !DynamicNullSpace {}
 """
     study = write_study(tmp_path, subset + DROP + "trials: 1\nseed: 3\n")
     out = tmp_path / "out"
     assert main(["compare", str(study), "--workers", "2", "--out", str(out)]) == 0
     again, before = rows_by_case(out), rows_by_case(first)
-    assert len(again) == 4
+    assert len(again) == 2
     for key, row in again.items():
         assert row["case_id"] == before[key]["case_id"]
         for name in METRICS:

@@ -11,8 +11,10 @@ from coopdrake.systems.limit_rate_bound import (
     endless_ramp_rate,
     limit_fall_rate_bound,
     ramp_coefficients,
+    ratio_along_profile,
     ratio_along_ramp,
     ratio_weight,
+    slowest_overload_stretch,
 )
 from coopdrake.systems.static_allocation import allocate_wrench
 
@@ -64,3 +66,24 @@ def test_the_bound_meets_one_plus_eps_at_the_ramp_s_end_and_scales_with_k():
 def test_a_fall_the_old_wrench_fits_needs_no_bound():
     # 16.7 N fits (1 + eps) 16 N: even a step is tracked.
     assert limit_fall_rate_bound(H, LIMITS, 8, G_PERP, 100.0, EPS, 16.0) == math.inf
+
+
+def test_a_sampled_linear_profile_is_the_ramp_and_its_stretch_the_rate_ratio():
+    M_kk, c, rho0 = ramp_coefficients(H, LIMITS, 8, G_PERP, 100.0, EPS)
+    bound = limit_fall_rate_bound(H, LIMITS, 8, G_PERP, 100.0, EPS, 12.0)
+    rate = 2.0 * bound
+    times = np.linspace(0.0, 28.0 / rate, 400)
+    limits = 40.0 - rate * times
+    peak = ratio_along_profile(times, limits, M_kk, c, rho0, EPS)
+    log_fall = math.log(40.0 / 12.0)
+    assert peak == pytest.approx(ratio_along_ramp(rate, M_kk, c, rho0, EPS, log_fall))
+    # Played twice as slow, the ramp falls at the bound: just 1 + eps.
+    stretch = slowest_overload_stretch(times, limits, M_kk, c, rho0, EPS)
+    assert stretch == pytest.approx(2.0, rel=1e-3)
+
+
+def test_a_profile_no_speed_overloads_needs_no_stretch():
+    M_kk, c, rho0 = ramp_coefficients(H, LIMITS, 8, G_PERP, 100.0, EPS)
+    times = np.linspace(0.0, 1.0, 50)
+    limits = 40.0 - 20.0 * times  # ends at 20 N: 16.7 N fits
+    assert slowest_overload_stretch(times, limits, M_kk, c, rho0, EPS) == 0.0

@@ -1,0 +1,52 @@
+# The reach-out carry of plate_reach_out.yaml made to bind its falling limit,
+# in 2 s, for the carry-speed part of the stability study (docs/stability.md):
+#   coopdrake stability --carry examples/scenarios/plate_reach_out_heavy.yaml
+# arm3's f_z capacity still falls from about 400 N to 187 N as it reaches out
+# (its derated shoulder, errata item 4's rule). To make that limit bind, the
+# plate weighs 75 kg (arm3's static share, about 245 N, ends above 187 N;
+# derating arm3 further cannot: a shoulder weak enough to bring its capacity
+# below the 4 kg plate's 13 N share could not hold the arm's own weight);
+# arm2 is an arm7 (arm7_light's wrist, 136 N, cannot take the shed load); and
+# K is 10 N/s, so that the allocation lags at carry durations an arm can
+# drive (at the reach-out's K = 1000 N/s the shortest carry is a few hundredths
+# of a second). The capacity rule ignores gravity, so near the boundary arm3's
+# shoulder reaches its effort limit and its torques clip: the study measures
+# the allocated wrenches, which the clipping does not change.
+arms:
+- name: arm1
+  model: package://coopdrake_models/arm7.sdf
+  X_WA:
+    translation: [0.0, -0.85, 0.0]
+    rotation: !Rpy {deg: [0.0, 0.0, 90.0]}
+  q_nominal: [0.0, 0.2, 0.0, -1.8, 0.0, 1.15, 0.0]
+  grasp_frame: grasp1
+- name: arm2
+  model: package://coopdrake_models/arm7.sdf
+  X_WA:
+    translation: [0.736122, 0.425, 0.0]
+    rotation: !Rpy {deg: [0.0, 0.0, -150.0]}
+  q_nominal: [0.0, -0.33, 0.0, -2.3, 0.0, 1.95, 0.0]
+  grasp_frame: grasp2
+- name: arm3
+  model: package://coopdrake_models/arm7_derated.sdf
+  X_WA:
+    translation: [-0.649519, 0.375, 0.0]
+    rotation: !Rpy {deg: [0.0, 0.0, -30.0]}
+  q_nominal: [0.0, 0.2, 0.0, -1.8, 0.0, 1.15, 0.0]
+  grasp_frame: grasp3
+object_model: package://coopdrake_models/plate.sdf
+X_WO:
+  translation: [0.0, 0.0, 0.4]
+  rotation: {}
+beta: []
+object_mass: 75.0
+dynamic_allocation:
+  K: 10.0
+  epsilon: 0.05
+  limits: !ConfigurationLimits {}
+# 0.4 m along arm3's line of approach, (cos -30 deg, sin -30 deg, 0).
+carry:
+  displacement: [0.34641, -0.2, 0.0]
+  start: 1.0
+  duration: 2.0
+duration: 4.0
