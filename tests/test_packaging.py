@@ -150,7 +150,11 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
     )
     (site / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     run(python, "-m", "pip", "install", "-q", "diagrams")
-    run(python, "-m", "pip", "install", "-q", "--no-deps", str(source))
+    # One build: the wheel ``pip install .`` would build, installed.
+    (wheel_dir := tmp_path / "wheel").mkdir()
+    run(python, "-m", "pip", "wheel", "-q", "--no-deps", "-w", wheel_dir, source)
+    (wheel,) = wheel_dir.glob("coopdrake-*.whl")
+    run(python, "-m", "pip", "install", "-q", "--no-deps", str(wheel))
     imported = run(
         python,
         "-c",
@@ -161,9 +165,6 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
     assert imported[0].endswith("site-packages/diagrams/__init__.py")
     assert imported[1].endswith("site-packages/coopdrake/__init__.py")
     assert imported[2] == pyproject_version()
-    (wheel_dir := tmp_path / "wheel").mkdir()
-    run(python, "-m", "pip", "wheel", "-q", "--no-deps", "-w", wheel_dir, source)
-    (wheel,) = wheel_dir.glob("coopdrake-*.whl")
     tops = {name.split("/")[0] for name in zipfile.ZipFile(wheel).namelist()}
     assert tops == {"coopdrake", f"coopdrake-{pyproject_version()}.dist-info"}
 
