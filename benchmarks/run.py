@@ -1,6 +1,6 @@
 """Benchmarks: allocation against solvers, scaling in N, the full stack's speed.
 
-    python -m benchmarks.run [--quick] [--json FILE] [--update-readme] [--profile]
+    python -m benchmarks.run [--quick] [--json FILE] [--update-docs] [--profile]
 
 Every number comes from this one run, side by side, because these machines
 are noisy; times are medians of repeated batches, in µs per call unless
@@ -49,8 +49,8 @@ from coopdrake.systems.static_allocator import StaticAllocator
 
 SIZES = (2, 4, 8, 16, 32, 64)
 ROOT = Path(__file__).resolve().parents[1]
-README_BEGIN = "<!-- benchmarks:begin -->"
-README_END = "<!-- benchmarks:end -->"
+TABLE_BEGIN = "<!-- benchmarks:begin -->"
+TABLE_END = "<!-- benchmarks:end -->"
 
 
 def machine() -> str:
@@ -982,13 +982,16 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
-def update_readme(table: str) -> None:
-    path = ROOT / "README.md"
+def update_docs(table: str) -> None:
+    """Rewrites the table of docs/performance.md."""
+    path = ROOT / "docs" / "performance.md"
     text = path.read_text()
-    block = f"{README_BEGIN}\n{table}\n{README_END}"
-    pattern = re.compile(re.escape(README_BEGIN) + ".*?" + re.escape(README_END), re.S)
+    block = f"{TABLE_BEGIN}\n{table}\n{TABLE_END}"
+    pattern = re.compile(re.escape(TABLE_BEGIN) + ".*?" + re.escape(TABLE_END), re.S)
     if pattern.search(text) is None:
-        raise ValueError(f"README.md has no {README_BEGIN} ... {README_END} section")
+        raise ValueError(
+            f"docs/performance.md has no {TABLE_BEGIN} ... {TABLE_END} section"
+        )
     path.write_text(pattern.sub(lambda _: block, text))
 
 
@@ -1047,7 +1050,9 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--json", type=Path, help="write the results here")
     parser.add_argument(
-        "--update-readme", action="store_true", help="rewrite README's table"
+        "--update-docs",
+        action="store_true",
+        help="rewrite the table of docs/performance.md",
     )
     parser.add_argument(
         "--profile", action="store_true", help="cProfile the full-stack run"
@@ -1058,8 +1063,8 @@ def main(argv=None) -> int:
     print(table)
     if arguments.json:
         arguments.json.write_text(json.dumps(results, indent=2) + "\n")
-    if arguments.update_readme:
-        update_readme(table)
+    if arguments.update_docs:
+        update_docs(table)
     return 0
 
 

@@ -171,7 +171,8 @@ LimitsConfig = ConfigurationLimits | ScriptedLimits
 class DynamicAllocationConfig:
     """The dynamic allocator (eq. 20); absent means static allocation only."""
 
-    # Gain K (1/s, times I) and margin epsilon of eq. (18).
+    # Gain K (N/s: w_dot = -K G_perp^T U h_tilde, U h_tilde dimensionless)
+    # and margin epsilon of eq. (18).
     K: float = 100.0
     epsilon: float = 0.05
     limits: LimitsConfig = field(default_factory=ConfigurationLimits)
@@ -716,7 +717,7 @@ def paper_allocation(scenario: Scenario) -> Scenario:
 
 
 def _validate_dynamic_allocation(config: DynamicAllocationConfig, count: int) -> None:
-    _positive_finite(config.K, "dynamic_allocation.K", "1/s")
+    _positive_finite(config.K, "dynamic_allocation.K", "N/s")
     _positive_finite(config.epsilon, "dynamic_allocation.epsilon", "")
     _validate_limits(config.limits, count, "dynamic_allocation.limits")
 

@@ -1,0 +1,106 @@
+"""The documentation against the code: the README's size and commands, the
+scenario reference's fields, the links between the pages."""
+
+import dataclasses
+import re
+import typing
+from pathlib import Path
+
+import pytest
+
+from coopdrake.diagrams.config_yaml import _field_types, _options
+from coopdrake.diagrams.scenario import Scenario
+from coopdrake.experiments.cli import make_parser
+from coopdrake.experiments.compare import STUDY_KEYS
+from coopdrake.experiments.sweep import SWEEP_KEYS
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+SCENARIO_PAGE = (ROOT / "docs" / "scenario.md").read_text()
+
+
+def schema_classes(root=Scenario) -> list:
+    """Every dataclass reachable from ``root`` through field types and
+    tagged unions (Drake's own structs left out: Drake documents them)."""
+    found, stack = [], [root]
+    while stack:
+        kind = stack.pop()
+        if kind in found or not dataclasses.is_dataclass(kind):
+            continue
+        found.append(kind)
+        for field_type in _field_types(kind).values():
+            for option in _options(field_type):
+                stack.extend(typing.get_args(option) or (option,))
+    return found
+
+
+def undocumented_fields(page: str, root=Scenario) -> list[str]:
+    """``Class.field`` of every field that has no row in its class's section
+    of ``page`` (sections start at ``## `Class```)."""
+    sections = dict(re.findall(r"(?ms)^## `(\w+)`\n(.*?)(?=^## |\Z)", page))
+    return [
+        f"{kind.__name__}.{field.name}"
+        for kind in schema_classes(root)
+        for field in dataclasses.fields(kind)
+        if f"| `{field.name}` |" not in sections.get(kind.__name__, "")
+    ]
+
+
+def test_every_scenario_field_is_on_the_reference_page():
+    assert undocumented_fields(SCENARIO_PAGE) == []
+    for key in (*SWEEP_KEYS, *STUDY_KEYS):
+        assert f"| `{key}` |" in SCENARIO_PAGE, key
+
+
+def test_a_field_added_without_documentation_is_reported():
+    @dataclasses.dataclass
+    class Extended(Scenario):
+        # A new field nobody documented.
+        new_gain: float = 1.0
+
+    missing = undocumented_fields(
+        SCENARIO_PAGE.replace("## `Scenario`", "## `Extended`"), Extended
+    )
+    assert missing == ["Extended.new_gain"]
+
+
+def test_the_readme_is_short():
+    assert len(README.splitlines()) <= 200
+
+
+def test_the_readme_lists_exactly_the_commands_of_the_cli():
+    (table,) = re.findall(
+        r"<!-- commands:begin -->(.*?)<!-- commands:end -->", README, re.S
+    )
+    rows = dict(re.findall(r"^\| `coopdrake ([\w-]+)[^`]*` \| (.+) \|$", table, re.M))
+    commands = make_parser()._subparsers._group_actions[0].choices
+    assert sorted(rows) == sorted(commands)
+    assert all(len(description) > 20 for description in rows.values())
+
+
+def test_the_readme_scenario_example_loads_and_plans(tmp_path):
+    (example,) = [
+        block
+        for block in re.findall(r"```yaml\n(.*?)\n```", README, re.S)
+        if block.startswith("# coopdrake capacity-drop")
+    ]
+    path = tmp_path / "my_beam.yaml"
+    path.write_text(example)
+    from coopdrake.experiments.cli import make_parser as parser
+    from coopdrake.experiments.commands import plan_cases
+
+    arguments = parser().parse_args(["capacity-drop", "--scenario", str(path)])
+    ((name, scenario),) = plan_cases(arguments)
+    assert name == "capacity-drop" and scenario.duration == 3.0
+    assert scenario.dynamic_allocation.K == 100.0
+
+
+@pytest.mark.parametrize(
+    "page", ["README.md", *sorted(p.name for p in (ROOT / "docs").glob("*.md"))]
+)
+def test_every_local_link_resolves(page):
+    path = ROOT / page if page == "README.md" else ROOT / "docs" / page
+    for target in re.findall(r"\]\(([^)#]+)\)", path.read_text()):
+        if target.startswith(("http://", "https://")):
+            continue
+        assert (path.parent / target).exists(), (page, target)
