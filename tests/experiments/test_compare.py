@@ -4,6 +4,10 @@ files, and a study that fails only when a case cannot be measured."""
 
 import json
 import math
+import os
+import signal
+import subprocess
+import time
 
 import pyarrow.parquet as pq
 import pytest
@@ -11,8 +15,9 @@ import pytest
 from coopdrake.diagrams.scenario import load_scenario
 from coopdrake.experiments.checks import limits_config
 from coopdrake.experiments.cli import main
-from coopdrake.experiments.compare import load_study
+from coopdrake.experiments.compare import load_study, problems
 from coopdrake.experiments.metrics import METRICS
+from tests.commands import COOPDRAKE, coopdrake
 
 STRATEGIES = """strategies:
   zero_offset: !WeightedInverse {}
@@ -151,6 +156,16 @@ def test_every_strategy_of_a_trial_meets_the_same_errors(tmp_path):
         ),
         ("strategies:\n  x: !Fancy {}\n" + DROP, "unknown tag !Fancy"),
         (STRATEGIES + DROP + "trails: 2\n", "unknown keys ['trails']"),
+        (STRATEGIES + "scenarios:\n  x: [hold]\n", "scenarios.x must be a mapping"),
+        (
+            STRATEGIES + "scenarios:\n  x: {command: hold, file: a.yaml}\n",
+            "scenarios.x: unknown keys ['file']",
+        ),
+        (
+            STRATEGIES + "scenarios:\n  x: {command: hold, overrides: [1]}\n",
+            "scenarios.x.overrides must map dotted paths to values",
+        ),
+        ("strategies: {a: !WeightedInverse {}\n", "malformed YAML"),
         (
             "strategies:\n  w: !WeightedInverse {beta: [0.2, 0.3, 0.5]}\n" + DROP,
             "strategy w, scenario drop, trial 0",
@@ -190,3 +205,42 @@ trials: 0
     error = capsys.readouterr().err
     assert "zero_offset on short, trial 0: non-finite limit_ratio_settled" in error
     assert json.loads((out / "study.json").read_text())["failed"] == 1
+
+
+def test_ctrl_c_keeps_finished_cases_and_resume_completes_the_table(tmp_path):
+    text = """strategies:
+  zero_offset: !WeightedInverse {}
+  moore_penrose: !MoorePenrose {}
+scenarios:
+  hold: {command: hold, overrides: {duration: 0.6, log_period: 0.02}}
+trials: 1
+"""
+    study = write_study(tmp_path, text)
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [COOPDRAKE, "compare", study, "--workers", "1", "--out", out],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list((out / "cases").glob("*.json")):
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    record = json.loads((out / "study.json").read_text())
+    assert record["interrupted"] and 1 <= record["finished"] < 4
+    assert len(rows_by_case(out)) == record["finished"]  # the table so far
+
+    resumed = coopdrake("compare", study, "--workers", 1, "--out", out, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert len(rows_by_case(out)) == 4
+    assert json.loads((out / "study.json").read_text())["passed"]
+
+
+def test_a_case_that_raised_is_named_with_its_error():
+    rows = [
+        {"strategy": "qp", "scenario": "beam", "trial": 2, "error": "ValueError: x"}
+    ]
+    assert problems(rows) == ["qp on beam, trial 2: raised ValueError: x"]

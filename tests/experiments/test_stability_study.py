@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import load_scenario, scenario_to_yaml
+from coopdrake.diagrams.scenario import Scenario, load_scenario, scenario_to_yaml
 from coopdrake.experiments import stability_study
 from coopdrake.experiments.cli import main
 
@@ -99,3 +99,104 @@ def test_the_carry_the_bound_allows_is_the_shortest_within_25_per_cent():
     faster = stability_study.carry_task(text, 0.75 * predicted)
     slower = stability_study.carry_task(text, 1.25 * predicted)
     assert faster["peak_ratio"] > 1.05 >= slower["peak_ratio"]
+
+
+def test_the_carry_bisection_brackets_the_shortest_tracking_duration():
+    scenario = load_scenario(HEAVY_CARRY)
+
+    def run_carry(duration):  # tracks from 1.6 s on
+        return {"duration": duration, "peak_ratio": 1.05 * 1.6 / duration}
+
+    found = stability_study.measured_shortest_carry(scenario, 0.5, run_carry)
+    assert found["fast"] < 1.6 <= found["slow"] <= 1.05 * found["fast"]
+    assert found["shortest"] == pytest.approx(1.6, rel=0.05)
+    assert all(set(run) == {"duration", "peak_ratio"} for run in found["runs"])
+
+
+def fake_carry_task(text, duration):
+    """A carry whose limit 14 falls linearly 400 -> 187 N over ``duration``,
+    with the heavy carry's 245 N share; it tracks from 1.6 s on."""
+    times = [1.0 + duration * i / 50 for i in range(51)]
+    limits = [400.0 - 213.0 * i / 50 for i in range(51)]
+    start = [0.0] * 18
+    start[14] = 245.0
+    return {
+        "duration": duration, "index": 14, "peak_ratio": 1.05 * 1.6 / duration,
+        "times": times, "limits": limits, "h_tilde_start": start,
+        "limits_start": [400.0] * 18,
+    }  # fmt: skip
+
+
+def test_the_carry_study_reports_predicted_and_measured(tmp_path, monkeypatch):
+    monkeypatch.setattr(stability_study, "carry_task", fake_carry_task)
+    monkeypatch.setattr(stability_study, "CERTIFICATE_SAMPLES", ((2, 10),))
+    monkeypatch.setattr(
+        stability_study,
+        "local_checks",
+        lambda case, K: {"K": K, "stable": True, "report": ""},
+    )
+    out = tmp_path / "out"
+    arguments = ["stability", "--gains", "100", "--rates", "500", "--carry"]
+    main([*arguments, str(HEAVY_CARRY), "--workers", "1", "--out", str(out)])
+    carry = json.loads((out / "stability.json").read_text())["carry"]
+    assert carry["measured_shortest_s"] == pytest.approx(1.6, rel=0.05)
+    assert carry["predicted_shortest_s"] > 0
+    assert carry["largest_fall_rate"] == pytest.approx(213.0 / 2.0, rel=1e-6)
+    assert carry["agrees"] == (abs(carry["relative_error"]) <= 0.25)
+    assert "shortest carry within (1 + eps)" in (out / "stability.md").read_text()
+
+
+def test_gains_run_as_tasks_in_their_order(monkeypatch):
+    def fake_map(function, tasks, **_):
+        for key in reversed(list(tasks)):  # finishing out of order
+            yield key, {"K": tasks[key][1]}, 1
+
+    monkeypatch.setattr(stability_study, "dask_map", fake_map)
+    case, _ = stability_study.ramp_case(Scenario())
+    results = stability_study.run_gains(
+        case, [25.0, 100.0], None, workers=2, scheduler=None, security=None
+    )
+    assert [result["K"] for result in results] == [25.0, 100.0]
+
+    def failing_map(function, tasks, **_):
+        yield next(iter(tasks)), RuntimeError("worker died"), 2
+
+    monkeypatch.setattr(stability_study, "dask_map", failing_map)
+    with pytest.raises(RuntimeError, match="worker died"):
+        stability_study.run_gains(
+            case, [25.0], None, workers=2, scheduler=None, security=None
+        )
+
+
+@pytest.mark.parametrize(
+    "scenario, message",
+    [
+        (
+            "dynamic_allocation: {limits: !ConfigurationLimits {}}\n",
+            "stability needs scripted limits",
+        ),
+        (
+            "dynamic_allocation:\n  limits: !ScriptedLimits\n"
+            "    initial_limits: [50, 50, 50, 10, 10, 10, 50, 50, 40, 10, 10, 10]\n"
+            "    limit_changes: [{start: 1.0, arm: 2, axis: f_z, value: 45.0}]\n",
+            "the limit change must lower limit 8",
+        ),
+    ],
+)
+def test_a_scenario_without_a_falling_limit_exits_2(
+    tmp_path, capsys, scenario, message
+):
+    path = tmp_path / "scenario.yaml"
+    path.write_text(scenario)
+    assert (
+        main(["stability", "--scenario", str(path), "--out", str(tmp_path / "o")]) == 2
+    )
+    assert message in capsys.readouterr().err
+
+
+def test_a_carry_scenario_without_a_carry_exits_2(tmp_path, capsys):
+    path = tmp_path / "hold.yaml"
+    path.write_text("duration: 1.0\n")
+    arguments = ["stability", "--carry", str(path), "--out", str(tmp_path / "o")]
+    assert main(arguments) == 2
+    assert "needs carry: and dynamic_allocation: blocks" in capsys.readouterr().err
