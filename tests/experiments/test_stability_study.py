@@ -45,14 +45,21 @@ def test_the_study_fails_when_any_of_its_checks_does():
     assert not stability_study.study_passed({**good, "local": {"stable": False}})
 
 
-def test_a_bound_the_simulations_disagree_with_exits_1(tmp_path, monkeypatch):
-    monkeypatch.setattr(stability_study, "AGREEMENT", 1e-4)
+@pytest.fixture
+def quick_extras(monkeypatch):
+    """A 10-sample certificate and no local checks: the runs that test the
+    gains or the carry skip what other tests check."""
     monkeypatch.setattr(stability_study, "CERTIFICATE_SAMPLES", ((2, 10),))
     monkeypatch.setattr(
         stability_study,
         "local_checks",
         lambda case, K: {"K": K, "stable": True, "report": ""},
     )
+
+
+@pytest.mark.usefixtures("quick_extras")
+def test_a_bound_the_simulations_disagree_with_exits_1(tmp_path, monkeypatch):
+    monkeypatch.setattr(stability_study, "AGREEMENT", 1e-4)
     out = tmp_path / "out"
     arguments = ["stability", "--gains", "100", "--rates", "500"]
     assert main([*arguments, "--workers", "1", "--out", str(out)]) == 1
@@ -127,14 +134,9 @@ def fake_carry_task(text, duration):
     }  # fmt: skip
 
 
+@pytest.mark.usefixtures("quick_extras")
 def test_the_carry_study_reports_predicted_and_measured(tmp_path, monkeypatch):
     monkeypatch.setattr(stability_study, "carry_task", fake_carry_task)
-    monkeypatch.setattr(stability_study, "CERTIFICATE_SAMPLES", ((2, 10),))
-    monkeypatch.setattr(
-        stability_study,
-        "local_checks",
-        lambda case, K: {"K": K, "stable": True, "report": ""},
-    )
     out = tmp_path / "out"
     arguments = ["stability", "--gains", "100", "--rates", "500", "--carry"]
     main([*arguments, str(HEAVY_CARRY), "--workers", "1", "--out", str(out)])
