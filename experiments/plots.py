@@ -82,7 +82,8 @@ def _plot_wrench_panels(axes, log: dict, arm_names, stepped) -> None:
                 middle = 0.5 * (low + high)
                 ax.set_ylim(middle - 0.5, middle + 0.5)
             ax.set_title(f"{arm}: {label.split()[0]}")
-            ax.set_ylabel(label)
+            ax.set_ylabel(f"{label}, on the object, in O")
+            ax.legend(loc="best", fontsize=8)
             ax.grid(True, alpha=0.3)
 
 
@@ -98,10 +99,15 @@ def _plot_internal_panels(axes, log: dict, arm_names, stepped) -> None:
     norms = log["internal.norms"][stepped]
     for column in range(1, len(arm_names)):
         ax = axes[2, column]
-        ax.plot(times, norms[:, 0], label="|f_int| (N)")
-        ax.plot(times, norms[:, 1], label="|t_int| (N·m)")
-        ax.set_ylabel("internal wrench (A*)")
-        ax.legend(loc="best", fontsize=8)
+        (force,) = ax.plot(times, norms[:, 0], label="|f_int| (N)")
+        ax.set_ylabel("|f_int|, internal force (A*), N")
+        # Forces and torques on their own axes: N and N·m never share a scale.
+        torque_ax = ax.twinx()
+        (torque,) = torque_ax.plot(
+            times, norms[:, 1], color="tab:orange", label="|t_int| (N·m)"
+        )
+        torque_ax.set_ylabel("|t_int|, internal torque (A*), N·m")
+        ax.legend(handles=[force, torque], loc="best", fontsize=8)
     for ax in axes[2]:
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("time (s)")
@@ -117,7 +123,6 @@ def plot_case(result, path: Path, arm_names, time_step: float) -> None:
     )
     _plot_wrench_panels(axes, log, arm_names, stepped)
     _plot_internal_panels(axes, log, arm_names, stepped)
-    axes[0, 0].legend(loc="best")
     summary = result.summary
     if summary["beta"]:
         lam = ", ".join(f"{value:g}" for value in summary["lam"])

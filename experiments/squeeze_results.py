@@ -132,7 +132,7 @@ def plot_squeeze(result, path, stack) -> None:
         )
         ax.plot(times, allocated[:, i] @ normals[i], "--", label="allocated")
         ax.set_title(f"contact {i + 1}: normal force")
-        ax.set_ylabel("f_n (N)")
+        ax.set_ylabel("f_n, along the face normal (N)")
         ax.legend(loc="best", fontsize=8)
         normal = log["contact.normal_forces"][:, i]
         usage = np.where(
@@ -142,14 +142,21 @@ def plot_squeeze(result, path, stack) -> None:
             np.nan,
         )
         ax = axes[1, i]
-        ax.plot(times[stepped], usage[stepped])
-        ax.axhline(1.0, color="red", lw=0.8)
-        ax.set_ylabel("|f_t| / (mu f_n)")
+        ax.plot(times[stepped], usage[stepped], label="friction usage")
+        ax.axhline(1.0, color="red", lw=0.8, label="cone edge")
+        ax.set_ylabel("|f_t| / (mu f_n) (1)")
         ax.set_ylim(0.0, 1.2)
+        ax.legend(loc="best", fontsize=8)
         ax = axes[2, i]
-        ax.plot(times, 1000.0 * slip[:, i])
-        ax.axhline(1000.0 * contact.slip_limit_m, color="red", lw=0.8)
-        ax.set_ylabel("slip (mm)")
+        limit_mm = 1000.0 * contact.slip_limit_m
+        ax.plot(times, 1000.0 * slip[:, i], label="tangential slip on the face")
+        ax.axhline(limit_mm, color="red", lw=0.8, label="slip limit")
+        # From 0, at least to 1.5x the limit: no slip must not fill the axis
+        # with round-off.
+        top = max(1.5 * limit_mm, 1.1 * float(np.nanmax(1000.0 * slip[:, i])))
+        ax.set_ylim(0.0, top)
+        ax.set_ylabel("slip (mm, in O)")
+        ax.legend(loc="best", fontsize=8)
         ax.set_xlabel("time (s)")
         for row in range(3):
             axes[row, i].grid(True, alpha=0.3)
