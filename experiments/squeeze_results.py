@@ -106,6 +106,18 @@ def normal_force_checks(measured_normal, desired_normal, contact) -> list[Check]
     return checks
 
 
+def _plot_slip(ax, times, slip_mm, limit_m: float) -> None:
+    """One contact's slip (mm) with its limit, from 0 to at least 1.5x the
+    limit: no slip must not fill the axis with round-off."""
+    limit_mm = 1000.0 * limit_m
+    ax.plot(times, slip_mm, label="tangential slip on the face")
+    ax.axhline(limit_mm, color="red", lw=0.8, label="slip limit")
+    ax.set_ylim(0.0, max(1.5 * limit_mm, 1.1 * float(np.nanmax(slip_mm))))
+    ax.set_ylabel("slip (mm, in O)")
+    ax.set_xlabel("time (s)")
+    ax.legend(loc="best", fontsize=8)
+
+
 def plot_squeeze(result, path, stack) -> None:
     """Rows: desired vs measured normal force, friction usage with the 1.0
     line, slip (mm); one column per contact."""
@@ -147,17 +159,7 @@ def plot_squeeze(result, path, stack) -> None:
         ax.set_ylabel("|f_t| / (mu f_n) (1)")
         ax.set_ylim(0.0, 1.2)
         ax.legend(loc="best", fontsize=8)
-        ax = axes[2, i]
-        limit_mm = 1000.0 * contact.slip_limit_m
-        ax.plot(times, 1000.0 * slip[:, i], label="tangential slip on the face")
-        ax.axhline(limit_mm, color="red", lw=0.8, label="slip limit")
-        # From 0, at least to 1.5x the limit: no slip must not fill the axis
-        # with round-off.
-        top = max(1.5 * limit_mm, 1.1 * float(np.nanmax(1000.0 * slip[:, i])))
-        ax.set_ylim(0.0, top)
-        ax.set_ylabel("slip (mm, in O)")
-        ax.legend(loc="best", fontsize=8)
-        ax.set_xlabel("time (s)")
+        _plot_slip(axes[2, i], times, 1000.0 * slip[:, i], contact.slip_limit_m)
         for row in range(3):
             axes[row, i].grid(True, alpha=0.3)
     figure.suptitle(
