@@ -479,7 +479,9 @@ def baseline_law_simulator(scenario: Scenario) -> Simulator:
         stack = build_cooperative_stack(scenario)
     feedforward = holding_feedforward(stack.cooperative, stack.scenario)
     for arm, torques in zip(stack.cooperative.arms, feedforward, strict=True):
-        stack.diagram.GetSubsystemByName(f"{arm.name}.impedance").feedforward = torques
+        stack.control.diagram.GetSubsystemByName(
+            f"{arm.name}.impedance"
+        ).feedforward = torques
     return make_simulator(stack)
 
 
@@ -506,7 +508,7 @@ def control_budget(quick: bool) -> dict:
     seconds = simulated_seconds(2.0 if quick else 4.0)
     hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
     stack = build_cooperative_stack(hold)
-    controller = stack.diagram.GetSubsystemByName("arm1.impedance")
+    controller = stack.control.diagram.GetSubsystemByName("arm1.impedance")
     context = controller.CreateDefaultContext()
     controller.get_input_port_desired_tool_pose().FixValue(
         context, RigidTransform([0.4, -0.3, 0.7])
@@ -729,6 +731,26 @@ def case_build(quick: bool) -> dict:
     return {"cold_ms": 1e3 * build_seconds(False), "warm_ms": 1e3 * build_seconds(True)}
 
 
+def lcm_cycle(quick: bool) -> dict:
+    """The control process's cycle (status received -> commands sent) with
+    the simulated robots in the same process on ``memq://``, stepped in
+    turn (``run_lockstep``): the Python cost of one cycle with no bus or
+    other process in the way; and the robots' wall per plant step."""
+    from coopdrake.diagrams.resolve import resolve_scenario
+    from coopdrake.experiments.lcm_commands import run_lockstep
+
+    seconds = simulated_seconds(1.0 if quick else 3.0)
+    start = time.perf_counter()
+    control, robots = run_lockstep(resolve_scenario(Scenario(duration=seconds)))
+    wall = time.perf_counter() - start
+    cycle_ms = sum(control.cycle_times.seconds) * 1e3
+    return {
+        "sim_seconds": seconds,
+        **control.cycle_times.stats(),
+        "robots_step_ms": (wall * 1e3 - cycle_ms) / max(robots.steps, 1),
+    }
+
+
 def study_throughput(quick: bool) -> dict:
     """Simulated seconds per wall second of a comparison study (two
     strategies through the capacity drop, ideal and, unless quick, one error
@@ -820,6 +842,7 @@ TARGETS = (
     ("full stack wall ratio <= 1.6 (static)", "wall_ratio_lean", 1.6),
     ("full stack wall ratio <= 1.9 (dynamic)", "wall_ratio_dynamic", 1.9),
     ("warm per-case build <= 60 ms", "warm_build_ms", 60.0),
+    ("LCM control cycle P99 <= 1 ms (in-process)", "lcm_cycle_p99", 1.0),
 )
 
 
@@ -839,6 +862,7 @@ def check_targets(results: dict) -> list[dict]:
         "wall_ratio_lean": results["full_stack"]["wall_ratio_paired"],
         "wall_ratio_dynamic": results["full_stack"]["wall_ratio_dynamic"],
         "warm_build_ms": results["case_build"]["warm_ms"],
+        "lcm_cycle_p99": results["lcm_cycle"]["p99_ms"],
     }
     checks = []
     for text, key, bound in TARGETS:
@@ -852,6 +876,7 @@ def check_targets(results: dict) -> list[dict]:
             "wall_ratio_lean",
             "wall_ratio_dynamic",
             "warm_build_ms",
+            "lcm_cycle_p99",
         ):
             met = value <= bound
         else:
@@ -967,6 +992,14 @@ def format_table(results: dict) -> str:
         " baseline's, the static wall ratio would already be"
         f" {budget['wall_ratio_floor']:.2f}."
     )
+    cycle = results["lcm_cycle"]
+    lines.append(
+        f"LCM control cycle in-process on memq:// ({cycle['sim_seconds']:g} s,"
+        f" {cycle['cycles']} cycles): mean {cycle['mean_ms']:.2f} ms, P99"
+        f" {cycle['p99_ms']:.2f} ms, max {cycle['max_ms']:.2f} ms,"
+        f" {100 * cycle['late_fraction']:.1f} % over 1 ms; the simulated robots"
+        f" {cycle['robots_step_ms']:.2f} ms per 1 ms step."
+    )
     roundoff = results["roundoff_sensitivity"]
     lines.append(
         f"Round-off alone: every torque times 1 + 2^-52 moves"
@@ -1027,6 +1060,7 @@ def _run(quick: bool, *, profile: bool, mode: str | None) -> dict:
     results["squeeze"] = squeeze_case(quick)
     results["case_build"] = case_build(quick)
     results["study"] = study_throughput(quick)
+    results["lcm_cycle"] = lcm_cycle(quick)
     results["roundoff_sensitivity"] = roundoff_sensitivity(quick)
     results["control_compute"] = control_compute(quick)
     results["control_budget"] = control_budget(quick)

@@ -39,6 +39,30 @@ def _transform(x: float, y: float, z: float) -> Transform:
     return transform
 
 
+#: The arm-driver message types ``DriverConfig.messages`` may name.
+DRIVER_MESSAGES = ("iiwa", "panda")
+
+
+@dataclass
+class DriverConfig:
+    """How one arm's driver speaks LCM (``coopdrake control`` and
+    ``coopdrake robots``): Drake's driver messages in torque mode."""
+
+    # "iiwa": lcmt_iiwa_command/status (drake-iiwa-driver, torque-only);
+    # "panda": lcmt_panda_command/status (drake-franka-driver, torque mode).
+    messages: str = "iiwa"
+    # Channels; empty: <IIWA|PANDA>_COMMAND_<arm>, <IIWA|PANDA>_STATUS_<arm>
+    # and FT_<arm> (the wrist F/T reading, lcmt_force_torque, in T).
+    command_channel: str = ""
+    status_channel: str = ""
+    wrench_channel: str = ""
+    # The driver's status period (s): the simulated robots publish at it.
+    status_period: float = 0.001
+    # The driver adds the robot's own gravity compensation to the torque it
+    # is sent (both torque modes do): the command is tau + tau_g(q).
+    compensates_gravity: bool = True
+
+
 @dataclass
 class ArmConfig:
     """One arm: its model (any URDF/SDF, named by its frames and joints), base
@@ -71,6 +95,8 @@ class ArmConfig:
     q_nominal: list[float] = field(default_factory=lambda: [0.0] * 7)
     # Name of the grasp frame on the object model that the tool is welded to.
     grasp_frame: str = "grasp1"
+    # Its driver over LCM (None: iiwa messages on the default channels).
+    driver: DriverConfig | None = None
 
 
 def _default_arms() -> list[ArmConfig]:
@@ -764,6 +790,13 @@ def _validate_arm(arm: ArmConfig, where: str) -> None:
         not arm.effort_limits or arm.add_actuators,
         f"{where}.effort_limits are for add_actuators: true",
     )
+    if arm.driver is not None:
+        _require(
+            arm.driver.messages in DRIVER_MESSAGES,
+            f"{where}.driver.messages must be one of {', '.join(DRIVER_MESSAGES)},"
+            f" got {arm.driver.messages!r}",
+        )
+        _positive_finite(arm.driver.status_period, f"{where}.driver.status_period")
 
 
 def _validate_simulator_config(config: SimulatorConfig) -> None:

@@ -84,6 +84,9 @@ class SqueezeStack:
     def graphs(self) -> dict:
         return {"diagram": (self.diagram, 1)}
 
+    def control_system(self):
+        return self.diagram
+
     def signal_columns(self) -> dict[str, list[str]]:
         count = len(self.cooperative.arms)
 
@@ -273,6 +276,7 @@ def _add_fingertip_controllers(builder, scenario, cooperative, trajectory, hando
             scenario=scenario,
             trajectory=trajectory,
             desired_wrench_port=handover.get_output_port_desired_wrench(index),
+            actuation_port=cooperative.get_input_port_arm_actuation(index),
         )
     return outputs
 

@@ -55,6 +55,9 @@ class Stack(Protocol):
     def graphs(self) -> dict[str, tuple[object, int | None]]:
         """Systems worth a graph export: name -> (system, max depth)."""
 
+    def control_system(self):
+        """The diagram whose block diagram is ``control_diagram.svg``."""
+
 
 def make_simulator(stack: Stack) -> Simulator:
     """An initialized Simulator of a built stack, from its own context, set
@@ -63,6 +66,15 @@ def make_simulator(stack: Stack) -> Simulator:
     ApplySimulatorConfig(stack.scenario.simulator_config, simulator)
     simulator.Initialize()
     return simulator
+
+
+def logged_signals(logs: dict, context) -> dict:
+    """Every logger's samples in ``context`` (a root context): signal name ->
+    (T, n) array, and ``time`` -> (T,), s (the loggers share one period)."""
+    log = {"time": next(iter(logs.values())).FindLog(context).sample_times()}
+    for key, sink in logs.items():
+        log[key] = sink.FindLog(context).data().T
+    return log
 
 
 def create_stack_context(diagram, scenario: Scenario, cooperative: CooperativePlant):
@@ -81,13 +93,15 @@ def create_stack_context(diagram, scenario: Scenario, cooperative: CooperativePl
 class ObjectModel:
     """The object as a stack believes it: its pose X_WO at t = 0, the grasp
     (or fingertip) frames X_OGs, mass (kg), rotational inertia I_OO_O (kg
-    m^2, about O, in O) and gravity g_W (m/s^2, in W)."""
+    m^2, about O, in O) and gravity g_W (m/s^2, in W); ``p_OGs_O`` (N, 3),
+    m, in O: the object model's grasp points (None where unused)."""
 
     X_WO: object
     X_OGs: list
     mass: float
     I_OO_O: np.ndarray
     gravity_W: np.ndarray
+    p_OGs_O: np.ndarray | None = None
 
 
 def add_object_motion(builder, scenario: Scenario, model: ObjectModel):
@@ -151,9 +165,12 @@ def add_arm_controller(
     scenario,
     trajectory,
     desired_wrench_port,
+    actuation_port=None,
 ) -> dict:
     """Arm ``index``'s ``<arm>.impedance`` controller, wired from its state,
-    its target on the trajectory and ``desired_wrench_port`` to its actuation.
+    its target on the trajectory and ``desired_wrench_port``, and to
+    ``actuation_port`` when given (the control diagram exports its torques
+    instead). ``cooperative`` gives the arms and their state ports.
 
     Returns:
         The ports to log: ``<arm>.state``, ``<arm>.desired_wrench``,
@@ -175,6 +192,7 @@ def add_arm_controller(
         ),
     )
     state = cooperative.get_output_port_arm_state(index)
+    torques = controller.get_output_port_joint_torques()
     for source, sink in (
         (state, controller.get_input_port_arm_state()),
         (
@@ -186,16 +204,14 @@ def add_arm_controller(
             controller.get_input_port_desired_tool_spatial_velocity(),
         ),
         (desired_wrench_port, controller.get_input_port_desired_wrench()),
-        (
-            controller.get_output_port_joint_torques(),
-            cooperative.get_input_port_arm_actuation(index),
-        ),
     ):
         builder.Connect(source, sink)
+    if actuation_port is not None:
+        builder.Connect(torques, actuation_port)
     return {
         f"{arm.name}.state": state,
         f"{arm.name}.desired_wrench": desired_wrench_port,
-        f"{arm.name}.joint_torques": controller.get_output_port_joint_torques(),
+        f"{arm.name}.joint_torques": torques,
         f"{arm.name}.torque_saturated": controller.get_output_port_torque_saturated(),
     }
 

@@ -8,6 +8,8 @@
     coopdrake robustness [--trials K] [--seed S] [--workers N] ...
     coopdrake compare STUDY.yaml [--trials K] [--seed S] [--workers N] ...
     coopdrake stability [--scenario FILE] [--gains K ...] [--rates R ...] ...
+    coopdrake robots [--scenario FILE] --lcm-url URL [--realtime] ...
+    coopdrake control [--scenario FILE] --lcm-url URL [--dry-run] ...
 
 Every simulating command also takes --scenario FILE, --duration S, --out DIR,
 --log-period S and --no-html (``coopdrake <command> --help`` lists them with
@@ -27,6 +29,12 @@ from pathlib import Path
 import coopdrake
 from coopdrake.experiments.commands import EXPERIMENTS
 from coopdrake.experiments.compare import add_compare_arguments, run_compare_command
+from coopdrake.experiments.lcm_commands import (
+    add_control_arguments,
+    add_robots_arguments,
+    run_control_command,
+    run_robots_command,
+)
 from coopdrake.experiments.outputs import (
     INTERRUPTED_EXIT_CODES,
     handle_sigterm,
@@ -124,6 +132,8 @@ def make_parser() -> argparse.ArgumentParser:
         (add_robustness_arguments, run_robustness_command),
         (add_compare_arguments, run_compare_command),
         (add_stability_arguments, run_stability_command),
+        (add_robots_arguments, run_robots_command),
+        (add_control_arguments, run_control_command),
     ):
         add_arguments(commands, formatter_class=_HelpFormatter).set_defaults(run=run)
     return parser

@@ -26,7 +26,7 @@ import numpy as np
 
 from coopdrake.diagrams.graphviz import export_control_graph, export_graph
 from coopdrake.diagrams.scenario import Scenario, scenario_to_yaml
-from coopdrake.diagrams.stack import Stack, make_simulator
+from coopdrake.diagrams.stack import Stack, logged_signals, make_simulator
 from coopdrake.diagrams.visualization import (
     set_three_quarter_view,
     start_meshcat,
@@ -88,9 +88,7 @@ def simulate_case(
             progress(now, duration)
     wall = time.perf_counter() - start
     context = simulator.get_context()
-    log = {"time": stack.logs["object.state"].FindLog(context).sample_times()}
-    for key, sink in stack.logs.items():
-        log[key] = sink.FindLog(context).data().T
+    log = logged_signals(stack.logs, context)
     summary = summarize(kind, stack, log, name=name, wall_seconds=wall)
     return stack, CaseResult(name, summary, log)
 
@@ -135,7 +133,9 @@ def export_diagrams(stack: Stack, out_dir: Path) -> tuple[list, list]:
         export_graph(system, out_dir / name, max_depth=depth)
         for name, (system, depth) in stack.graphs().items()
     ]
-    exports.append(export_control_graph(stack.diagram, out_dir / "control_diagram"))
+    exports.append(
+        export_control_graph(stack.control_system(), out_dir / "control_diagram")
+    )
     for written in exports:
         files += [path.name for path in (written["dot"], written["svg"]) if path]
         if written["note"]:
@@ -245,6 +245,30 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
         )
         return summary
     _save_summary(summary, out_dir, complete=True)
+    return summary
+
+
+def record_run(
+    command: str, stack, result: CaseResult, out_dir: Path, *, interrupted=None
+):
+    """Writes the run of one case that did not come from ``run_cases`` (an
+    LCM process): its files, graphs and summary.json; returns the summary.
+    ``interrupted``: the signal's name when it was stopped early."""
+    summary = {
+        "command": command,
+        "versions": versions(),
+        "passed": False,
+        "complete": False,
+        "interrupted": interrupted is not None,
+        "cases": [],
+        "files": [],
+        "notes": [],
+    }
+    if interrupted:
+        summary["signal"] = interrupted
+    with interrupts_deferred():
+        _record_case(summary, stack, result, out_dir, None, first=True)
+        _save_summary(summary, out_dir, complete=interrupted is None)
     return summary
 
 

@@ -37,3 +37,9 @@ def spatial_force_from_wrench(wrench) -> SpatialForce:
     """A (force; torque) 6-vector as a Drake SpatialForce."""
     wrench = np.asarray(wrench, dtype=float)
     return SpatialForce(tau=wrench[3:], f=wrench[:3])
+
+
+def wrench_rotation(R_AB) -> np.ndarray:
+    """The 6x6 map blockdiag(R_AB, R_AB) taking a (force; torque) wrench
+    expressed in B to the same wrench expressed in A (same point)."""
+    return np.kron(np.eye(2), np.asarray(R_AB, dtype=float).reshape(3, 3))

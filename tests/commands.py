@@ -13,3 +13,15 @@ def coopdrake(*arguments, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run(
         [COOPDRAKE, *map(str, arguments)], capture_output=True, text=True, cwd=cwd
     )
+
+
+def run_main(capsys, *arguments) -> tuple[int, str, str]:
+    """main() in this process (no start-up cost); (exit code, stdout, stderr)."""
+    from coopdrake.experiments.cli import main
+
+    try:
+        code = main([str(argument) for argument in arguments])
+    except SystemExit as exit:  # argparse
+        code = exit.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err

@@ -45,7 +45,7 @@ def test_the_report_has_the_issue_s_shape(results):
     )
     assert len(stack["wall_ratio_rounds"]) == 3
     assert stack["wall_ratio"] == sorted(stack["wall_ratio_rounds"])[1]
-    assert len(results["targets"]) == 13
+    assert len(results["targets"]) == 14
     compute = results["control_compute"]
     for name in ("static", "dynamic", "squeeze"):
         assert set(compute[name]) >= {"mean_us", "p99_us", "max_us"}
@@ -72,6 +72,10 @@ def test_the_report_has_the_issue_s_shape(results):
     study = results["study"]
     assert study["cases"] == 2  # quick: the ideal runs only
     assert min(study["one_worker_sim_per_wall"], study["two_workers_sim_per_wall"]) > 0
+    cycle = results["lcm_cycle"]
+    assert cycle["cycles"] == round(cycle["sim_seconds"] / 1e-3)  # one per step
+    assert 0 < cycle["mean_ms"] <= cycle["p99_ms"] <= cycle["max_ms"]
+    assert cycle["robots_step_ms"] > 0
     assert "| target | value | met |" in format_table(results)
 
 

@@ -57,8 +57,9 @@ def test_the_stack_exports_namespaced_ports_and_named_subsystems():
         for i in range(stack.diagram.num_output_ports())
     }
     assert {"arm1.measured_wrench", "arm2.desired_wrench", "object.state"} <= names
+    assert stack.diagram.HasSubsystemNamed("control")
     for name in ("arm1.impedance", "arm2.impedance", "allocator", "trajectory"):
-        assert stack.diagram.HasSubsystemNamed(name)
+        assert stack.control.diagram.HasSubsystemNamed(name)
 
 
 def test_carry_beam_tracks_within_a_centimeter():

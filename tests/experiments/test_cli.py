@@ -14,21 +14,11 @@ import numpy as np
 import pytest
 
 from coopdrake.diagrams.scenario import load_scenario
-from coopdrake.experiments.cli import main, make_parser
+from coopdrake.experiments.cli import make_parser
 from coopdrake.systems.static_allocation import allocate_wrench
-from tests.commands import COOPDRAKE, coopdrake
+from tests.commands import COOPDRAKE, coopdrake, run_main
 
 BEAM = Path(__file__).resolve().parents[2] / "examples/scenarios/sec_v_beam.yaml"
-
-
-def run_main(capsys, *arguments) -> tuple[int, str, str]:
-    """main() in this process (no start-up cost); (exit code, stdout, stderr)."""
-    try:
-        code = main([str(argument) for argument in arguments])
-    except SystemExit as exit:  # argparse
-        code = exit.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def beam_with(tmp_path, name: str, text: str) -> Path:
@@ -171,6 +161,8 @@ def test_help_describes_every_option_with_its_default():
         "squeeze-box",
         "compare",
         "stability",
+        "robots",
+        "control",
     }
     for command in commands.values():
         formatter = command._get_formatter()

@@ -1,0 +1,353 @@
+"""``coopdrake control`` and ``coopdrake robots``: the stack over LCM.
+
+    coopdrake robots  [--scenario FILE] --lcm-url URL [--realtime] ...
+    coopdrake control [--scenario FILE] --lcm-url URL [--dry-run] ...
+
+Both take the common --duration, --out, --log-period and --no-html, and
+--beta/--lam as ``hold``. Each writes ``<out>/summary.json`` and
+``<out>/<command>.npz`` (the same format as a simulated case); the control
+process's summary has the welded-grasp checks (its object state from the
+first arm's kinematics) and the cycle times. ``run_lockstep`` runs both
+loops in one process on ``memq://``, stepped in turn.
+
+Exit codes: 0 passed; 1 a check failed or an arm's status went stale
+(control); 2 bad input, or no status from some arm within the start-up
+timeout (control); 130/143 on SIGINT/SIGTERM, with the logs written.
+"""
+
+import sys
+import time
+from pathlib import Path
+
+from pydrake.lcm import DrakeLcm
+
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import (
+    Scenario,
+    load_scenario,
+    validate_scenario,
+    with_overrides,
+)
+from coopdrake.diagrams.visualization import start_meshcat, write_replay
+from coopdrake.experiments.case_kinds import WELDED
+from coopdrake.experiments.checks import check_sampling
+from coopdrake.experiments.commands import (
+    add_weight_arguments,
+    run_overrides,
+    weight_overrides,
+)
+from coopdrake.experiments.lcm_control import (
+    ControlLoop,
+    StaleStatusError,
+    StartupTimeoutError,
+    command_until,
+    wait_for_arms,
+)
+from coopdrake.experiments.lcm_messages import (
+    arm_channels,
+    check_lcm_url,
+    handle_messages,
+)
+from coopdrake.experiments.lcm_robots import COMMAND_TIMEOUT_S, RobotsLoop, run_robots
+from coopdrake.experiments.outputs import (
+    INTERRUPTED_EXIT_CODES,
+    check_writable,
+    output_lock,
+    remove_previous_outputs,
+    save_log_npz,
+    signal_name,
+    versions,
+    write_json,
+)
+from coopdrake.experiments.runner import (
+    DEFAULT_OUT,
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_PASSED,
+    CaseResult,
+    failed_checks,
+    record_run,
+    summarize,
+)
+
+#: Defaults of the control process's safety limits (s).
+STATUS_TIMEOUT_S = 0.1
+STARTUP_TIMEOUT_S = 10.0
+#: Statuses listened to before the first command (kuka_driver's own guard:
+#: 0.25 s).
+START_GUARD_S = 0.5
+
+
+def lcm_scenario(arguments) -> Scenario:
+    """The resolved scenario of an LCM command; ValueError if bad."""
+    base = (
+        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
+    )
+    validate_scenario(base)
+    check_lcm_url(arguments.lcm_url)
+    arm_channels(base)
+    if base.contact is not None:
+        raise ValueError("scenario: contact: the LCM processes run welded grasps only")
+    base = with_overrides(base, weight_overrides(arguments, len(base.arms)))
+    scenario = resolve_scenario(with_overrides(base, run_overrides(arguments)))
+    check_sampling(scenario)
+    return scenario
+
+
+def run_lockstep(scenario: Scenario, *, dry_run: bool = False):
+    """The control and robots loops on one ``memq://`` bus, in turn: the
+    robots publish their status, the controller answers, the robots step.
+    Returns (control loop, robots loop) after ``scenario.duration``."""
+    lcm = DrakeLcm("memq://")
+    robots = RobotsLoop(scenario, lcm)
+    control = ControlLoop(scenario, lcm, dry_run=dry_run)
+    robots.publish_status()
+    while robots.time < scenario.duration - 1e-9:
+        handle_messages(lcm)
+        control.cycle()
+        robots.step()
+    return control, robots
+
+
+def _add_lcm_arguments(command, *, name: str) -> None:
+    command.add_argument(
+        "--scenario", type=Path, metavar="FILE",
+        help="scenario YAML file; each arm's driver: entry names its messages"
+        " and channels (default: the Sec. V beam, iiwa messages on"
+        " IIWA_STATUS_<arm>, IIWA_COMMAND_<arm>, FT_<arm>)",
+    )  # fmt: skip
+    command.add_argument(
+        "--lcm-url", required=True, metavar="URL",
+        help="the LCM bus: tcpq://HOST:PORT (LCM's TCP hub), udpm://GROUP:PORT"
+        " (a lab network) or memq:// (required: no default)",
+    )  # fmt: skip
+    command.add_argument(
+        "--duration", type=float, metavar="S",
+        help="seconds to run (default: the scenario's, 5 s)",
+    )  # fmt: skip
+    command.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT / name, metavar="DIR",
+        help="output folder",
+    )  # fmt: skip
+    command.add_argument(
+        "--log-period", type=float, metavar="S",
+        help="logger sampling period (default: the scenario's, 0.01 s)",
+    )  # fmt: skip
+    command.add_argument(
+        "--no-html", action="store_true",
+        help="write no Meshcat replay (.html; only robots writes one)",
+    )  # fmt: skip
+    add_weight_arguments(command)
+
+
+def add_control_arguments(commands, *, formatter_class):
+    """The ``control`` subcommand; returns its parser."""
+    control = commands.add_parser(
+        "control",
+        help="the control stack over LCM, commanding torque-mode arm drivers",
+        description="Runs the control diagram against Drake's iiwa or Panda"
+        " driver messages (torque mode) and lcmt_force_torque wrist readings:"
+        " real drivers, or coopdrake robots.",
+        formatter_class=formatter_class,
+    )
+    _add_lcm_arguments(control, name="control")
+    control.add_argument(
+        "--dry-run", action="store_true",
+        help="run the loop on the statuses, publish no command",
+    )  # fmt: skip
+    control.add_argument(
+        "--status-timeout", type=float, default=STATUS_TIMEOUT_S, metavar="S",
+        help="stop commanding (exit 1) when an arm's status is this old",
+    )  # fmt: skip
+    control.add_argument(
+        "--startup-timeout", type=float, default=STARTUP_TIMEOUT_S, metavar="S",
+        help="exit 2 when an arm has not reported within this",
+    )  # fmt: skip
+    control.add_argument(
+        "--start-guard", type=float, default=START_GUARD_S, metavar="S",
+        help="listen to every arm this long before the first command",
+    )  # fmt: skip
+    return control
+
+
+def add_robots_arguments(commands, *, formatter_class):
+    """The ``robots`` subcommand; returns its parser."""
+    robots = commands.add_parser(
+        "robots",
+        help="the simulated arms behind the drivers' LCM messages",
+        description="Simulates the plant and answers as torque-mode drivers"
+        " do: status and F/T at the drivers' rates, received torques applied,"
+        " a joint hold while no command arrives.",
+        formatter_class=formatter_class,
+    )
+    _add_lcm_arguments(robots, name="robots")
+    robots.add_argument(
+        "--realtime", action="store_true", help="pace the simulation at wall-clock rate"
+    )
+    robots.add_argument(
+        "--command-timeout", type=float, default=COMMAND_TIMEOUT_S, metavar="S",
+        help="hold an arm whose newest command is this old (simulated s)",
+    )  # fmt: skip
+    return robots
+
+
+def _positive(arguments, *names) -> None:
+    for name in names:
+        value = getattr(arguments, name)
+        if not value > 0.0:
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0 s, got {value}")
+
+
+def run_control_command(arguments) -> int:
+    """``coopdrake control``; the exit code."""
+    scenario = lcm_scenario(arguments)
+    _positive(arguments, "status_timeout", "startup_timeout")
+    if not arguments.start_guard >= 0.0:
+        raise ValueError(f"--start-guard must be >= 0 s, got {arguments.start_guard}")
+    out = arguments.out
+    check_writable(out)
+    with output_lock(out, "control"):
+        out.mkdir(parents=True, exist_ok=True)
+        remove_previous_outputs(out)
+        lcm = DrakeLcm(arguments.lcm_url)
+        loop = ControlLoop(scenario, lcm, dry_run=arguments.dry_run)
+        try:
+            wait_for_arms(loop, lcm, arguments.startup_timeout, arguments.start_guard)
+        except StartupTimeoutError as error:
+            print(f"coopdrake: error: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        count = len(loop.channels)
+        dry = " (dry run: publishing nothing)" if arguments.dry_run else ""
+        print(f"commanding {count} arms{dry}", flush=True)
+        start, stopped, interruption = time.perf_counter(), None, None
+        try:
+            command_until(
+                loop, lcm, scenario.duration, arguments.status_timeout, lambda: False
+            )
+        except StaleStatusError as error:
+            stopped = str(error)
+        except KeyboardInterrupt as caught:
+            interruption = caught
+        wall = time.perf_counter() - start
+        summary = _control_summary(loop, scenario, wall, arguments, stopped)
+        run = record_run(
+            "control",
+            loop.stack,
+            CaseResult("control", summary, loop.log()),
+            out,
+            interrupted=signal_name(interruption) if interruption else None,
+        )
+    return _report_control(run, summary, out, stopped, interruption)
+
+
+def _control_summary(loop, scenario, wall, arguments, stopped) -> dict:
+    summary = summarize(
+        WELDED, loop.stack, loop.log(), name="control", wall_seconds=max(wall, 1e-9)
+    )
+    summary["object_state"] = f"estimated from {loop.channels[0].arm}'s kinematics"
+    summary["lcm_url"] = arguments.lcm_url
+    summary["dry_run"] = arguments.dry_run
+    summary["commands_sent"] = loop.commands_sent
+    summary["cycle"] = loop.cycle_times.stats()
+    summary["stopped"] = stopped
+    if stopped:
+        summary["passed"] = False
+    return summary
+
+
+def _report_control(run, summary, out, stopped, interruption) -> int:
+    cycle = summary["cycle"]
+    if cycle["cycles"]:
+        print(
+            f"{cycle['cycles']} cycles: mean {cycle['mean_ms']:.3f} ms, P99"
+            f" {cycle['p99_ms']:.3f} ms, max {cycle['max_ms']:.3f} ms,"
+            f" {100 * cycle['late_fraction']:.2f} % over 1 ms"
+        )
+    print(f"wrote {out}/summary.json")
+    if interruption is not None:
+        name = signal_name(interruption)
+        print(
+            f"coopdrake: interrupted ({name}) after the last command", file=sys.stderr
+        )
+        return INTERRUPTED_EXIT_CODES[name]
+    if stopped:
+        print(f"coopdrake: {stopped}", file=sys.stderr)
+        return EXIT_FAILED
+    for line in failed_checks(run):
+        print(f"coopdrake: {line}", file=sys.stderr)
+    return EXIT_PASSED if run["passed"] else EXIT_FAILED
+
+
+def run_robots_command(arguments) -> int:
+    """``coopdrake robots``; the exit code."""
+    scenario = lcm_scenario(arguments)
+    _positive(arguments, "command_timeout")
+    out = arguments.out
+    check_writable(out)
+    with output_lock(out, "robots"):
+        out.mkdir(parents=True, exist_ok=True)
+        remove_previous_outputs(out)
+        meshcat = None if arguments.no_html else start_meshcat()
+        lcm = DrakeLcm(arguments.lcm_url)
+        loop = RobotsLoop(
+            scenario, lcm, command_timeout=arguments.command_timeout, meshcat=meshcat
+        )
+        print(f"simulating {len(loop.channels)} arms", flush=True)
+        interruption, wall = None, 0.0
+        start = time.perf_counter()
+        try:
+            run_robots(
+                loop, scenario.duration, realtime=arguments.realtime, stop=lambda: False
+            )
+        except KeyboardInterrupt as caught:
+            interruption = caught
+        wall = time.perf_counter() - start
+        _write_robots(loop, scenario, out, meshcat, wall, interruption)
+    print(f"wrote {out}/summary.json")
+    if interruption is not None:
+        name = signal_name(interruption)
+        print(f"coopdrake: interrupted ({name})", file=sys.stderr)
+        return INTERRUPTED_EXIT_CODES[name]
+    return EXIT_PASSED
+
+
+def _write_robots(loop, scenario, out: Path, meshcat, wall, interruption) -> None:
+    """robots.npz, robots.html (with Meshcat) and summary.json."""
+    from coopdrake.diagrams.scenario import scenario_to_yaml
+    from coopdrake.experiments.checks import non_finite_count
+
+    log = loop.log()
+    files = ["robots.npz"]
+    save_log_npz(out / "robots.npz", log, loop.stack.signal_columns())
+    if meshcat is not None:
+        write_replay(loop.stack.visualizer, meshcat, out / "robots.html")
+        files.append("robots.html")
+    non_finite = non_finite_count(log)
+    p_WO = log["object.state"][:, 4:7]
+    case = {
+        "name": "robots",
+        "stack": "robots",
+        "passed": non_finite == 0,
+        "checks": {
+            "finite": {"value": non_finite, "limit": 0, "passed": non_finite == 0}
+        },
+        "object_displacement_m": float(abs(p_WO - p_WO[0]).max()) if len(p_WO) else 0.0,
+        **loop.summary_fields(),
+        "real_time_factor": loop.time / max(wall, 1e-9),
+        "wall_seconds": wall,
+        "scenario": scenario_to_yaml(scenario),
+    }
+    write_json(
+        out / "summary.json",
+        {
+            "command": "robots",
+            "versions": versions(),
+            "passed": case["passed"] and interruption is None,
+            "complete": interruption is None,
+            "interrupted": interruption is not None,
+            "signal": signal_name(interruption) if interruption else None,
+            "cases": [case],
+            "files": files,
+            "notes": [],
+        },
+    )

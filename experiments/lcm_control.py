@@ -1,0 +1,285 @@
+"""``coopdrake control``: the control diagram behind Drake's driver messages.
+
+Each cycle starts when every arm has sent a new status: the statuses (q, v)
+and the newest wrist F/T readings go into the control diagram
+(``diagrams/control_diagram.py``), the diagram is advanced to the arms'
+time, and each arm is sent its torque command (``DriverTorqueCommand``:
+clipped to the effort limits, plus the believed gravity torque for drivers
+that compensate gravity themselves). The control clock is the drivers': t
+= the newest status ``utime`` less the first one seen, so the trajectory
+starts with the first cycle.
+
+Safety: nothing is sent until every arm has reported a status and an F/T
+reading (``StartupTimeoutError`` after ``startup_timeout`` s: exit 2, naming the
+silent arms); when an arm's newest status is older than
+``status_timeout`` s (wall clock) commanding stops and the command exits 1
+(the drivers then hold); ``dry_run`` computes every command and sends none;
+Ctrl-C or SIGTERM ends the loop after its last command (exit 130/143).
+
+The cycle time (status received -> command sent, s) of every cycle is kept
+and summarized (``cycle_stats``).
+"""
+
+import gc
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from coopdrake.diagrams.control_diagram import build_control_diagram
+from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
+from coopdrake.diagrams.cooperative_stack import CooperativeStack, believed_object
+from coopdrake.diagrams.errors import believed_model
+from coopdrake.diagrams.stack import finish_stack, logged_signals
+from coopdrake.experiments.lcm_messages import (
+    Inbox,
+    arm_channels,
+    decode_status,
+    decode_wrench,
+    encode_command,
+    handle_messages,
+)
+from coopdrake.systems.driver_torque_command import DriverTorqueCommand
+
+#: The drivers expect a command every millisecond.
+DRIVER_CYCLE_S = 1e-3
+
+
+class StartupTimeoutError(Exception):
+    """Some arm sent nothing before the start-up timeout (bad set-up)."""
+
+
+class StaleStatusError(Exception):
+    """An arm's status stopped arriving while commanding."""
+
+
+@dataclass
+class CycleTimes:
+    """Seconds from the last status of a cycle received to its commands sent."""
+
+    seconds: list = field(default_factory=list)
+
+    def stats(self) -> dict:
+        """mean, P99 and max (ms) and the fraction over the 1 ms cycle."""
+        times = np.asarray(self.seconds) * 1e3
+        if times.size == 0:
+            return {"cycles": 0}
+        return {
+            "cycles": int(times.size),
+            "mean_ms": float(times.mean()),
+            "p99_ms": float(np.percentile(times, 99)),
+            "max_ms": float(times.max()),
+            "late_fraction": float(np.mean(times > DRIVER_CYCLE_S * 1e3)),
+        }
+
+
+def build_control_stack(scenario) -> CooperativeStack:
+    """The control diagram with a ``<arm>.torque_command`` output per arm
+    (``DriverTorqueCommand``) and its loggers, as a ``CooperativeStack``
+    whose ``cooperative`` is only the set-up's model (never simulated):
+    ``object.state`` is logged from the first arm's kinematics."""
+    model_builder = DiagramBuilder()
+    cooperative = build_cooperative_plant(model_builder, scenario)
+    believed = believed_model(scenario, cooperative)
+    control = build_control_diagram(
+        scenario, cooperative.arms, believed, believed_object(cooperative, believed)
+    )
+    builder = DiagramBuilder()
+    builder.AddSystem(control.diagram)
+    for index, (arm, channels) in enumerate(
+        zip(cooperative.arms, arm_channels(scenario), strict=True)
+    ):
+        command = builder.AddNamedSystem(
+            f"{arm.name}.driver_command",
+            DriverTorqueCommand(
+                believed.controller_arms[index].plant, channels.compensates_gravity
+            ),
+        )
+        state_name = f"{arm.name}.arm_state"
+        builder.ExportInput(control.get_input_port_arm_state(index), state_name)
+        builder.ConnectInput(state_name, command.get_input_port_arm_state())
+        builder.ExportInput(
+            control.get_input_port_wrist_wrench(index), f"{arm.name}.wrist_wrench"
+        )
+        builder.Connect(
+            control.get_output_port_joint_torques(index),
+            command.get_input_port_joint_torques(),
+        )
+        builder.ExportOutput(
+            command.get_output_port_torque_command(), f"{arm.name}.torque_command"
+        )
+    ports = {name: control.diagram.GetOutputPort(name) for name in control.signals}
+    ports["object.state"] = control.diagram.GetOutputPort("object.estimated_state")
+    diagram, logs, _ = finish_stack(
+        builder, ports, scenario, cooperative, None, "control_process"
+    )
+    return CooperativeStack(
+        diagram=diagram,
+        cooperative=cooperative,
+        believed=believed,
+        control=control,
+        visualizer=None,
+        scenario=scenario,
+        logs=logs,
+    )
+
+
+class ControlLoop:
+    """The control stack on an LCM bus (module docstring).
+
+    Args:
+        scenario: the resolved scenario.
+        lcm: a ``DrakeLcm``; its subscriptions are handled by the caller.
+        dry_run: compute every command, publish none.
+        clock: wall clock (s), ``time.perf_counter``.
+    """
+
+    def __init__(
+        self, scenario, lcm, *, dry_run: bool = False, clock=time.perf_counter
+    ):
+        self.stack = build_control_stack(scenario)
+        self.channels = arm_channels(scenario)
+        self._lcm, self._dry_run, self._clock = lcm, dry_run, clock
+        self.inbox = Inbox(
+            lcm,
+            [c.status for c in self.channels] + [c.wrench for c in self.channels],
+            clock,
+        )
+        self._simulator = Simulator(self.stack.diagram)
+        ApplySimulatorConfig(scenario.simulator_config, self._simulator)
+        self._context = self._simulator.get_mutable_context()
+        diagram = self.stack.diagram
+        self._state_ports = [
+            diagram.GetInputPort(f"{c.arm}.arm_state") for c in self.channels
+        ]
+        self._wrench_ports = [
+            diagram.GetInputPort(f"{c.arm}.wrist_wrench") for c in self.channels
+        ]
+        # Each input is fixed once and then written in place every cycle.
+        self._fixed = [
+            port.FixValue(self._context, np.zeros(port.size()))
+            for pair in zip(self._state_ports, self._wrench_ports, strict=True)
+            for port in pair
+        ]
+        self._inputs = [
+            fixed.GetMutableData().get_mutable_value() for fixed in self._fixed
+        ]
+        self._command_ports = [
+            diagram.GetOutputPort(f"{c.arm}.torque_command") for c in self.channels
+        ]
+        self._used = {c.status: 0 for c in self.channels}
+        self._first_utime: list | None = None
+        self.cycle_times = CycleTimes()
+        self.commands_sent = 0
+
+    @property
+    def time(self) -> float:
+        """The control clock, s (module docstring)."""
+        return self._context.get_time()
+
+    def silent_arms(self) -> list[str]:
+        """Arms without both a status and an F/T reading yet."""
+        count = self.inbox.count
+        return [
+            c.arm for c in self.channels if not (count[c.status] and count[c.wrench])
+        ]
+
+    def stale_arms(self, timeout: float) -> list[tuple[str, float]]:
+        """(arm, age in s) of each arm whose newest status is older than
+        ``timeout`` s of wall clock."""
+        now = self._clock()
+        ages = [(c.arm, now - self.inbox.arrival[c.status]) for c in self.channels]
+        return [(arm, age) for arm, age in ages if age > timeout]
+
+    def cycle(self) -> bool:
+        """One control cycle if every arm has a new status; whether it ran."""
+        inbox = self.inbox
+        if any(inbox.count[c.status] == self._used[c.status] for c in self.channels):
+            return False
+        statuses = [
+            decode_status(c.messages, inbox.data[c.status]) for c in self.channels
+        ]
+        utimes = [status[0] for status in statuses]
+        if self._first_utime is None:
+            self._first_utime = utimes
+        t = max(u - u0 for u, u0 in zip(utimes, self._first_utime, strict=True)) * 1e-6
+        if self.cycle_times.seconds and t > self.time:
+            self._simulator.AdvanceTo(t)
+        for index, (c, (_, q, v)) in enumerate(
+            zip(self.channels, statuses, strict=True)
+        ):
+            self._inputs[2 * index].SetFromVector(np.concatenate((q, v)))
+            self._inputs[2 * index + 1].SetFromVector(
+                decode_wrench(inbox.data[c.wrench])
+            )
+            self._used[c.status] = inbox.count[c.status]
+        for fixed in self._fixed:
+            fixed.GetMutableData()  # tells the dependents the values changed
+        if not self.cycle_times.seconds:
+            self._simulator.Initialize()
+        for index, c in enumerate(self.channels):
+            torque = self._command_ports[index].Eval(self._context)
+            if not self._dry_run:
+                message = encode_command(
+                    c.messages, utimes[index], torque, statuses[index][1]
+                )
+                self._lcm.Publish(c.command, message)
+        self.commands_sent += 0 if self._dry_run else len(self.channels)
+        received = max(inbox.arrival[c.status] for c in self.channels)
+        self.cycle_times.seconds.append(self._clock() - received)
+        return True
+
+    def log(self) -> dict:
+        """The logged signals (name -> (T, n) samples; ``time`` (T,), s)."""
+        return logged_signals(self.stack.logs, self._context)
+
+
+def wait_for_arms(
+    loop: ControlLoop, lcm, timeout: float, guard: float = 0.0, clock=time.perf_counter
+):
+    """Handles messages until every arm has reported, and then until each
+    has reported for ``guard`` s (kuka_driver aborts on a command within
+    0.25 s of its first status); StartupTimeoutError naming the silent arms
+    after ``timeout`` s."""
+    deadline = clock() + timeout
+    statuses = [c.status for c in loop.channels]
+    while True:
+        silent = loop.silent_arms()
+        if not silent:
+            heard_since = max(loop.inbox.first[status] for status in statuses)
+            if clock() >= heard_since + guard:
+                return
+        elif clock() > deadline:
+            names = ", ".join(
+                f"{c.arm} (on {c.status} and {c.wrench})"
+                for c in loop.channels
+                if c.arm in silent
+            )
+            raise StartupTimeoutError(f"no status within {timeout:g} s from {names}")
+        handle_messages(lcm, 10)
+
+
+def command_until(loop: ControlLoop, lcm, duration: float, status_timeout: float, stop):
+    """Cycles until the control clock reaches ``duration`` s or ``stop()``;
+    StaleStatusError when an arm's status is older than ``status_timeout`` s.
+    The garbage collector is paused meanwhile (its pauses would make
+    cycles late)."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        while loop.time < duration and not stop():
+            handle_messages(lcm, 1)
+            loop.cycle()
+            stale = loop.stale_arms(status_timeout)
+            if stale:
+                arm, age = stale[0]
+                raise StaleStatusError(
+                    f"{arm}: newest status {age:.3f} s old (limit"
+                    f" {status_timeout:g} s): stopped commanding"
+                )
+    finally:
+        gc.enable()
+        gc.unfreeze()

@@ -1,0 +1,208 @@
+"""``coopdrake robots``: the simulated plant behind Drake's driver messages.
+
+Every plant step (``time_step``) it applies each arm's newest torque command
+through a ``SimulatedTorqueDriver`` (the driver's own gravity compensation
+added), and every ``status_period`` it publishes each arm's status (q, v,
+applied torque; ``utime`` = simulated time in microseconds) and its wrist
+F/T reading (``lcmt_force_torque``, in the tool frame T, after the
+scenario's sensor model). A command older than ``command_timeout`` s of
+simulated time, or none yet, and the driver holds the arm (a joint hold
+about where commands stopped; before the first command, about q0 with the
+C++ baseline's feedforward, so the object does not fall). Paced at the wall
+clock with ``realtime``; else as fast as it runs.
+"""
+
+import time
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
+from coopdrake.diagrams.cooperative_stack import add_wrist_wrench_reading
+from coopdrake.diagrams.joint_hold import HOLD_KD, HOLD_KP, holding_feedforward
+from coopdrake.diagrams.stack import (
+    arm_columns,
+    create_stack_context,
+    finish_stack,
+    logged_signals,
+    object_columns,
+    wrench_columns,
+)
+from coopdrake.experiments.lcm_messages import (
+    Inbox,
+    arm_channels,
+    decode_command,
+    encode_status,
+    encode_wrench,
+    handle_messages,
+)
+from coopdrake.systems.simulated_torque_driver import SimulatedTorqueDriver
+
+#: A command older than this (s of simulated time) and the driver holds.
+COMMAND_TIMEOUT_S = 0.01
+
+
+class RobotsStack:
+    """The plant with one ``SimulatedTorqueDriver`` per arm.
+
+    Inputs per arm: ``<arm>.torque_command`` (n, N·m), ``<arm>.command_active``
+    (1). Outputs and logs: ``object.state``, ``<arm>.state``,
+    ``<arm>.wrist_wrench`` ((f; t) at T, in T) and ``<arm>.joint_torques``
+    (applied, N·m).
+    """
+
+    def __init__(self, scenario, *, meshcat=None):
+        builder = DiagramBuilder()
+        cooperative = build_cooperative_plant(builder, scenario)
+        feedforward = holding_feedforward(cooperative, scenario)
+        outputs = {
+            "object.state": cooperative.plant.get_state_output_port(
+                cooperative.object_body.model_instance()
+            )
+        }
+        for index, (arm, channels) in enumerate(
+            zip(cooperative.arms, arm_channels(scenario), strict=True)
+        ):
+            driver = builder.AddNamedSystem(
+                f"{arm.name}.driver",
+                SimulatedTorqueDriver(
+                    arm.controller_plant,
+                    arm.q0,
+                    feedforward[index],
+                    scenario.time_step,
+                    kp=HOLD_KP,
+                    kd=HOLD_KD,
+                    compensates_gravity=channels.compensates_gravity,
+                ),
+            )
+            state = cooperative.get_output_port_arm_state(index)
+            builder.Connect(state, driver.get_input_port_arm_state())
+            builder.Connect(
+                driver.get_output_port_actuation(),
+                cooperative.get_input_port_arm_actuation(index),
+            )
+            for port in ("torque_command", "command_active"):
+                builder.ExportInput(driver.GetInputPort(port), f"{arm.name}.{port}")
+            reading = add_wrist_wrench_reading(builder, scenario, cooperative, index)
+            outputs[f"{arm.name}.state"] = state
+            outputs[f"{arm.name}.wrist_wrench"] = reading.in_T
+            outputs[f"{arm.name}.joint_torques"] = driver.get_output_port_actuation()
+        self.diagram, self.logs, self.visualizer = finish_stack(
+            builder, outputs, scenario, cooperative, meshcat, "robots"
+        )
+        self.cooperative = cooperative
+        self.scenario = scenario
+
+    def signal_columns(self) -> dict:
+        columns = {key: object_columns()[key] for key in ("time", "object.state")}
+        for name, value in arm_columns(self.cooperative, "").items():
+            if name.endswith((".state", ".joint_torques")):
+                columns[name] = value
+        for arm in self.cooperative.arms:
+            columns[f"{arm.name}.wrist_wrench"] = wrench_columns("", "at T, in T")
+        return columns
+
+
+class RobotsLoop:
+    """The simulated arms on an LCM bus (module docstring)."""
+
+    def __init__(
+        self, scenario, lcm, *, command_timeout=COMMAND_TIMEOUT_S, meshcat=None
+    ):
+        self.stack = RobotsStack(scenario, meshcat=meshcat)
+        self.channels = arm_channels(scenario)
+        self._lcm, self._timeout = lcm, command_timeout
+        self.inbox = Inbox(lcm, [c.command for c in self.channels], time.perf_counter)
+        diagram = self.stack.diagram
+        context = create_stack_context(diagram, scenario, self.stack.cooperative)
+        self._simulator = Simulator(diagram, context)
+        ApplySimulatorConfig(scenario.simulator_config, self._simulator)
+        self._context = self._simulator.get_mutable_context()
+        self._time_step = scenario.time_step
+        self._used = {c.command: 0 for c in self.channels}
+        self._commanded_at = {c.command: -np.inf for c in self.channels}
+        self.active_steps = np.zeros(len(self.channels), dtype=int)
+        self.steps = 0
+        self._next_status = [0.0] * len(self.channels)
+        for c in self.channels:
+            n = diagram.GetInputPort(f"{c.arm}.torque_command").size()
+            diagram.GetInputPort(f"{c.arm}.torque_command").FixValue(
+                self._context, np.zeros(n)
+            )
+            diagram.GetInputPort(f"{c.arm}.command_active").FixValue(
+                self._context, [0.0]
+            )
+        if self.stack.visualizer is not None:
+            self.stack.visualizer.StartRecording()
+        self._simulator.Initialize()
+
+    @property
+    def time(self) -> float:
+        return self._context.get_time()
+
+    def publish_status(self) -> None:
+        """Each arm's status and F/T reading, where its status period is due."""
+        diagram, context, t = self.stack.diagram, self._context, self.time
+        utime = int(round(t * 1e6))
+        for index, c in enumerate(self.channels):
+            if t < self._next_status[index] - 1e-9:
+                continue
+            self._next_status[index] += c.status_period
+            x = diagram.GetOutputPort(f"{c.arm}.state").Eval(context)
+            n = len(x) // 2
+            tau = diagram.GetOutputPort(f"{c.arm}.joint_torques").Eval(context)
+            self._lcm.Publish(
+                c.status, encode_status(c.messages, utime, x[:n], x[n:], tau)
+            )
+            wrench = diagram.GetOutputPort(f"{c.arm}.wrist_wrench").Eval(context)
+            self._lcm.Publish(c.wrench, encode_wrench(utime, wrench))
+
+    def step(self) -> None:
+        """Applies the newest commands, advances one plant step and
+        publishes what is due."""
+        handle_messages(self._lcm)
+        diagram, context, t = self.stack.diagram, self._context, self.time
+        for index, c in enumerate(self.channels):
+            if self.inbox.count[c.command] != self._used[c.command]:
+                self._used[c.command] = self.inbox.count[c.command]
+                _, torque = decode_command(c.messages, self.inbox.data[c.command])
+                diagram.GetInputPort(f"{c.arm}.torque_command").FixValue(
+                    context, torque
+                )
+                self._commanded_at[c.command] = t
+            active = t - self._commanded_at[c.command] <= self._timeout + 1e-9
+            diagram.GetInputPort(f"{c.arm}.command_active").FixValue(
+                context, [1.0 if active else 0.0]
+            )
+            self.active_steps[index] += active
+        self.steps += 1
+        self._simulator.AdvanceTo(t + self._time_step)
+        self.publish_status()
+
+    def log(self) -> dict:
+        return logged_signals(self.stack.logs, self._context)
+
+    def summary_fields(self) -> dict:
+        """Per arm, the fraction of steps driven by a command (else held)."""
+        steps = max(self.steps, 1)
+        return {
+            "commanded_fraction": {
+                c.arm: float(self.active_steps[index] / steps)
+                for index, c in enumerate(self.channels)
+            }
+        }
+
+
+def run_robots(loop: RobotsLoop, duration: float, *, realtime: bool, stop) -> float:
+    """Steps ``loop`` to ``duration`` s (paced at the wall clock when
+    ``realtime``) or until ``stop()``; returns the wall seconds taken."""
+    start = time.perf_counter()
+    loop.publish_status()
+    while loop.time < duration - 1e-9 and not stop():
+        loop.step()
+        if realtime:
+            ahead = start + loop.time - time.perf_counter()
+            if ahead > 0:
+                time.sleep(ahead)
+    return time.perf_counter() - start
