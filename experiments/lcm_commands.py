@@ -41,6 +41,7 @@ from coopdrake.experiments.lcm_control import (
     StaleStatusError,
     StartupTimeoutError,
     command_until,
+    gc_paused,
     wait_for_arms,
 )
 from coopdrake.experiments.lcm_messages import (
@@ -212,22 +213,11 @@ def run_control_command(arguments) -> int:
         lcm = DrakeLcm(arguments.lcm_url)
         loop = ControlLoop(scenario, lcm, dry_run=arguments.dry_run)
         try:
-            wait_for_arms(loop, lcm, arguments.startup_timeout, arguments.start_guard)
+            with gc_paused():
+                start, stopped, interruption = _command(loop, lcm, scenario, arguments)
         except StartupTimeoutError as error:
             print(f"coopdrake: error: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        count = len(loop.channels)
-        dry = " (dry run: publishing nothing)" if arguments.dry_run else ""
-        print(f"commanding {count} arms{dry}", flush=True)
-        start, stopped, interruption = time.perf_counter(), None, None
-        try:
-            command_until(
-                loop, lcm, scenario.duration, arguments.status_timeout, lambda: False
-            )
-        except StaleStatusError as error:
-            stopped = str(error)
-        except KeyboardInterrupt as caught:
-            interruption = caught
         wall = time.perf_counter() - start
         summary = _control_summary(loop, scenario, wall, arguments, stopped)
         run = record_run(
@@ -238,6 +228,24 @@ def run_control_command(arguments) -> int:
             interrupted=signal_name(interruption) if interruption else None,
         )
     return _report_control(run, summary, out, stopped, interruption)
+
+
+def _command(loop, lcm, scenario, arguments):
+    """Waits for the arms, then commands them; (start time, the stale-status
+    message or None, the KeyboardInterrupt or None)."""
+    wait_for_arms(loop, lcm, arguments.startup_timeout, arguments.start_guard)
+    dry = " (dry run: publishing nothing)" if arguments.dry_run else ""
+    print(f"commanding {len(loop.channels)} arms{dry}", flush=True)
+    start = time.perf_counter()
+    try:
+        command_until(
+            loop, lcm, scenario.duration, arguments.status_timeout, lambda: False
+        )
+    except StaleStatusError as error:
+        return start, str(error), None
+    except KeyboardInterrupt as interruption:
+        return start, None, interruption
+    return start, None, None
 
 
 def _control_summary(loop, scenario, wall, arguments, stopped) -> dict:

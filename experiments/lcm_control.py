@@ -20,6 +20,7 @@ The cycle time (status received -> command sent, s) of every cycle is kept
 and summarized (``cycle_stats``).
 """
 
+import contextlib
 import gc
 import time
 from dataclasses import dataclass, field
@@ -261,25 +262,32 @@ def wait_for_arms(
         handle_messages(lcm, 10)
 
 
-def command_until(loop: ControlLoop, lcm, duration: float, status_timeout: float, stop):
-    """Cycles until the control clock reaches ``duration`` s or ``stop()``;
-    StaleStatusError when an arm's status is older than ``status_timeout`` s.
-    The garbage collector is paused meanwhile (its pauses would make
-    cycles late)."""
+@contextlib.contextmanager
+def gc_paused():
+    """Collects once, then keeps Python's garbage collector off (its pauses
+    would make cycles late) until the block ends. Enter it before the first
+    command, so that the one collection delays none."""
     gc.collect()
     gc.freeze()
     gc.disable()
     try:
-        while loop.time < duration and not stop():
-            handle_messages(lcm, 1)
-            loop.cycle()
-            stale = loop.stale_arms(status_timeout)
-            if stale:
-                arm, age = stale[0]
-                raise StaleStatusError(
-                    f"{arm}: newest status {age:.3f} s old (limit"
-                    f" {status_timeout:g} s): stopped commanding"
-                )
+        yield
     finally:
         gc.enable()
         gc.unfreeze()
+
+
+def command_until(loop: ControlLoop, lcm, duration: float, status_timeout: float, stop):
+    """Cycles until the control clock reaches ``duration`` s or ``stop()``;
+    StaleStatusError when an arm's status is older than ``status_timeout``
+    s."""
+    while loop.time < duration and not stop():
+        handle_messages(lcm, 1)
+        loop.cycle()
+        stale = loop.stale_arms(status_timeout)
+        if stale:
+            arm, age = stale[0]
+            raise StaleStatusError(
+                f"{arm}: newest status {age:.3f} s old (limit"
+                f" {status_timeout:g} s): stopped commanding"
+            )

@@ -104,3 +104,27 @@ def test_every_local_link_resolves(page):
         if target.startswith(("http://", "https://")):
             continue
         assert (path.parent / target).exists(), (page, target)
+
+
+def test_every_test_the_validation_page_names_exists():
+    text = (ROOT / "docs/validation.md").read_text()
+    named, module = [], None
+    for match in re.finditer(r"`(tests/[\w/]+\.py)(?:::(\w+))?`|`::(\w+)`", text):
+        module = match.group(1) or module
+        name = match.group(2) or match.group(3)
+        source = (ROOT / module).read_text()
+        if name:
+            named.append(name)
+            assert f"def {name}(" in source, (module, name)
+    assert len(named) >= 20
+
+
+@pytest.mark.parametrize(
+    "notebook", sorted(p.name for p in (ROOT / "examples/tutorials").glob("*.ipynb"))
+)
+def test_tutorials_are_stored_without_outputs(notebook):
+    import json
+
+    cells = json.loads((ROOT / "examples/tutorials" / notebook).read_text())["cells"]
+    code = [cell for cell in cells if cell["cell_type"] == "code"]
+    assert code and all(not c["outputs"] and c["execution_count"] is None for c in code)

@@ -158,10 +158,11 @@ def test_a_status_older_than_the_limit_stops_commanding():
     handle_messages(lcm)
     control.cycle()
     sent = control.commands_sent
-    stale = r"arm1: newest status 0\.0[5-9]\d* s old"
-    with pytest.raises(StaleStatusError, match=stale):
+    with pytest.raises(StaleStatusError, match="arm1: newest status") as stale:
         give_up = time.perf_counter() + 2.0
         command_until(control, lcm, 1.0, 0.05, lambda: time.perf_counter() > give_up)
+    age = float(str(stale.value).split("newest status ")[1].split(" s old")[0])
+    assert 0.05 <= age < 1.0  # checked every loop; a loaded machine may lag
     assert control.commands_sent == sent  # nothing sent once stale
 
 

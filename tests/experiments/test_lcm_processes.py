@@ -148,7 +148,7 @@ def test_killing_the_robots_makes_control_exit_1_within_its_status_timeout(
     assert control.returncode == 1, err
     (line,) = [line for line in err.splitlines() if "stopped commanding" in line]
     age = float(line.split("newest status ")[1].split(" s old")[0])
-    assert 0.3 <= age < 0.5  # printed to 1 ms
+    assert 0.3 <= age < 0.5  # checked every loop iteration (printed to 1 ms)
     summary = json.loads((tmp_path / "control/summary.json").read_text())
     assert (
         not summary["passed"] and "stopped commanding" in summary["cases"][0]["stopped"]
