@@ -124,8 +124,9 @@ def test_two_processes_hold_the_beam_for_3_s(hub, tmp_path):
     (case,) = summary["cases"]
     assert case["passed"] and case["object_position_error_m"] < 5e-3
     cycle = case["cycle"]
-    # 3 s of the robots' 1 ms steps: with prompt ACKs most steps get a cycle.
-    assert cycle["cycles"] > (1500 if loopback_quickack() else 50), cycle
+    # 3 s of the robots' 1 ms steps: with prompt ACKs 2450 of 3000 got a
+    # cycle here (a loaded machine fewer); with delayed ACKs about 90.
+    assert cycle["cycles"] > (600 if loopback_quickack() else 50), cycle
     print(f"control cycle over the hub: {cycle}")
     assert set(cycle) == {"cycles", "mean_ms", "p99_ms", "max_ms", "late_fraction"}
     assert f"{cycle['cycles']} cycles: mean" in out
