@@ -25,20 +25,21 @@ from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     Scenario,
     load_scenario,
+    scenario_to_yaml,
     validate_scenario,
     with_overrides,
 )
 from coopdrake.diagrams.visualization import start_meshcat, write_replay
 from coopdrake.experiments.case_kinds import WELDED
-from coopdrake.experiments.checks import check_sampling
+from coopdrake.experiments.checks import check_sampling, non_finite_count
 from coopdrake.experiments.commands import (
     add_weight_arguments,
     run_overrides,
     weight_overrides,
 )
 from coopdrake.experiments.lcm_control import (
+    CommandingStoppedError,
     ControlLoop,
-    StaleStatusError,
     StartupTimeoutError,
     command_until,
     gc_paused,
@@ -241,7 +242,7 @@ def _command(loop, lcm, scenario, arguments):
         command_until(
             loop, lcm, scenario.duration, arguments.status_timeout, lambda: False
         )
-    except StaleStatusError as error:
+    except CommandingStoppedError as error:
         return start, str(error), None
     except KeyboardInterrupt as interruption:
         return start, None, interruption
@@ -301,29 +302,25 @@ def run_robots_command(arguments) -> int:
             scenario, lcm, command_timeout=arguments.command_timeout, meshcat=meshcat
         )
         print(f"simulating {len(loop.channels)} arms", flush=True)
-        interruption, wall = None, 0.0
-        start = time.perf_counter()
+        interruption, start = None, time.perf_counter()
         try:
-            run_robots(
-                loop, scenario.duration, realtime=arguments.realtime, stop=lambda: False
-            )
+            run_robots(loop, scenario.duration, realtime=arguments.realtime)
         except KeyboardInterrupt as caught:
             interruption = caught
         wall = time.perf_counter() - start
-        _write_robots(loop, scenario, out, meshcat, wall, interruption)
+        summary = _write_robots(loop, scenario, out, meshcat, wall, interruption)
     print(f"wrote {out}/summary.json")
     if interruption is not None:
         name = signal_name(interruption)
         print(f"coopdrake: interrupted ({name})", file=sys.stderr)
         return INTERRUPTED_EXIT_CODES[name]
-    return EXIT_PASSED
+    for line in failed_checks(summary):
+        print(f"coopdrake: {line}", file=sys.stderr)
+    return EXIT_PASSED if summary["passed"] else EXIT_FAILED
 
 
-def _write_robots(loop, scenario, out: Path, meshcat, wall, interruption) -> None:
-    """robots.npz, robots.html (with Meshcat) and summary.json."""
-    from coopdrake.diagrams.scenario import scenario_to_yaml
-    from coopdrake.experiments.checks import non_finite_count
-
+def _write_robots(loop, scenario, out: Path, meshcat, wall, interruption) -> dict:
+    """robots.npz, robots.html (with Meshcat) and summary.json; the summary."""
     log = loop.log()
     files = ["robots.npz"]
     save_log_npz(out / "robots.npz", log, loop.stack.signal_columns())
@@ -345,17 +342,16 @@ def _write_robots(loop, scenario, out: Path, meshcat, wall, interruption) -> Non
         "wall_seconds": wall,
         "scenario": scenario_to_yaml(scenario),
     }
-    write_json(
-        out / "summary.json",
-        {
-            "command": "robots",
-            "versions": versions(),
-            "passed": case["passed"] and interruption is None,
-            "complete": interruption is None,
-            "interrupted": interruption is not None,
-            "signal": signal_name(interruption) if interruption else None,
-            "cases": [case],
-            "files": files,
-            "notes": [],
-        },
-    )
+    summary = {
+        "command": "robots",
+        "versions": versions(),
+        "passed": case["passed"] and interruption is None,
+        "complete": interruption is None,
+        "interrupted": interruption is not None,
+        "signal": signal_name(interruption) if interruption else None,
+        "cases": [case],
+        "files": files,
+        "notes": [],
+    }
+    write_json(out / "summary.json", summary)
+    return summary

@@ -12,12 +12,14 @@ starts with the first cycle.
 Safety: nothing is sent until every arm has reported a status and an F/T
 reading (``StartupTimeoutError`` after ``startup_timeout`` s: exit 2, naming the
 silent arms); when an arm's newest status is older than
-``status_timeout`` s (wall clock) commanding stops and the command exits 1
-(the drivers then hold); ``dry_run`` computes every command and sends none;
-Ctrl-C or SIGTERM ends the loop after its last command (exit 130/143).
+``status_timeout`` s (wall clock), or a command cannot be computed or is
+not finite (a status with NaN, say), commanding stops and the command
+exits 1 (the drivers then hold); ``dry_run`` computes every command and
+sends none; Ctrl-C or SIGTERM ends the loop after its last command (exit
+130/143).
 
 The cycle time (status received -> command sent, s) of every cycle is kept
-and summarized (``cycle_stats``).
+and summarized (``CycleTimes.stats``).
 """
 
 import contextlib
@@ -52,8 +54,16 @@ class StartupTimeoutError(Exception):
     """Some arm sent nothing before the start-up timeout (bad set-up)."""
 
 
-class StaleStatusError(Exception):
+class CommandingStoppedError(Exception):
+    """Commanding stopped for safety (the drivers then hold)."""
+
+
+class StaleStatusError(CommandingStoppedError):
     """An arm's status stopped arriving while commanding."""
+
+
+class UnsafeCommandError(CommandingStoppedError):
+    """A command could not be computed, or came out non-finite."""
 
 
 @dataclass
@@ -211,26 +221,55 @@ class ControlLoop:
         for index, (c, (_, q, v)) in enumerate(
             zip(self.channels, statuses, strict=True)
         ):
-            self._inputs[2 * index].SetFromVector(np.concatenate((q, v)))
-            self._inputs[2 * index + 1].SetFromVector(
-                decode_wrench(inbox.data[c.wrench])
-            )
+            x, wrench = self._checked_inputs(index, q, v)
+            self._inputs[2 * index].SetFromVector(x)
+            self._inputs[2 * index + 1].SetFromVector(wrench)
             self._used[c.status] = inbox.count[c.status]
         for fixed in self._fixed:
             fixed.GetMutableData()  # tells the dependents the values changed
         if not self.cycle_times.seconds:
             self._simulator.Initialize()
-        for index, c in enumerate(self.channels):
-            torque = self._command_ports[index].Eval(self._context)
+        torques = [self._checked_command(index) for index in range(len(statuses))]
+        for c, torque, utime, (_, q, _) in zip(
+            self.channels, torques, utimes, statuses, strict=True
+        ):
             if not self._dry_run:
-                message = encode_command(
-                    c.messages, utimes[index], torque, statuses[index][1]
+                self._lcm.Publish(
+                    c.command, encode_command(c.messages, utime, torque, q)
                 )
-                self._lcm.Publish(c.command, message)
         self.commands_sent += 0 if self._dry_run else len(self.channels)
         received = max(inbox.arrival[c.status] for c in self.channels)
         self.cycle_times.seconds.append(self._clock() - received)
         return True
+
+    def _checked_inputs(self, index: int, q, v):
+        """Arm ``index``'s (q; v) and F/T reading, or UnsafeCommandError when
+        they are not finite or not of the arm's size."""
+        c = self.channels[index]
+        x = np.concatenate((q, v))
+        wrench = decode_wrench(self.inbox.data[c.wrench])
+        if x.size != self._inputs[2 * index].size() or not (
+            np.isfinite(x).all() and np.isfinite(wrench).all()
+        ):
+            raise UnsafeCommandError(
+                f"{c.arm}: status or F/T reading not finite or of the wrong size"
+                f" ({x.size} state values): stopped commanding"
+            )
+        return x, wrench
+
+    def _checked_command(self, index: int):
+        """Arm ``index``'s command, or UnsafeCommandError (nothing of this
+        cycle is then sent)."""
+        arm = self.channels[index].arm
+        try:
+            torque = self._command_ports[index].Eval(self._context)
+        except (ValueError, RuntimeError) as error:
+            raise UnsafeCommandError(f"{arm}: {error}: stopped commanding") from error
+        if not np.isfinite(torque).all():
+            raise UnsafeCommandError(
+                f"{arm}: command not finite ({torque}): stopped commanding"
+            )
+        return torque
 
     def log(self) -> dict:
         """The logged signals (name -> (T, n) samples; ``time`` (T,), s)."""

@@ -6,7 +6,8 @@ added), and every ``status_period`` it publishes each arm's status (q, v,
 applied torque; ``utime`` = simulated time in microseconds) and its wrist
 F/T reading (``lcmt_force_torque``, in the tool frame T, after the
 scenario's sensor model). A command older than ``command_timeout`` s of
-simulated time, or none yet, and the driver holds the arm (a joint hold
+simulated time, none yet, or a refused one (torques not finite, or not one
+per joint), and the driver holds the arm (a joint hold
 about where commands stopped; before the first command, about q0 with the
 C++ baseline's feedforward, so the object does not fall). Paced at the wall
 clock with ``realtime``; else as fast as it runs.
@@ -123,6 +124,11 @@ class RobotsLoop:
         self._used = {c.command: 0 for c in self.channels}
         self._commanded_at = {c.command: -np.inf for c in self.channels}
         self.active_steps = np.zeros(len(self.channels), dtype=int)
+        self.rejected = np.zeros(len(self.channels), dtype=int)
+        self._joints = [
+            diagram.GetInputPort(f"{c.arm}.torque_command").size()
+            for c in self.channels
+        ]
         self.steps = 0
         self._next_status = [0.0] * len(self.channels)
         for c in self.channels:
@@ -167,10 +173,14 @@ class RobotsLoop:
             if self.inbox.count[c.command] != self._used[c.command]:
                 self._used[c.command] = self.inbox.count[c.command]
                 _, torque = decode_command(c.messages, self.inbox.data[c.command])
-                diagram.GetInputPort(f"{c.arm}.torque_command").FixValue(
-                    context, torque
-                )
-                self._commanded_at[c.command] = t
+                if len(torque) != self._joints[index] or not np.isfinite(torque).all():
+                    # A driver refuses such a command: it holds instead.
+                    self.rejected[index] += 1
+                else:
+                    diagram.GetInputPort(f"{c.arm}.torque_command").FixValue(
+                        context, torque
+                    )
+                    self._commanded_at[c.command] = t
             active = t - self._commanded_at[c.command] <= self._timeout + 1e-9
             diagram.GetInputPort(f"{c.arm}.command_active").FixValue(
                 context, [1.0 if active else 0.0]
@@ -184,22 +194,25 @@ class RobotsLoop:
         return logged_signals(self.stack.logs, self._context)
 
     def summary_fields(self) -> dict:
-        """Per arm, the fraction of steps driven by a command (else held)."""
+        """Per arm, the fraction of steps driven by a command (else held) and
+        the commands refused (non-finite or of the wrong size)."""
         steps = max(self.steps, 1)
+        arms = [c.arm for c in self.channels]
         return {
             "commanded_fraction": {
-                c.arm: float(self.active_steps[index] / steps)
-                for index, c in enumerate(self.channels)
-            }
+                arm: float(active / steps)
+                for arm, active in zip(arms, self.active_steps, strict=True)
+            },
+            "rejected_commands": dict(zip(arms, map(int, self.rejected), strict=True)),
         }
 
 
-def run_robots(loop: RobotsLoop, duration: float, *, realtime: bool, stop) -> float:
+def run_robots(loop: RobotsLoop, duration: float, *, realtime: bool) -> float:
     """Steps ``loop`` to ``duration`` s (paced at the wall clock when
-    ``realtime``) or until ``stop()``; returns the wall seconds taken."""
+    ``realtime``); returns the wall seconds taken."""
     start = time.perf_counter()
     loop.publish_status()
-    while loop.time < duration - 1e-9 and not stop():
+    while loop.time < duration - 1e-9:
         loop.step()
         if realtime:
             ahead = start + loop.time - time.perf_counter()

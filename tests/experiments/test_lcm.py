@@ -14,6 +14,7 @@ from coopdrake.experiments.lcm_commands import run_lockstep
 from coopdrake.experiments.lcm_control import (
     ControlLoop,
     StaleStatusError,
+    UnsafeCommandError,
     command_until,
     wait_for_arms,
 )
@@ -149,14 +150,20 @@ def test_when_commands_stop_the_robots_hold_where_they_were():
     assert np.abs(p_WO[-1] - p_stop).max() < 1e-3  # m
 
 
-def test_a_status_older_than_the_limit_stops_commanding():
+def after_one_cycle():
+    """(bus, robots, control) on memq:// after the controller's first cycle."""
     scenario = resolve_scenario(Scenario(duration=1.0))
     lcm = DrakeLcm("memq://")
     robots = RobotsLoop(scenario, lcm)
     control = ControlLoop(scenario, lcm)
     robots.publish_status()
     handle_messages(lcm)
-    control.cycle()
+    assert control.cycle()
+    return lcm, robots, control
+
+
+def test_a_status_older_than_the_limit_stops_commanding():
+    lcm, robots, control = after_one_cycle()
     sent = control.commands_sent
     with pytest.raises(StaleStatusError, match="arm1: newest status") as stale:
         give_up = time.perf_counter() + 2.0
@@ -252,3 +259,66 @@ def test_robots_alone_write_the_simulated_format(capsys, tmp_path):
         assert columns["arm1.wrist_wrench"][0] == "f_x (N, at T, in T)"
         assert data["object__state"].shape == (len(data["time"]), 13)
         assert len(data["time"]) >= 20
+
+
+def test_the_robots_refuse_a_command_that_is_not_finite_and_hold():
+    scenario = resolve_scenario(Scenario(duration=0.2))
+    lcm = DrakeLcm("memq://")
+    robots = RobotsLoop(scenario, lcm)
+    robots.publish_status()
+    for step in range(200):
+        torques = [np.nan] * 7 if step % 2 else [1.0] * 6  # NaN, or too few
+        lcm.Publish("IIWA_COMMAND_arm1", encode_command("iiwa", step, torques, [0] * 7))
+        robots.step()
+    fields = robots.summary_fields()
+    assert fields["rejected_commands"] == {"arm1": 200, "arm2": 0}
+    assert fields["commanded_fraction"]["arm1"] == 0.0
+    p_WO = robots.log()["object.state"][:, 4:7]
+    assert np.isfinite(p_WO).all() and np.abs(p_WO - p_WO[0]).max() < 1e-4
+
+
+def test_robots_whose_log_is_not_finite_exit_1(capsys, tmp_path, monkeypatch):
+    log = RobotsLoop.log
+
+    def with_a_nan(loop):
+        samples = log(loop)
+        samples["object.state"] = samples["object.state"].copy()
+        samples["object.state"][-1, 4] = np.nan
+        return samples
+
+    monkeypatch.setattr(RobotsLoop, "log", with_a_nan)
+    code, _, err = run_main(
+        capsys, "robots", "--lcm-url", "memq://", "--duration", 0.2, "--no-html",
+        "--out", tmp_path,
+    )  # fmt: skip
+    assert code == 1
+    assert "check failed: case robots: finite = 1 (limit 0)" in err
+    assert not json.loads((tmp_path / "summary.json").read_text())["passed"]
+
+
+def test_a_status_that_makes_a_command_not_finite_stops_commanding():
+    lcm, robots, control = after_one_cycle()
+    sent = control.commands_sent
+    q, v = np.zeros(7), np.full(7, np.nan)  # a driver's broken velocity estimate
+    for channel in ("IIWA_STATUS_arm1", "IIWA_STATUS_arm2"):
+        lcm.Publish(channel, encode_status("iiwa", 1000, q, v, np.zeros(7)))
+    handle_messages(lcm)
+    with pytest.raises(UnsafeCommandError, match="arm1: status or F/T reading not"):
+        control.cycle()
+    assert control.commands_sent == sent
+
+
+def test_a_command_that_comes_out_not_finite_is_not_sent(monkeypatch):
+    lcm, robots, control = after_one_cycle()
+    sent = control.commands_sent
+    monkeypatch.setattr(control, "_command_ports", [_NanPort()] * 2)
+    robots.step()
+    handle_messages(lcm)
+    with pytest.raises(UnsafeCommandError, match="arm1: command not finite"):
+        control.cycle()
+    assert control.commands_sent == sent
+
+
+class _NanPort:
+    def Eval(self, context):
+        return np.full(7, np.nan)
