@@ -57,7 +57,7 @@ from coopdrake.experiments.outputs import (
     output_lock,
     remove_previous_outputs,
     save_log_npz,
-    signal_name,
+    signals_as_requests,
     versions,
     write_json,
 )
@@ -226,27 +226,31 @@ def run_control_command(arguments) -> int:
             loop.stack,
             CaseResult("control", summary, loop.log()),
             out,
-            interrupted=signal_name(interruption) if interruption else None,
+            interrupted=interruption,
         )
     return _report_control(run, summary, out, stopped, interruption)
 
 
 def _command(loop, lcm, scenario, arguments):
-    """Waits for the arms, then commands them; (start time, the stale-status
-    message or None, the KeyboardInterrupt or None)."""
+    """Waits for the arms, then commands them until the duration, a safety
+    stop or a signal; (start time, the stop's message or None, the signal's
+    name or None)."""
     wait_for_arms(loop, lcm, arguments.startup_timeout, arguments.start_guard)
     dry = " (dry run: publishing nothing)" if arguments.dry_run else ""
     print(f"commanding {len(loop.channels)} arms{dry}", flush=True)
     start = time.perf_counter()
-    try:
-        command_until(
-            loop, lcm, scenario.duration, arguments.status_timeout, lambda: False
-        )
-    except CommandingStoppedError as error:
-        return start, str(error), None
-    except KeyboardInterrupt as interruption:
-        return start, None, interruption
-    return start, None, None
+    with signals_as_requests() as requested:
+        try:
+            command_until(
+                loop,
+                lcm,
+                scenario.duration,
+                arguments.status_timeout,
+                lambda: requested() is not None,
+            )
+        except CommandingStoppedError as error:
+            return start, str(error), requested()
+    return start, None, requested()
 
 
 def _control_summary(loop, scenario, wall, arguments, stopped) -> dict:
@@ -274,11 +278,11 @@ def _report_control(run, summary, out, stopped, interruption) -> int:
         )
     print(f"wrote {out}/summary.json")
     if interruption is not None:
-        name = signal_name(interruption)
         print(
-            f"coopdrake: interrupted ({name}) after the last command", file=sys.stderr
+            f"coopdrake: interrupted ({interruption}) after the last command",
+            file=sys.stderr,
         )
-        return INTERRUPTED_EXIT_CODES[name]
+        return INTERRUPTED_EXIT_CODES[interruption]
     if stopped:
         print(f"coopdrake: {stopped}", file=sys.stderr)
         return EXIT_FAILED
@@ -302,18 +306,21 @@ def run_robots_command(arguments) -> int:
             scenario, lcm, command_timeout=arguments.command_timeout, meshcat=meshcat
         )
         print(f"simulating {len(loop.channels)} arms", flush=True)
-        interruption, start = None, time.perf_counter()
-        try:
-            run_robots(loop, scenario.duration, realtime=arguments.realtime)
-        except KeyboardInterrupt as caught:
-            interruption = caught
+        start = time.perf_counter()
+        with signals_as_requests() as requested:
+            run_robots(
+                loop,
+                scenario.duration,
+                realtime=arguments.realtime,
+                stop=lambda: requested() is not None,
+            )
+        interruption = requested()
         wall = time.perf_counter() - start
         summary = _write_robots(loop, scenario, out, meshcat, wall, interruption)
     print(f"wrote {out}/summary.json")
     if interruption is not None:
-        name = signal_name(interruption)
-        print(f"coopdrake: interrupted ({name})", file=sys.stderr)
-        return INTERRUPTED_EXIT_CODES[name]
+        print(f"coopdrake: interrupted ({interruption})", file=sys.stderr)
+        return INTERRUPTED_EXIT_CODES[interruption]
     for line in failed_checks(summary):
         print(f"coopdrake: {line}", file=sys.stderr)
     return EXIT_PASSED if summary["passed"] else EXIT_FAILED
@@ -348,7 +355,7 @@ def _write_robots(loop, scenario, out: Path, meshcat, wall, interruption) -> dic
         "passed": case["passed"] and interruption is None,
         "complete": interruption is None,
         "interrupted": interruption is not None,
-        "signal": signal_name(interruption) if interruption else None,
+        "signal": interruption,
         "cases": [case],
         "files": files,
         "notes": [],

@@ -207,12 +207,12 @@ class RobotsLoop:
         }
 
 
-def run_robots(loop: RobotsLoop, duration: float, *, realtime: bool) -> float:
+def run_robots(loop: RobotsLoop, duration: float, *, realtime: bool, stop) -> float:
     """Steps ``loop`` to ``duration`` s (paced at the wall clock when
-    ``realtime``); returns the wall seconds taken."""
+    ``realtime``) or until ``stop()``; returns the wall seconds taken."""
     start = time.perf_counter()
     loop.publish_status()
-    while loop.time < duration - 1e-9:
+    while loop.time < duration - 1e-9 and not stop():
         loop.step()
         if realtime:
             ahead = start + loop.time - time.perf_counter()

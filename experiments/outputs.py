@@ -97,26 +97,42 @@ def handle_sigterm() -> None:
 
 
 @contextlib.contextmanager
-def interrupts_deferred():
-    """Holds back Ctrl-C and SIGTERM while a case's files and summary are
-    written, so a case is either written whole or not at all; re-raises the
-    first afterwards. (Only the main thread receives signals; elsewhere it
-    does nothing.)"""
+def signals_as_requests():
+    """While inside, Ctrl-C and SIGTERM only ask to stop: yields a callable
+    giving the first signal's name ("SIGINT" or "SIGTERM"), or None. Loops
+    that call into Drake check it between steps, so that no
+    KeyboardInterrupt is raised inside a system's Calc called from C++.
+    (Only the main thread receives signals; elsewhere nothing is asked.)"""
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield lambda: None
         return
     received = []
     previous = {
         signum: signal.signal(signum, lambda number, _: received.append(number))
         for signum in (signal.SIGINT, signal.SIGTERM)
     }
+
+    def requested() -> str | None:
+        if not received:
+            return None
+        return "SIGTERM" if received[0] == signal.SIGTERM else "SIGINT"
+
     try:
-        yield
+        yield requested
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-    if received:
-        raise Terminated if received[0] == signal.SIGTERM else KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def interrupts_deferred():
+    """Holds back Ctrl-C and SIGTERM while a case's files and summary are
+    written, so a case is either written whole or not at all; re-raises the
+    first afterwards."""
+    with signals_as_requests() as requested:
+        yield
+    if requested() is not None:
+        raise Terminated if requested() == "SIGTERM" else KeyboardInterrupt
 
 
 #: The lock file of an output folder in use.
