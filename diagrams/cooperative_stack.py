@@ -83,8 +83,9 @@ class CooperativeStack:
             "allocator": (self.allocator, None),
         }
 
-    def control_system(self):
-        return self.control.diagram
+    def control_graph(self):
+        torques = [f"{name}.joint_torques" for name in self.control.arm_names]
+        return self.control.diagram, torques
 
     def signal_columns(self) -> dict[str, list[str]]:
         arms = self.cooperative.arms

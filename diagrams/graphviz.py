@@ -10,6 +10,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from pydrake.systems.framework import InputPortIndex, OutputPortIndex
+
 from coopdrake.diagrams.files import atomic_write, write_text
 
 RENDER_NOTE = "render it with: dot -Tsvg {dot} -o {svg} (Graphviz)"
@@ -94,26 +96,33 @@ def _node_label(name: str, inputs: list, outputs: list) -> str:
     )
 
 
-def control_graph_dot(diagram) -> str:
+def control_graph_dot(diagram, boundary_outputs=()) -> str:
     """DOT text of ``diagram``'s control architecture, one level deep.
 
     Every subsystem but loggers, visualizers and the scene graph, and of each
     only the ports connected to another shown subsystem: the control loop as
     a block diagram (object trajectory -> inverse dynamics -> allocator ->
-    impedance controllers -> plant -> sensors).
+    impedance controllers). The diagram's exported inputs are one node,
+    ``inputs``; the exported outputs named in ``boundary_outputs`` another,
+    ``outputs`` (the control diagram's joint torques, say).
     """
     edges, used_inputs, used_outputs = [], {}, {}
+
+    def connect(source: str, output: int, sink: str, input_: int) -> None:
+        used_outputs.setdefault(source, set()).add(output)
+        used_inputs.setdefault(sink, set()).add(input_)
+        edges.append((source, output, sink, input_))
+
     for (sink, input_index), (source, output_index) in diagram.connection_map().items():
-        if not (_is_control(sink) and _is_control(source)):
-            continue
-        used_inputs.setdefault(sink.get_name(), set()).add(int(input_index))
-        used_outputs.setdefault(source.get_name(), set()).add(int(output_index))
-        edges.append(
-            (source.get_name(), int(output_index), sink.get_name(), int(input_index))
-        )
+        if _is_control(sink) and _is_control(source):
+            connect(
+                source.get_name(), int(output_index), sink.get_name(), int(input_index)
+            )
+    boundary = _boundary_nodes(diagram, boundary_outputs, connect)
     lines = [
         f'digraph "{diagram.get_name()}_control" {{',
         "  rankdir=LR; node [shape=plain, fontsize=10];",
+        *boundary,
     ]
     for system in diagram.GetSystems():
         name = system.get_name()
@@ -136,9 +145,34 @@ def control_graph_dot(diagram) -> str:
     return "\n".join(lines) + "\n"
 
 
-def export_control_graph(diagram, path_stem) -> dict:
-    """Writes ``control_graph_dot(diagram)`` as .dot and, with Graphviz, .svg.
+def _boundary_nodes(diagram, boundary_outputs, connect) -> list[str]:
+    """The ``inputs`` and ``outputs`` nodes of ``control_graph_dot`` (DOT
+    lines), their edges given to ``connect``."""
+    lines = []
+    inputs = []
+    for index in range(diagram.num_input_ports()):
+        inputs.append((index, diagram.get_input_port(index).get_name()))
+        for sink, input_index in diagram.GetInputPortLocators(InputPortIndex(index)):
+            connect("inputs", index, sink.get_name(), int(input_index))
+    if inputs:
+        lines.append(f'  "inputs" [label={_node_label("inputs", [], inputs)}];')
+    outputs = []
+    for index, name in enumerate(boundary_outputs):
+        port = diagram.GetOutputPort(name)
+        source, output_index = diagram.get_output_port_locator(
+            OutputPortIndex(port.get_index())
+        )
+        outputs.append((index, name))
+        connect(source.get_name(), int(output_index), "outputs", index)
+    if outputs:
+        lines.append(f'  "outputs" [label={_node_label("outputs", outputs, [])}];')
+    return lines
+
+
+def export_control_graph(diagram, path_stem, boundary_outputs=()) -> dict:
+    """Writes ``control_graph_dot(diagram, boundary_outputs)`` as .dot and,
+    with Graphviz, .svg.
 
     Returns the same dict as ``export_graph``.
     """
-    return _write_graph(control_graph_dot(diagram), Path(path_stem))
+    return _write_graph(control_graph_dot(diagram, boundary_outputs), Path(path_stem))

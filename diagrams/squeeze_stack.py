@@ -84,8 +84,8 @@ class SqueezeStack:
     def graphs(self) -> dict:
         return {"diagram": (self.diagram, 1)}
 
-    def control_system(self):
-        return self.diagram
+    def control_graph(self):
+        return self.diagram, []
 
     def signal_columns(self) -> dict[str, list[str]]:
         count = len(self.cooperative.arms)

@@ -55,8 +55,9 @@ class Stack(Protocol):
     def graphs(self) -> dict[str, tuple[object, int | None]]:
         """Systems worth a graph export: name -> (system, max depth)."""
 
-    def control_system(self):
-        """The diagram whose block diagram is ``control_diagram.svg``."""
+    def control_graph(self) -> tuple[object, list[str]]:
+        """(diagram, boundary outputs) drawn as ``control_diagram.svg``
+        (``graphviz.control_graph_dot``)."""
 
 
 def make_simulator(stack: Stack) -> Simulator:

@@ -133,8 +133,9 @@ def export_diagrams(stack: Stack, out_dir: Path) -> tuple[list, list]:
         export_graph(system, out_dir / name, max_depth=depth)
         for name, (system, depth) in stack.graphs().items()
     ]
+    diagram, boundary_outputs = stack.control_graph()
     exports.append(
-        export_control_graph(stack.control_system(), out_dir / "control_diagram")
+        export_control_graph(diagram, out_dir / "control_diagram", boundary_outputs)
     )
     for written in exports:
         files += [path.name for path in (written["dot"], written["svg"]) if path]

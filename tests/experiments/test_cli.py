@@ -210,6 +210,9 @@ def test_outputs_record_the_scenario_and_versions(hold_run):
         assert (out / f"{graph}.dot").exists() and (out / f"{graph}.svg").exists()
     control = (out / "control_diagram.dot").read_text()
     assert "arm1.impedance" in control and "log." not in control
+    # The control diagram's boundary: its inputs, and the torques it gives.
+    assert '"inputs":o2:e -> "arm1.wrist_wrench_in_O":i0:w;' in control
+    assert '"arm2.impedance":o0:e -> "outputs":i1:w;' in control
     assert "meshcat" not in control.lower()
     with np.load(out / f"{name}.npz") as data:
         columns = json.loads(data["columns"].item())
