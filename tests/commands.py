@@ -1,7 +1,10 @@
 """Running the installed ``coopdrake`` command from tests."""
 
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 #: The console script beside this interpreter (the venv under test).
@@ -25,3 +28,20 @@ def run_main(capsys, *arguments) -> tuple[int, str, str]:
         code = exit.code
     captured = capsys.readouterr()
     return code, captured.out, captured.err
+
+
+def interrupt_after_first_case(*arguments, out: Path) -> tuple[int, str]:
+    """Runs ``coopdrake *arguments``, sends Ctrl-C once a case is written
+    below ``out``/cases; (exit code, stderr)."""
+    process = subprocess.Popen(
+        [COOPDRAKE, *map(str, arguments)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list((out / "cases").glob("*.json")):
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    return process.returncode, stderr

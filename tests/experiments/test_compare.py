@@ -4,10 +4,6 @@ files, and a study that fails only when a case cannot be measured."""
 
 import json
 import math
-import os
-import signal
-import subprocess
-import time
 
 import pyarrow.parquet as pq
 import pytest
@@ -17,7 +13,7 @@ from coopdrake.experiments.checks import limits_config
 from coopdrake.experiments.cli import main
 from coopdrake.experiments.compare import load_study, problems
 from coopdrake.experiments.metrics import METRICS
-from tests.commands import COOPDRAKE, coopdrake
+from tests.commands import coopdrake, interrupt_after_first_case
 
 STRATEGIES = """strategies:
   zero_offset: !WeightedInverse {}
@@ -217,18 +213,10 @@ trials: 1
 """
     study = write_study(tmp_path, text)
     out = tmp_path / "out"
-    process = subprocess.Popen(
-        [COOPDRAKE, "compare", study, "--workers", "1", "--out", out],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+    code, stderr = interrupt_after_first_case(
+        "compare", study, "--workers", 1, "--out", out, out=out
     )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not list((out / "cases").glob("*.json")):
-        time.sleep(0.05)
-    os.kill(process.pid, signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
+    assert code == 130, stderr
     record = json.loads((out / "study.json").read_text())
     assert record["interrupted"] and 1 <= record["finished"] < 4
     assert len(rows_by_case(out)) == record["finished"]  # the table so far

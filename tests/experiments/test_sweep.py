@@ -2,12 +2,9 @@
 cluster started by the test, failures recorded, Ctrl-C and --resume."""
 
 import json
-import os
-import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -26,6 +23,7 @@ from coopdrake.experiments.sweep import (
     load_sweep,
     write_tables,
 )
+from tests.commands import interrupt_after_first_case
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -291,18 +289,10 @@ def test_ctrl_c_keeps_finished_cases_and_resume_runs_only_the_rest(tmp_path):
     text = SMALL.replace("duration: 0.3", "duration: 0.5")
     path = write(tmp_path, text)
     out = tmp_path / "out"
-    process = subprocess.Popen(
-        [BIN / "coopdrake", "sweep", path, "--workers", "1", "--out", out],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+    code, stderr = interrupt_after_first_case(
+        "sweep", path, "--workers", 1, "--out", out, out=out
     )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not list((out / "cases").glob("*.json")):
-        time.sleep(0.05)
-    os.kill(process.pid, signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
+    assert code == 130, stderr
     finished = {p.stem: p.stat().st_mtime_ns for p in (out / "cases").glob("*.json")}
     assert 1 <= len(finished) < 4
     summary = json.loads((out / "sweep.json").read_text())
