@@ -23,11 +23,7 @@ import numpy as np
 from pydrake.math import RealContinuousLyapunovEquation
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import (
-    ConstantVectorSource,
-    LogVectorOutput,
-    TrajectorySource,
-)
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
 from coopdrake.diagrams.allocator import build_allocator_diagram
 from coopdrake.systems.dynamic_allocator import (
@@ -315,11 +311,13 @@ def simulate_allocator(
     """
     builder = DiagramBuilder()
     allocator = builder.AddSystem(allocator_diagram)
-    wrench = builder.AddSystem(ConstantVectorSource(np.asarray(F_O, dtype=float)))
-    limits = builder.AddSystem(TrajectorySource(limit_profile))
-    builder.Connect(
-        wrench.get_output_port(), allocator.GetInputPort("desired_object_wrench")
+    # F_O as a fixed input value, not a ConstantVectorSource: a source's
+    # output counts as time- and state-dependent, so every integrator stage
+    # would recompute the static allocation below it.
+    builder.ExportInput(
+        allocator.GetInputPort("desired_object_wrench"), "desired_object_wrench"
     )
+    limits = builder.AddSystem(TrajectorySource(limit_profile))
     builder.Connect(limits.get_output_port(), allocator.GetInputPort("wrench_limits"))
     phi_log = LogVectorOutput(
         allocator.GetOutputPort("lyapunov_value"), builder, period
@@ -329,6 +327,9 @@ def simulate_allocator(
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)
+    diagram.get_input_port().FixValue(
+        simulator.get_mutable_context(), np.asarray(F_O, dtype=float)
+    )
     dynamic = allocator_diagram.GetSubsystemByName("dynamic_allocator")
     if w0 is not None:
         dynamic.GetMyContextFromRoot(

@@ -27,6 +27,11 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 MAX_NODES = 200_000
 
 _MAP = "tag:yaml.org,2002:map"
+#: libyaml's C parser and emitter where PyYAML has them: the same node trees
+#: and text, several times faster (a sweep composes and serializes every
+#: case's scenario).
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 def compose(text: str) -> yaml.MappingNode:
@@ -36,7 +41,11 @@ def compose(text: str) -> yaml.MappingNode:
         yaml.YAMLError: malformed YAML.
         ValueError: a document that is not a mapping.
     """
-    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    try:
+        node = yaml.compose(text, Loader=_LOADER)
+    except yaml.YAMLError:
+        # The pure-Python parser's message (it names what it got instead).
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
     if node is None:
         return yaml.MappingNode(_MAP, [])
     if not isinstance(node, yaml.MappingNode):
@@ -79,7 +88,7 @@ def node_size(node: yaml.Node, limit: int = MAX_NODES) -> int:
 
 
 def to_text(node: yaml.Node) -> str:
-    return yaml.serialize(node, Dumper=yaml.SafeDumper)
+    return yaml.serialize(node, Dumper=_DUMPER)
 
 
 def value_node(value) -> yaml.Node:
@@ -235,7 +244,7 @@ def _set_path(tree, base_tree, parts, leaf, path) -> None:
     child = mapping_get(tree, head)
     if child is None:
         if isinstance(base_child, yaml.SequenceNode):
-            child = yaml.compose(to_text(base_child), Loader=yaml.SafeLoader)
+            child = yaml.compose(to_text(base_child), Loader=_LOADER)
         elif rest[0].isdigit():
             raise ValueError(f"{path}: {head} is not a list")
         else:

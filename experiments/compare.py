@@ -391,7 +391,6 @@ def plot_metric(rows: list[dict], study: Study, metric: str, path: Path) -> None
         ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
         ax.grid(True, alpha=0.3)
     axes[0][0].legend(fontsize=8)
-    figure.tight_layout()
     _save(plt, figure, path)
 
 

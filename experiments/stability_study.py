@@ -225,7 +225,6 @@ def plot_study(result: dict, path: Path) -> None:
     ax.set_title("Allocation against a falling limit; dashed: derived bounds")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    figure.tight_layout()
     _save(plt, figure, path)
 
 

@@ -1,33 +1,51 @@
-"""Running the installed ``coopdrake`` command from tests."""
+"""Running the ``coopdrake`` command from tests.
 
+``coopdrake()`` calls ``main()`` in the test's process: the console script is
+exactly ``main()`` (``[project.scripts]``), and a new process would spend its
+first second or two importing drake, scipy and matplotlib again. Tests of
+what only a process has (signals, kill -9, two processes, the installed
+script) start ``COOPDRAKE``.
+"""
+
+import contextlib
+import io
 import os
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 #: The console script beside this interpreter (the venv under test).
 COOPDRAKE = Path(sys.executable).parent / "coopdrake"
 
 
-def coopdrake(*arguments, cwd=None) -> subprocess.CompletedProcess:
-    """Runs ``coopdrake *arguments``; its exit code, stdout and stderr."""
-    return subprocess.run(
-        [COOPDRAKE, *map(str, arguments)], capture_output=True, text=True, cwd=cwd
-    )
+@dataclass
+class Completed:
+    """What ``coopdrake()`` returns: subprocess's fields; it unpacks as
+    (exit code, stdout, stderr)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+    def __iter__(self):
+        return iter((self.returncode, self.stdout, self.stderr))
 
 
-def run_main(capsys, *arguments) -> tuple[int, str, str]:
-    """main() in this process (no start-up cost); (exit code, stdout, stderr)."""
+def coopdrake(*arguments) -> Completed:
+    """Runs ``coopdrake *arguments`` (``main()`` in this process); its exit
+    code, stdout and stderr."""
     from coopdrake.experiments.cli import main
 
-    try:
-        code = main([str(argument) for argument in arguments])
-    except SystemExit as exit:  # argparse
-        code = exit.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        try:
+            code = main([str(argument) for argument in arguments])
+        except SystemExit as exit:  # argparse
+            code = exit.code
+    return Completed(code, stdout.getvalue(), stderr.getvalue())
 
 
 def interrupt_after_first_case(*arguments, out: Path) -> tuple[int, str]:

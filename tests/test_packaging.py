@@ -1,6 +1,7 @@
 """The package as a user installs it: one coopdrake namespace, its version,
 its own errata, and nothing that points outside the repository."""
 
+import json
 import re
 import shutil
 import subprocess
@@ -140,7 +141,10 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
     for path in tracked_files():
         (source / path.relative_to(ROOT)).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(path, source / path.relative_to(ROOT))
-    run(sys.executable, "-m", "venv", str(venv))
+    # Without pip of its own (ensurepip takes seconds): this venv's pip,
+    # found through the .pth line below, runs in it.
+    run(sys.executable, "-m", "venv", "--without-pip", str(venv))
+    pip = (python, "-m", "pip")
     # The dependencies come from this venv (a .pth line, after the new venv's
     # own site-packages), so only coopdrake and PyPI's diagrams are installed.
     site = Path(
@@ -149,12 +153,12 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
         ).strip()
     )
     (site / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    run(python, "-m", "pip", "install", "-q", "diagrams")
+    run(*pip, "install", "-q", "diagrams")
     # One build: the wheel ``pip install .`` would build, installed.
     (wheel_dir := tmp_path / "wheel").mkdir()
-    run(python, "-m", "pip", "wheel", "-q", "--no-deps", "-w", wheel_dir, source)
+    run(*pip, "wheel", "-q", "--no-deps", "-w", wheel_dir, source)
     (wheel,) = wheel_dir.glob("coopdrake-*.whl")
-    run(python, "-m", "pip", "install", "-q", "--no-deps", str(wheel))
+    run(*pip, "install", "-q", "--no-deps", str(wheel))
     imported = run(
         python,
         "-c",
@@ -169,5 +173,13 @@ def test_a_regular_install_lives_beside_pypi_diagrams(tmp_path):
     assert tops == {"coopdrake", f"coopdrake-{pyproject_version()}.dist-info"}
 
     out = tmp_path / "out"
-    run(venv / "bin" / "coopdrake", "hold-beam", "--duration", "0.3", "--out", out)
-    assert (out / "summary.json").exists()
+    run(
+        venv / "bin" / "coopdrake",
+        "hold",
+        "--duration",
+        "0.3",
+        "--no-html",
+        "--out",
+        out,
+    )
+    assert json.loads((out / "summary.json").read_text())["passed"]

@@ -2,8 +2,7 @@
 their tags and under the keys of earlier files, and your own."""
 
 import json
-import os
-import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,7 @@ from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator, effort
 from coopdrake.systems.moore_penrose_allocator import moore_penrose_matrix
 from coopdrake.systems.static_allocation import allocate_wrench, zero_offset_weights
-from tests.commands import COOPDRAKE
+from tests.commands import coopdrake
 
 ROOT = Path(__file__).resolve().parents[2]
 F_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
@@ -90,21 +89,24 @@ def not_a_system(p_OGs_O):
 """
 
 
-def run_hold(tmp_path, block: str):
+def run_hold(tmp_path, monkeypatch, block: str):
+    """``coopdrake hold`` with ``block``, my_allocation.py on the path (as
+    PYTHONPATH would put it) and imported afresh."""
     (tmp_path / "my_allocation.py").write_text(FACTORY)
     scenario = tmp_path / "custom.yaml"
     scenario.write_text(f"duration: 0.3\nallocation: {block}\n")
-    environment = {**os.environ, "PYTHONPATH": str(tmp_path)}
-    return subprocess.run(
-        [COOPDRAKE, "hold", "--scenario", scenario, "--no-html", "--out",
-         tmp_path / "out"],
-        capture_output=True, text=True, env=environment,
-    )  # fmt: skip
+    monkeypatch.syspath_prepend(tmp_path)
+    monkeypatch.delitem(sys.modules, "my_allocation", raising=False)
+    return coopdrake(
+        "hold", "--scenario", scenario, "--no-html", "--out", tmp_path / "out"
+    )
 
 
-def test_your_own_strategy_runs_in_hold(tmp_path):
+def test_your_own_strategy_runs_in_hold(tmp_path, monkeypatch):
     result = run_hold(
-        tmp_path, "!Custom {factory: 'my_allocation:make', parameters: {length_m: 0.4}}"
+        tmp_path,
+        monkeypatch,
+        "!Custom {factory: 'my_allocation:make', parameters: {length_m: 0.4}}",
     )
     assert result.returncode == 0, result.stderr
     (case,) = json.loads((tmp_path / "out/summary.json").read_text())["cases"]
@@ -133,8 +135,10 @@ def test_your_own_strategy_runs_in_hold(tmp_path):
         ),
     ],
 )
-def test_a_strategy_that_cannot_run_exits_2_in_one_line(tmp_path, block, message):
-    result = run_hold(tmp_path, block)
+def test_a_strategy_that_cannot_run_exits_2_in_one_line(
+    tmp_path, monkeypatch, block, message
+):
+    result = run_hold(tmp_path, monkeypatch, block)
     assert result.returncode == 2
     (line,) = [line for line in result.stderr.splitlines() if "error" in line]
     assert message in line

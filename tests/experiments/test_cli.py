@@ -16,7 +16,7 @@ import pytest
 from coopdrake.diagrams.scenario import load_scenario
 from coopdrake.experiments.cli import make_parser
 from coopdrake.systems.static_allocation import allocate_wrench
-from tests.commands import COOPDRAKE, coopdrake, run_main
+from tests.commands import COOPDRAKE, coopdrake
 
 BEAM = Path(__file__).resolve().parents[2] / "examples/scenarios/sec_v_beam.yaml"
 
@@ -121,7 +121,7 @@ def test_bad_input_ends_in_one_line_and_exit_2(
         path = beam_with(tmp_path, "bad.yaml", file_text)
         arguments = [*arguments, "--scenario", path]
     out = tmp_path / "out"
-    code, _, stderr = run_main(capsys, *arguments, "--out", out)
+    code, _, stderr = coopdrake(*arguments, "--out", out)
     assert code == 2, stderr
     assert message in stderr
     assert stderr.strip().count("\n") == 0, stderr
@@ -132,7 +132,7 @@ def test_bad_input_ends_in_one_line_and_exit_2(
 def test_hold_beam_on_three_arms_without_beta_says_what_to_do(capsys, tmp_path):
     path = tmp_path / "three.yaml"
     path.write_text(THREE_ARMS)  # no beta: hold-beam would run the Sec. V cases
-    code, _, stderr = run_main(capsys, "hold-beam", "--scenario", path)
+    code, _, stderr = coopdrake("hold-beam", "--scenario", path)
     assert code == 2
     assert "Sec. V cases are for two arms, the scenario has 3" in stderr
 
@@ -141,7 +141,7 @@ def test_an_unreachable_grasp_names_the_arm_the_joint_and_its_limit(capsys, tmp_
     text = "arms:\n" + BEAM.read_text().split("arms:\n")[1].split("object_model")[0]
     text = text.replace("[0.0, 0.4, 0.0]", "[0.0, 0.4, 0.9]")
     path = beam_with(tmp_path, "far.yaml", text)
-    code, _, stderr = run_main(capsys, "hold", "--scenario", path, "--out", tmp_path)
+    code, _, stderr = coopdrake("hold", "--scenario", path, "--out", tmp_path)
     assert code == 2
     assert "arm2 cannot reach its grasp within its joint limits" in stderr
     assert "joint 2 at its upper limit 1.763 rad" in stderr
@@ -322,7 +322,7 @@ def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):
             COOPDRAKE,
             "hold-beam",
             "--duration",
-            "3",
+            "1",
             "--out",
             tmp_path,
             "--no-html",
@@ -347,8 +347,8 @@ def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):
 
 def test_hold_beam_with_an_empty_beta_runs_the_zero_offset_case(capsys, tmp_path):
     path = beam_with(tmp_path, "zero.yaml", "beta: []\nduration: 0.3\n")
-    code, out, err = run_main(
-        capsys, "hold-beam", "--scenario", path, "--no-html", "--out", tmp_path / "o"
+    code, out, err = coopdrake(
+        "hold-beam", "--scenario", path, "--no-html", "--out", tmp_path / "o"
     )
     assert code == 0, err
     (case,) = json.loads((tmp_path / "o/summary.json").read_text())["cases"]

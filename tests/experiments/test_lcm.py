@@ -32,7 +32,7 @@ from coopdrake.experiments.lcm_messages import (
 )
 from coopdrake.experiments.lcm_robots import RobotsLoop
 from coopdrake.experiments.runner import simulate_case
-from tests.commands import run_main
+from tests.commands import coopdrake
 
 #: hold-beam's case 2 (beta = lambda = (0.7, 0.3)).
 CASE_2 = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=2.0)
@@ -191,8 +191,8 @@ def test_the_first_command_waits_for_the_start_guard():
 
 
 def test_control_without_robots_exits_2_naming_the_silent_arms(capsys, tmp_path):
-    code, out, err = run_main(
-        capsys, "control", "--lcm-url", "memq://", "--startup-timeout", 0.2,
+    code, out, err = coopdrake(
+        "control", "--lcm-url", "memq://", "--startup-timeout", 0.2,
         "--out", tmp_path,
     )  # fmt: skip
     assert code == 2 and "commanding" not in out
@@ -234,8 +234,8 @@ def test_bad_lcm_input_exits_2_with_one_line(
     path = tmp_path / "scenario.yaml"
     path.write_text(scenario_text or "{}\n")
     arguments = arguments or ["--lcm-url", "memq://"]
-    code, out, err = run_main(
-        capsys, command, "--scenario", path, *arguments, "--out", tmp_path / "out"
+    code, out, err = coopdrake(
+        command, "--scenario", path, *arguments, "--out", tmp_path / "out"
     )
     assert code == 2 and out == ""
     (line,) = err.splitlines()
@@ -244,8 +244,8 @@ def test_bad_lcm_input_exits_2_with_one_line(
 
 
 def test_robots_alone_write_the_simulated_format(capsys, tmp_path):
-    code, out, err = run_main(
-        capsys, "robots", "--lcm-url", "memq://", "--duration", 0.2, "--no-html",
+    code, out, err = coopdrake(
+        "robots", "--lcm-url", "memq://", "--duration", 0.2, "--no-html",
         "--out", tmp_path,
     )  # fmt: skip
     assert code == 0, err
@@ -287,8 +287,8 @@ def test_robots_whose_log_is_not_finite_exit_1(capsys, tmp_path, monkeypatch):
         return samples
 
     monkeypatch.setattr(RobotsLoop, "log", with_a_nan)
-    code, _, err = run_main(
-        capsys, "robots", "--lcm-url", "memq://", "--duration", 0.2, "--no-html",
+    code, _, err = coopdrake(
+        "robots", "--lcm-url", "memq://", "--duration", 0.2, "--no-html",
         "--out", tmp_path,
     )  # fmt: skip
     assert code == 1

@@ -90,16 +90,17 @@ def wait_for_line(process, text: str, timeout: float = 60.0) -> None:
 
 
 @contextlib.contextmanager
-def robots_then_control(hub, out: Path, robots_duration: float, *control_arguments):
-    """``coopdrake robots --realtime`` and, once it simulates, ``coopdrake
-    control``, writing below ``out``; (robots, control), both killed after."""
+def robots_and_control(hub, out: Path, robots_duration: float, *control_arguments):
+    """``coopdrake robots --realtime`` and ``coopdrake control``, started
+    together (control waits up to its 10 s start-up timeout for the robots'
+    first status), writing below ``out``; (robots, control), both killed
+    after."""
     robots = start(
         "robots", "--lcm-url", hub, "--realtime", "--duration", robots_duration,
         "--no-html", "--out", out / "robots",
     )  # fmt: skip
     control = None
     try:
-        wait_for_line(robots, "simulating 2 arms")
         control = start(
             "control", "--lcm-url", hub, "--no-html", "--out", out / "control",
             *control_arguments,
@@ -114,7 +115,8 @@ def robots_then_control(hub, out: Path, robots_duration: float, *control_argumen
 
 
 def test_two_processes_hold_the_beam_for_3_s(hub, tmp_path):
-    with robots_then_control(hub, tmp_path, 8, "--duration", 3) as (robots, control):
+    # The robots outlast control's start-up, start guard and 3 s of commands.
+    with robots_and_control(hub, tmp_path, 6, "--duration", 3) as (robots, control):
         out, err = control.communicate(timeout=120)
         assert control.returncode == 0, err
         assert "commanding 2 arms" in out
@@ -139,7 +141,7 @@ def test_two_processes_hold_the_beam_for_3_s(hub, tmp_path):
 def test_killing_the_robots_makes_control_exit_1_within_its_status_timeout(
     hub, tmp_path
 ):
-    with robots_then_control(
+    with robots_and_control(
         hub, tmp_path, 60, "--duration", 60, "--status-timeout", 0.3
     ) as (robots, control):
         wait_for_line(control, "commanding 2 arms")
@@ -168,7 +170,7 @@ def test_control_without_robots_exits_2_after_the_startup_timeout(hub, tmp_path)
 
 
 def test_ctrl_c_stops_control_after_its_last_command_and_keeps_the_log(hub, tmp_path):
-    with robots_then_control(hub, tmp_path, 60, "--duration", 60) as (
+    with robots_and_control(hub, tmp_path, 60, "--duration", 60) as (
         robots,
         control,
     ):

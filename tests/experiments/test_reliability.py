@@ -92,7 +92,7 @@ def test_a_full_disk_in_a_sweep_exits_2_without_partial_files(small_disk, tmp_pa
 
 
 def test_a_second_run_into_a_busy_folder_exits_2_naming_the_first(tmp_path):
-    first = start("hold-beam", "--duration", "1", "--no-html", "--out", tmp_path)
+    first = start("hold-beam", "--duration", "0.3", "--no-html", "--out", tmp_path)
     try:
         wait_for(lambda: (tmp_path / LOCK_NAME).exists())
         second = coopdrake("hold", "--duration", "0.3", "--out", tmp_path)
@@ -119,7 +119,7 @@ def test_the_lock_of_a_run_that_died_is_taken_over_with_a_note(tmp_path):
 
 
 def test_sigterm_keeps_the_finished_cases_and_exits_143(tmp_path):
-    process = start("hold-beam", "--duration", "1", "--no-html", "--out", tmp_path)
+    process = start("hold-beam", "--duration", "0.5", "--no-html", "--out", tmp_path)
     summary_path = tmp_path / "summary.json"
 
     def one_case_written():
@@ -275,27 +275,29 @@ def worker_processes(sweep: psutil.Process) -> list[psutil.Process]:
     return workers
 
 
+def busiest(workers: list[psutil.Process], interval: float = 0.2) -> psutil.Process:
+    """The worker that used the most CPU time over the next ``interval`` s."""
+    before = [worker.cpu_times().user for worker in workers]
+    time.sleep(interval)
+    used = [w.cpu_times().user - b for w, b in zip(workers, before, strict=True)]
+    return workers[used.index(max(used))]
+
+
 def test_a_case_whose_worker_dies_runs_again_and_says_so(tmp_path):
     path = tmp_path / "two.yaml"
-    path.write_text(
-        "command: hold\noverrides: {duration: 8.0}\n"
-        "grid: {beta: [[0.5, 0.5], [0.6, 0.4]]}\n"
-    )
+    path.write_text("command: hold\ngrid: {duration: [0.3, 4.0]}\n")
     out = tmp_path / "out"
     process = start("sweep", path, "--workers", 2, "--out", out)
     sweep = psutil.Process(process.pid)
-    # Kill a worker well inside its case (imports and build take ~3 s CPU,
-    # the 8 s hold about 4 s more).
-    wait_for(
-        lambda: any(w.cpu_times().user > 4.5 for w in worker_processes(sweep)),
-        timeout=180,
-    )
-    busy = max(worker_processes(sweep), key=lambda w: w.cpu_times().user)
-    busy.kill()
+    # When the short case is written, the long one is a good 2 s from its
+    # end on the other worker: kill that worker, the one still computing.
+    wait_for(lambda: list((out / "cases").glob("*.json")), timeout=180)
+    busiest(worker_processes(sweep)).kill()
     _, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
     records = [json.loads(p.read_text()) for p in (out / "cases").glob("*.json")]
-    assert sorted(record["attempts"] for record in records) == [1, 2]
+    attempts = {record["values"]["duration"]: record["attempts"] for record in records}
+    assert attempts == {0.3: 1, 4.0: 2}
     assert json.loads((out / "sweep.json").read_text())["retried"] == 1
     assert "1 cases ran again after their worker died" in stderr
 

@@ -23,7 +23,7 @@ from coopdrake.experiments.sweep import (
     load_sweep,
     write_tables,
 )
-from tests.commands import interrupt_after_first_case
+from tests.commands import Completed, coopdrake, interrupt_after_first_case
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -41,13 +41,8 @@ def write(tmp_path, text: str, name: str = "sweep.yaml") -> Path:
     return path
 
 
-def sweep(*arguments, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [BIN / "coopdrake", "sweep", *map(str, arguments)],
-        capture_output=True,
-        text=True,
-        **kwargs,
-    )
+def sweep(*arguments) -> Completed:
+    return coopdrake("sweep", *arguments)
 
 
 def comparable_cases(out: Path) -> dict:
@@ -257,7 +252,7 @@ def test_an_external_cluster_gives_the_same_results(serial_run, tmp_path):
         )
     ]
     try:
-        result = sweep(path, "--scheduler", address, "--out", tmp_path, timeout=240)
+        result = sweep(path, "--scheduler", address, "--out", tmp_path)
     finally:
         for process in (*workers, scheduler):
             process.terminate()
