@@ -25,9 +25,10 @@ runs.
 Engine: Dask distributed. Each task gets plain data (the resolved scenario
 as YAML text) and returns plain JSON (``run_case_task``); it builds its own
 diagram in the worker, so no Drake object crosses a process boundary. By
-default a LocalCluster of spawned processes, one per core with one thread
-each; ``scheduler`` sends the same tasks to an existing cluster (``dask
-scheduler`` and ``dask worker ADDRESS``); ``workers=1`` runs in this process.
+default a LocalCluster of processes forked from a server that imports this
+module once (``_local_cluster``), one per core with one thread each;
+``scheduler`` sends the same tasks to an existing cluster (``dask scheduler``
+and ``dask worker ADDRESS``); ``workers=1`` runs in this process.
 
 Files in the output folder: ``cases/<id>.json`` (written atomically as each
 case finishes; with ``save_logs`` also ``cases/<id>.npz``, which on a cluster
@@ -389,14 +390,28 @@ DASK_CONFIG = {
     "distributed.scheduler.allowed-failures": 1,
     "distributed.scheduler.http.routes": [],
     "distributed.worker.http.routes": [],
+    "distributed.worker.multiprocessing-method": "forkserver",
 }
 
 
 def _local_cluster(workers: int):
-    """Spawned worker processes, one thread each, every listener on
-    127.0.0.1 (a random port; nothing on Dask's 8787)."""
-    from dask.distributed import LocalCluster
+    """Worker processes forked from a server that has this module (and so
+    drake) imported (DASK_CONFIG's multiprocessing method), one thread each,
+    every listener on 127.0.0.1 (a random port; nothing on Dask's 8787).
 
+    Spawned workers would each import drake and scipy first (about 1.5 s of
+    CPU each); the fork server imports them once per process that starts
+    clusters, and a worker that died is forked again at once.
+    """
+    import multiprocessing
+
+    from dask.distributed import LocalCluster
+    from distributed.utils import get_mp_context
+
+    get_mp_context()  # sets Dask's own preload list once, which this replaces
+    multiprocessing.get_context("forkserver").set_forkserver_preload(
+        ["distributed", __name__]
+    )
     return LocalCluster(
         n_workers=workers,
         threads_per_worker=1,

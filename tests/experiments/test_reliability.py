@@ -263,13 +263,13 @@ def test_negative_numbers_are_values(tmp_path):
 
 
 def worker_processes(sweep: psutil.Process) -> list[psutil.Process]:
-    """The Dask worker processes a local sweep spawned (its nannies run in
-    the sweep's own process)."""
+    """The Dask worker processes of a local sweep: the children of its fork
+    server (its nannies run in the sweep's own process)."""
     workers = []
     for child in sweep.children():
         try:
-            if "spawn_main" in " ".join(child.cmdline()):
-                workers.append(child)
+            if "forkserver" in " ".join(child.cmdline()):
+                workers += child.children()
         except psutil.NoSuchProcess:
             pass
     return workers
