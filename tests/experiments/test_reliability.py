@@ -409,7 +409,16 @@ def test_a_tls_scheduler_runs_a_two_case_sweep(tmp_path):
         **quiet,
     )
     worker = subprocess.Popen(
-        [BIN / "dask", "worker", address, *flags, "--nthreads", "1", "--no-dashboard"],
+        [
+            BIN / "dask",
+            "worker",
+            address,
+            *flags,
+            "--nthreads",
+            "1",
+            "--no-nanny",
+            "--no-dashboard",
+        ],
         **quiet,
     )
     path = tmp_path / "two.yaml"

@@ -247,7 +247,15 @@ def test_an_external_cluster_gives_the_same_results(serial_run, tmp_path):
     )
     workers = [
         subprocess.Popen(
-            [BIN / "dask", "worker", address, "--nthreads", "1", "--no-dashboard"],
+            [
+                BIN / "dask",
+                "worker",
+                address,
+                "--nthreads",
+                "1",
+                "--no-nanny",
+                "--no-dashboard",
+            ],
             **quiet,
         )
     ]
