@@ -48,6 +48,13 @@ def coopdrake(*arguments) -> Completed:
     return Completed(code, stdout.getvalue(), stderr.getvalue())
 
 
+def default_sigint() -> None:
+    """For ``preexec_fn``: SIGINT at its default in the child, as in a
+    terminal (a background job of a non-interactive shell starts with SIGINT
+    ignored, and a child inherits that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def interrupt_after_first_case(*arguments, out: Path) -> tuple[int, str]:
     """Runs ``coopdrake *arguments``, sends Ctrl-C once a case is written
     below ``out``/cases; (exit code, stderr)."""
@@ -56,6 +63,7 @@ def interrupt_after_first_case(*arguments, out: Path) -> tuple[int, str]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list((out / "cases").glob("*.json")):

@@ -16,7 +16,7 @@ import pytest
 from coopdrake.diagrams.scenario import load_scenario
 from coopdrake.experiments.cli import make_parser
 from coopdrake.systems.static_allocation import allocate_wrench
-from tests.commands import COOPDRAKE, coopdrake
+from tests.commands import COOPDRAKE, coopdrake, default_sigint
 
 BEAM = Path(__file__).resolve().parents[2] / "examples/scenarios/sec_v_beam.yaml"
 
@@ -330,6 +330,7 @@ def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
     deadline = time.monotonic() + 120
     while not finished_cases(tmp_path) and time.monotonic() < deadline:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.commands import COOPDRAKE
+from tests.commands import COOPDRAKE, default_sigint
 
 HUB_JAR = Path("/usr/share/java/lcm.jar")
 
@@ -74,7 +74,7 @@ def start(command, *arguments):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
 
 

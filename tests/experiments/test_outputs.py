@@ -30,16 +30,22 @@ def test_a_file_appears_whole_or_not_at_all(tmp_path):
 )
 def test_a_signal_while_files_are_written_is_held_then_raised(signum, raised):
     finished = []
-    previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # Both at their defaults (SIGINT may start ignored: a background job).
+    defaults = {
+        signal.SIGTERM: signal.SIG_DFL,
+        signal.SIGINT: signal.default_int_handler,
+    }
+    previous = {signum: signal.signal(signum, h) for signum, h in defaults.items()}
     try:
         with pytest.raises(raised):
             with interrupts_deferred():
                 os.kill(os.getpid(), signum)
                 finished.append(True)  # the block runs to its end
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     assert finished == [True]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def test_an_unreadable_lock_is_taken_over_and_a_live_one_named(tmp_path, capsys):

@@ -17,7 +17,7 @@ import psutil
 import pytest
 
 from coopdrake.experiments.outputs import LOCK_NAME
-from tests.commands import COOPDRAKE, coopdrake
+from tests.commands import COOPDRAKE, coopdrake, default_sigint
 
 BIN = Path(sys.executable).parent
 
@@ -30,7 +30,7 @@ def start(*arguments) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
 
 
