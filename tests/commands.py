@@ -48,6 +48,16 @@ def coopdrake(*arguments) -> Completed:
     return Completed(code, stdout.getvalue(), stderr.getvalue())
 
 
+def start_dask_worker(address: str, *flags) -> subprocess.Popen:
+    """``dask worker ADDRESS`` with one thread, no nanny and no dashboard,
+    quiet, from this venv (as a user starts one for ``--scheduler``)."""
+    return subprocess.Popen(
+        [COOPDRAKE.parent / "dask", "worker", address, *flags, "--nthreads", "1",
+         "--no-nanny", "--no-dashboard"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+
+
 def default_sigint() -> None:
     """For ``preexec_fn``: SIGINT at its default in the child, as in a
     terminal (a background job of a non-interactive shell starts with SIGINT

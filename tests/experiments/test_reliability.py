@@ -17,7 +17,7 @@ import psutil
 import pytest
 
 from coopdrake.experiments.outputs import LOCK_NAME
-from tests.commands import COOPDRAKE, coopdrake, default_sigint
+from tests.commands import COOPDRAKE, coopdrake, default_sigint, start_dask_worker
 
 BIN = Path(sys.executable).parent
 
@@ -408,19 +408,7 @@ def test_a_tls_scheduler_runs_a_two_case_sweep(tmp_path):
         ],
         **quiet,
     )
-    worker = subprocess.Popen(
-        [
-            BIN / "dask",
-            "worker",
-            address,
-            *flags,
-            "--nthreads",
-            "1",
-            "--no-nanny",
-            "--no-dashboard",
-        ],
-        **quiet,
-    )
+    worker = start_dask_worker(address, *flags)
     path = tmp_path / "two.yaml"
     path.write_text(
         "command: hold\noverrides: {duration: 0.3}\n"

@@ -23,7 +23,12 @@ from coopdrake.experiments.sweep import (
     load_sweep,
     write_tables,
 )
-from tests.commands import Completed, coopdrake, interrupt_after_first_case
+from tests.commands import (
+    Completed,
+    coopdrake,
+    interrupt_after_first_case,
+    start_dask_worker,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -245,20 +250,7 @@ def test_an_external_cluster_gives_the_same_results(serial_run, tmp_path):
         ],
         **quiet,
     )
-    workers = [
-        subprocess.Popen(
-            [
-                BIN / "dask",
-                "worker",
-                address,
-                "--nthreads",
-                "1",
-                "--no-nanny",
-                "--no-dashboard",
-            ],
-            **quiet,
-        )
-    ]
+    workers = [start_dask_worker(address)]
     try:
         result = sweep(path, "--scheduler", address, "--out", tmp_path)
     finally:
