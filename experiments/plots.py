@@ -13,14 +13,6 @@ import numpy as np
 from coopdrake.experiments.checks import f_z_shares
 from coopdrake.systems.internal_wrench_monitor import grasp_pairs
 
-#: Margins and gaps (fractions of the figure and of the axes) that fit each
-#: plot's fixed labels; tight_layout would measure every label first, a
-#: third of the time of a case's plot.
-CASE_LAYOUT = {"left": 0.07, "right": 0.93, "bottom": 0.06, "top": 0.92,
-               "wspace": 0.7, "hspace": 0.3}  # fmt: skip
-SHARES_LAYOUT = {"left": 0.1, "right": 0.97, "bottom": 0.08, "top": 0.93,
-                 "hspace": 0.12}  # fmt: skip
-
 
 def _pyplot():
     import matplotlib
@@ -56,7 +48,7 @@ def plot_shares(result, path: Path, arm_names, time_step: float) -> None:
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
     figure.suptitle(f"{result.name}: load shares and their limits")
-    figure.subplots_adjust(**SHARES_LAYOUT)
+    figure.tight_layout()
     figure.savefig(path, dpi=110, format="png")
     plt.close(figure)
 
@@ -138,7 +130,7 @@ def plot_case(result, path: Path, arm_names, time_step: float) -> None:
         figure.suptitle(f"{result.name}: beta = ({beta}), lambda = ({lam})")
     else:
         figure.suptitle(f"{result.name}: {summary['allocation']} allocation")
-    figure.subplots_adjust(**CASE_LAYOUT)
+    figure.tight_layout()
     figure.savefig(path, dpi=110, format="png")
     plt.close(figure)
 

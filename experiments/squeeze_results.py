@@ -15,7 +15,6 @@ import numpy as np
 
 from coopdrake.diagrams.squeeze_stack import check_holdable
 from coopdrake.experiments.checks import Check, non_finite_count, position_errors
-from coopdrake.experiments.plots import CASE_LAYOUT
 
 #: A fingertip presses on its face when its normal force exceeds this (N).
 CONTACT_FORCE_N = 0.5
@@ -167,7 +166,7 @@ def plot_squeeze(result, path, stack) -> None:
         f"{result.name}: {contact.method}, hold margin {contact.hold_margin:g},"
         f" mu {contact.mu:g} (allocator {contact.believed_mu:g})"
     )
-    figure.subplots_adjust(**{**CASE_LAYOUT, "right": 0.97})
+    figure.tight_layout()
     figure.savefig(path, dpi=110, format="png")
     plt.close(figure)
 
