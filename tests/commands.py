@@ -49,11 +49,13 @@ def coopdrake(*arguments) -> Completed:
 
 
 def start_dask_worker(address: str, *flags) -> subprocess.Popen:
-    """``dask worker ADDRESS`` with one thread, no nanny and no dashboard,
-    quiet, from this venv (as a user starts one for ``--scheduler``)."""
+    """``dask worker ADDRESS`` with one thread and no dashboard, quiet, from
+    this venv (as a user starts one for ``--scheduler``). With its nanny:
+    without one, a worker on drake 1.58 / Python 3.13 outlived SIGTERM by
+    30 s once."""
     return subprocess.Popen(
         [COOPDRAKE.parent / "dask", "worker", address, *flags, "--nthreads", "1",
-         "--no-nanny", "--no-dashboard"],
+         "--no-dashboard"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
 
