@@ -1,5 +1,7 @@
 """Five commands give the summaries recorded before the architecture moved
-(tests/data/pinned_summaries.json): every number equal to 1e-9 relative.
+(tests/data/pinned_summaries.json): every number equal to 1e-9 relative,
+where the pins were recorded (drake 1.51, OpenBLAS's Haswell kernels, which
+tests/conftest.py selects for xdist's workers), and to 1e-6 elsewhere.
 
 One change is by design: the limit-ratio checks now read max |h_k| / hbar_k
 against 1 + eps (they read max |h_k| / ((1 + eps) hbar_k) against 1), so
@@ -10,6 +12,7 @@ an absolute floor of 1e-14; wall time, real-time factor and the scenario
 text are not compared.
 """
 
+import ctypes
 import json
 from importlib.metadata import version
 from pathlib import Path
@@ -23,11 +26,14 @@ PINNED = json.loads((ROOT / "tests/data/pinned_summaries.json").read_text())
 # New fields (which stack ran, which strategy) are not in the pinned summaries.
 NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor", "stack", "allocation"}
 RELATIVE, ABSOLUTE = 1e-9, 1e-14
-#: The pins were recorded with drake 1.51.1, where they hold to 1e-9. Newer
-#: Drake's contact solver and numpy move the same runs by up to 1.2e-6 N
-#: (measured on drake 1.58: internal force 13.1600901 vs 13.1600912 N): there
-#: the comparison is to the physics, 1e-6 relative and 5e-6 absolute.
+#: The pins were recorded with drake 1.51.1 and OpenBLAS's Haswell kernels
+#: (tests/conftest.py selects them), where they hold to 1e-9. Newer Drake's
+#: contact solver and numpy move the same runs by up to 1.2e-6 N (measured
+#: on drake 1.58: internal force 13.1600901 vs 13.1600912 N), other kernels
+#: by up to 1e-7 relative: there the comparison is to the physics, 1e-6
+#: relative and 5e-6 absolute.
 PINNED_DRAKE = "1.51."
+PINNED_BLAS_CORE = "Haswell"
 CROSS_VERSION = (1e-6, 5e-6)
 
 COMMANDS = {
@@ -45,9 +51,30 @@ COMMANDS = {
 }
 
 
+def blas_core() -> str | None:
+    """The kernels numpy's OpenBLAS runs in this process ("Haswell",
+    "SkylakeX", ...), or None when that cannot be read."""
+    import numpy  # noqa: F401  (loads its OpenBLAS)
+
+    try:
+        with open("/proc/self/maps") as maps:
+            libraries = {
+                line.split()[-1] for line in maps if "scipy_openblas64_" in line
+            }
+    except OSError:  # not Linux
+        return None
+    for library in libraries:
+        corename = getattr(ctypes.CDLL(library), "scipy_openblas_get_corename64_", None)
+        if corename is not None:
+            corename.restype = ctypes.c_char_p
+            return corename().decode()
+    return None
+
+
 def tolerances() -> tuple[float, float]:
-    """(relative, absolute): the strict pair on the pinned Drake."""
-    if version("drake").startswith(PINNED_DRAKE):
+    """(relative, absolute): the strict pair on the pinned Drake and BLAS
+    kernels."""
+    if version("drake").startswith(PINNED_DRAKE) and blas_core() == PINNED_BLAS_CORE:
         return RELATIVE, ABSOLUTE
     return CROSS_VERSION
 
