@@ -37,7 +37,7 @@ from coopdrake.experiments.lcm_commands import (
 )
 from coopdrake.experiments.outputs import (
     INTERRUPTED_EXIT_CODES,
-    handle_sigterm,
+    handle_signals,
     signal_name,
 )
 from coopdrake.experiments.robustness import (
@@ -141,7 +141,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     arguments = make_parser().parse_args(argv)
-    handle_sigterm()
+    handle_signals()
     try:
         return arguments.run(arguments)
     except (OSError, ValueError) as error:

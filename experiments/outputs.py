@@ -73,7 +73,15 @@ class Terminated(KeyboardInterrupt):
 INTERRUPTED_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
 
+#: The signals received through ``handle_signals``'s handler whose
+#: interruption has not been handled yet.
+_pending: list[int] = []
+
+
 def signal_name(interruption: KeyboardInterrupt) -> str:
+    """The name of the signal behind ``interruption``, which is handled
+    from now on (no longer pending)."""
+    _pending.clear()
     return "SIGTERM" if isinstance(interruption, Terminated) else "SIGINT"
 
 
@@ -87,13 +95,32 @@ def report_interruption(summary: dict) -> None:
         )
 
 
-def _raise_terminated(signum, frame):
-    raise Terminated
+def _interruption(signum: int) -> KeyboardInterrupt:
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
-def handle_sigterm() -> None:
-    """From now on SIGTERM raises ``Terminated`` in the main thread."""
-    signal.signal(signal.SIGTERM, _raise_terminated)
+def _raise_interruption(signum, frame):
+    _pending.append(signum)
+    raise _interruption(signum)
+
+
+def handle_signals() -> None:
+    """From now on Ctrl-C raises KeyboardInterrupt and SIGTERM raises
+    ``Terminated`` in the main thread, and each stays pending until handled
+    (see ``raise_pending_signal``)."""
+    _pending.clear()
+    signal.signal(signal.SIGINT, _raise_interruption)
+    signal.signal(signal.SIGTERM, _raise_interruption)
+
+
+def raise_pending_signal() -> None:
+    """Raises again the interruption of a signal whose exception was lost.
+    Python prints and drops an exception raised in ``__del__`` or a weakref
+    callback ("Exception ignored in ..."): a Ctrl-C arriving while garbage
+    is collected would stop nothing. Loops over cases call this after each
+    case."""
+    if _pending:
+        raise _interruption(_pending[0])
 
 
 @contextlib.contextmanager

@@ -41,6 +41,7 @@ from coopdrake.experiments.outputs import (
     check_writable,
     interrupts_deferred,
     output_lock,
+    raise_pending_signal,
     remove_previous_outputs,
     report_interruption,
     save_log_npz,
@@ -240,6 +241,7 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
             )
             with interrupts_deferred():
                 _record_case(summary, stack, result, out_dir, meshcat, first=index == 1)
+            raise_pending_signal()
     except KeyboardInterrupt as interruption:
         _save_summary(
             summary, out_dir, interrupted=True, signal=signal_name(interruption)

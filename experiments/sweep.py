@@ -70,6 +70,7 @@ from coopdrake.experiments.outputs import (
     atomic_write,
     check_writable,
     output_lock,
+    raise_pending_signal,
     report_interruption,
     save_log_npz,
     signal_name,
@@ -485,6 +486,12 @@ def _dask_results(cases, tasks, *, workers: int, scheduler: str | None, security
         yield case, result, attempts
 
 
+def _serial_results(todo, tasks):
+    """(case, outcome, attempts) of each case, run here one after another."""
+    for case, task in zip(todo, tasks, strict=True):
+        yield case, run_case_task(*task), 1
+
+
 def run_sweep(
     sweep: Sweep,
     out_dir: Path,
@@ -524,10 +531,7 @@ def run_sweep(
     bar = tqdm(total=len(todo), file=sys.stderr, unit="case", desc="sweep")
     try:
         if workers == 1 and scheduler is None:
-            results = (
-                (case, run_case_task(*task), 1)
-                for case, task in zip(todo, tasks, strict=True)
-            )
+            results = _serial_results(todo, tasks)
         else:
             results = _dask_results(
                 todo, tasks, workers=workers, scheduler=scheduler, security=security
@@ -538,6 +542,7 @@ def run_sweep(
             failed += not record["passed"]
             bar.set_postfix(checks_failed=failed)
             bar.update()
+            raise_pending_signal()
     except KeyboardInterrupt as interruption:
         interrupted = signal_name(interruption)
     finally:

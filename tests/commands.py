@@ -83,3 +83,19 @@ def interrupt_after_first_case(*arguments, out: Path) -> tuple[int, str]:
     os.kill(process.pid, signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     return process.returncode, stderr
+
+
+class _CtrlCInDel:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+def lose_a_ctrl_c() -> None:
+    """Sends this process SIGINT from inside a ``__del__``, where Python
+    prints the KeyboardInterrupt as "Exception ignored" and drops it (as
+    when Ctrl-C arrives while a ZipFile is collected)."""
+    hook, sys.unraisablehook = sys.unraisablehook, lambda unraisable: None
+    try:
+        _CtrlCInDel()
+    finally:
+        sys.unraisablehook = hook

@@ -16,7 +16,7 @@ import pytest
 from coopdrake.diagrams.scenario import load_scenario
 from coopdrake.experiments.cli import make_parser
 from coopdrake.systems.static_allocation import allocate_wrench
-from tests.commands import COOPDRAKE, coopdrake, default_sigint
+from tests.commands import COOPDRAKE, coopdrake, default_sigint, lose_a_ctrl_c
 
 BEAM = Path(__file__).resolve().parents[2] / "examples/scenarios/sec_v_beam.yaml"
 
@@ -314,6 +314,22 @@ def finished_cases(out: Path) -> int:
         return len(json.loads((out / "summary.json").read_text())["cases"])
     except (OSError, ValueError):
         return 0
+
+
+def test_a_ctrl_c_lost_during_a_case_stops_the_run_after_it(tmp_path, monkeypatch):
+    from coopdrake.experiments import runner
+
+    def simulate_then_lose_a_ctrl_c(*arguments, **keywords):
+        simulated = simulate_case(*arguments, **keywords)
+        lose_a_ctrl_c()
+        return simulated
+
+    simulate_case = runner.simulate_case
+    monkeypatch.setattr(runner, "simulate_case", simulate_then_lose_a_ctrl_c)
+    result = coopdrake("hold-beam", "--duration", 0.3, "--out", tmp_path, "--no-html")
+    assert result.returncode == 130, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] and len(summary["cases"]) == 1
 
 
 def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):

@@ -5,7 +5,15 @@ import signal
 
 import pytest
 
-from coopdrake.experiments.outputs import Terminated, atomic_write, interrupts_deferred
+from coopdrake.experiments.outputs import (
+    Terminated,
+    atomic_write,
+    handle_signals,
+    interrupts_deferred,
+    raise_pending_signal,
+    signal_name,
+)
+from tests.commands import lose_a_ctrl_c
 
 
 def test_a_file_appears_whole_or_not_at_all(tmp_path):
@@ -46,6 +54,25 @@ def test_a_signal_while_files_are_written_is_held_then_raised(signum, raised):
         for number, handler in previous.items():
             signal.signal(number, handler)
     assert finished == [True]
+
+
+def test_a_ctrl_c_lost_in_a_destructor_stays_pending_until_handled():
+    previous = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        handle_signals()
+        raise_pending_signal()  # nothing pending
+        lose_a_ctrl_c()  # no exception reaches here
+        with pytest.raises(KeyboardInterrupt) as interruption:
+            raise_pending_signal()
+        assert signal_name(interruption.value) == "SIGINT"
+        raise_pending_signal()  # handled: no longer pending
+        with pytest.raises(Terminated):
+            os.kill(os.getpid(), signal.SIGTERM)
+        handle_signals()  # a new command starts with none pending
+        raise_pending_signal()
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 def test_an_unreadable_lock_is_taken_over_and_a_live_one_named(tmp_path, capsys):

@@ -27,6 +27,7 @@ from tests.commands import (
     Completed,
     coopdrake,
     interrupt_after_first_case,
+    lose_a_ctrl_c,
     start_dask_worker,
 )
 
@@ -301,6 +302,23 @@ def test_ctrl_c_keeps_finished_cases_and_resume_runs_only_the_rest(tmp_path):
         assert (out / "cases" / f"{stem}.json").stat().st_mtime_ns == mtime
     assert len(pq.read_table(out / "results.parquet")) == 4
     assert json.loads((out / "sweep.json").read_text())["passed"]
+
+
+def test_a_ctrl_c_lost_during_a_case_stops_the_sweep_after_it(tmp_path, monkeypatch):
+    from coopdrake.experiments import sweep as sweep_module
+
+    def run_then_lose_a_ctrl_c(*task):
+        outcome = run_case_task(*task)
+        lose_a_ctrl_c()
+        return outcome
+
+    run_case_task = sweep_module.run_case_task
+    monkeypatch.setattr(sweep_module, "run_case_task", run_then_lose_a_ctrl_c)
+    out = tmp_path / "out"
+    code, _, stderr = sweep(write(tmp_path, SMALL), "--workers", 1, "--out", out)
+    assert code == 130, stderr
+    assert len(list((out / "cases").glob("*.json"))) == 1
+    assert json.loads((out / "sweep.json").read_text())["finished"] == 1
 
 
 def test_a_case_that_fails_a_check_without_raising_is_recorded_as_failed():
