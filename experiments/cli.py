@@ -107,6 +107,9 @@ def _add_case_arguments(command, out: Path) -> None:
     command.add_argument(
         "--no-html", action="store_true", help="write no Meshcat replay (.html)"
     )
+    command.add_argument(
+        "--no-plots", action="store_true", help="write no plots (.png)"
+    )
 
 
 def make_parser() -> argparse.ArgumentParser:

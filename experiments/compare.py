@@ -394,13 +394,16 @@ def plot_metric(rows: list[dict], study: Study, metric: str, path: Path) -> None
     _save(plt, figure, path)
 
 
-def finish_study(study: Study, out_dir: Path, *, interrupted: str | None) -> dict:
-    """comparison.md/.csv/.parquet, plots/ and study.json from cases/."""
+def finish_study(
+    study: Study, out_dir: Path, *, interrupted: str | None, plots: bool = True
+) -> dict:
+    """comparison.md/.csv/.parquet, plots/ (with ``plots``) and study.json
+    from cases/."""
     records = finished_records(study.sweep, out_dir)
     rows = comparison_rows(records)
     write_tables(rows, out_dir, name="comparison")
     write_text(out_dir / "comparison.md", comparison_table(rows, study))
-    if rows:
+    if rows and plots:
         (out_dir / "plots").mkdir(parents=True, exist_ok=True)
         for metric in METRICS:
             plot_metric(rows, study, metric, out_dir / "plots" / f"{metric}.png")
@@ -477,7 +480,7 @@ def run_compare_command(arguments) -> int:
             security=security,
             resume=arguments.resume,
             finish=lambda sweep, out, interrupted: finish_study(
-                study, out, interrupted=interrupted
+                study, out, interrupted=interrupted, plots=not arguments.no_plots
             ),
         )
     print(

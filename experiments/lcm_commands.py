@@ -139,6 +139,10 @@ def _add_lcm_arguments(command, *, name: str) -> None:
         "--no-html", action="store_true",
         help="write no Meshcat replay (.html; only robots writes one)",
     )  # fmt: skip
+    command.add_argument(
+        "--no-plots", action="store_true",
+        help="write no plots (.png; only control writes them)",
+    )  # fmt: skip
     add_weight_arguments(command)
 
 
@@ -227,6 +231,7 @@ def run_control_command(arguments) -> int:
             CaseResult("control", summary, loop.log()),
             out,
             interrupted=interruption,
+            plots=not arguments.no_plots,
         )
     return _report_control(run, summary, out, stopped, interruption)
 

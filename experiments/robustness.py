@@ -42,6 +42,7 @@ from coopdrake.experiments.sweep import (
     add_engine_arguments,
     check_engine_arguments,
     derived_seed,
+    finish_without_plots,
     finished_records,
     report_sweep,
     run_sweep,
@@ -189,13 +190,14 @@ def plot_robustness(records: list[dict], path) -> None:
     plt.close(figure)
 
 
-def write_report(records: list[dict], out_dir) -> str:
-    """robustness.png, .md and .json; returns the markdown table."""
+def write_report(records: list[dict], out_dir, *, plots: bool = True) -> str:
+    """robustness.png (with ``plots``), .md and .json; returns the markdown
+    table."""
     table = robustness_table(records)
     text = format_table(table)
     write_json(out_dir / "robustness.json", table)
     write_text(out_dir / "robustness.md", text + "\n")
-    if any(record["summary"] for record in records):
+    if plots and any(record["summary"] for record in records):
         atomic_write(
             out_dir / "robustness.png",
             lambda p: plot_robustness(records, p),
@@ -255,6 +257,8 @@ def run_robustness_command(arguments) -> int:
             scheduler=arguments.scheduler,
             security=security,
             resume=arguments.resume,
+            finish=finish_without_plots if arguments.no_plots else None,
         )
-        print(write_report(finished_records(sweep, arguments.out), arguments.out))
+        records = finished_records(sweep, arguments.out)
+        print(write_report(records, arguments.out, plots=not arguments.no_plots))
     return report_sweep(summary, arguments.out)

@@ -112,14 +112,25 @@ def summarize(kind: CaseKind, stack, log: dict, *, name: str, wall_seconds: floa
     }
 
 
-def write_case_files(stack, result: CaseResult, out_dir: Path) -> list[str]:
-    """``<name>.npz`` and the case's plots ``<name>*.png``; their names."""
+def case_plots(stack, result: CaseResult, *, plots: bool) -> dict:
+    """{file name: write(path)} of the case's plots (none without ``plots``)."""
+    if not plots:
+        return {}
+    kind = case_kind(stack.scenario)
+    return {
+        f"{result.name}{suffix}.png": plot
+        for suffix, plot in kind.plots(stack, result).items()
+    }
+
+
+def write_case_files(stack, result: CaseResult, out_dir: Path, *, plots=True):
+    """``<name>.npz`` and (with ``plots``) the case's plots ``<name>*.png``;
+    their names."""
     save_log_npz(out_dir / f"{result.name}.npz", result.log, stack.signal_columns())
     files = [f"{result.name}.npz"]
-    kind = case_kind(stack.scenario)
-    for suffix, plot in kind.plots(stack, result).items():
-        atomic_write(out_dir / f"{result.name}{suffix}.png", plot)
-        files.append(f"{result.name}{suffix}.png")
+    for name, plot in case_plots(stack, result, plots=plots).items():
+        atomic_write(out_dir / name, plot)
+        files.append(name)
     return files
 
 
@@ -152,13 +163,10 @@ def scene_points(stack: Stack) -> np.ndarray:
     return np.array([*bases, stack.cooperative.X_WO.translation()])
 
 
-def planned_files(stack, result: CaseResult, *, replay: bool, graphs: bool) -> list:
+def planned_files(stack, result: CaseResult, *, replay, graphs, plots) -> list:
     """The names of the files ``_write_case`` may write for ``result``,
     listed in the summary before any is written."""
-    names = [f"{result.name}.npz"]
-    names += [
-        f"{result.name}{s}.png" for s in case_kind(stack.scenario).plots(stack, result)
-    ]
+    names = [f"{result.name}.npz", *case_plots(stack, result, plots=plots)]
     if replay:
         names.append(f"{result.name}.html")
     if graphs:
@@ -167,10 +175,10 @@ def planned_files(stack, result: CaseResult, *, replay: bool, graphs: bool) -> l
     return names
 
 
-def _write_case(stack, result, out_dir: Path, meshcat, *, first: bool):
+def _write_case(stack, result, out_dir: Path, meshcat, *, first: bool, plots: bool):
     """A finished case's files (and, for the first, the graphs); (file
     names, notes)."""
-    files = write_case_files(stack, result, out_dir)
+    files = write_case_files(stack, result, out_dir, plots=plots)
     if meshcat is not None:
         set_three_quarter_view(meshcat, scene_points(stack))
         write_replay(stack.visualizer, meshcat, out_dir / f"{result.name}.html")
@@ -191,20 +199,26 @@ def _save_summary(summary: dict, out_dir: Path, **changes) -> None:
     write_json(out_dir / "summary.json", summary)
 
 
-def _record_case(summary, stack, result, out_dir: Path, meshcat, *, first: bool):
+def _record_case(summary, stack, result, out_dir: Path, meshcat, *, first, plots):
     """Writes a finished case (its files listed before they are written, so
     that a rerun removes them even after a kill -9) and adds it to the
     summary."""
     written = summary["files"]
-    planned = planned_files(stack, result, replay=meshcat is not None, graphs=first)
+    planned = planned_files(
+        stack, result, replay=meshcat is not None, graphs=first, plots=plots
+    )
     _save_summary(summary, out_dir, files=written + planned)
-    files, notes = _write_case(stack, result, out_dir, meshcat, first=first)
+    files, notes = _write_case(
+        stack, result, out_dir, meshcat, first=first, plots=plots
+    )
     summary["notes"] += notes
     summary["cases"].append(result.summary)
     _save_summary(summary, out_dir, files=written + files)
 
 
-def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress=None):
+def run_cases(
+    command: str, cases, out_dir: Path, *, html=True, plots=True, progress=None
+):
     """Runs (name, scenario) cases into out_dir; returns the run summary.
 
     The run summary has ``command``, ``versions``, ``cases`` (their
@@ -213,6 +227,8 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
     finished (``interrupted: true``, ``signal``).
 
     Args:
+        html: write each case's Meshcat replay (.html).
+        plots: write each case's plots (.png).
         progress: a factory progress(label) -> callable(simulated, duration).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -240,7 +256,10 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
                 progress=progress(label) if progress else None,
             )
             with interrupts_deferred():
-                _record_case(summary, stack, result, out_dir, meshcat, first=index == 1)
+                _record_case(
+                    summary, stack, result, out_dir, meshcat,
+                    first=index == 1, plots=plots,
+                )  # fmt: skip
             raise_pending_signal()
     except KeyboardInterrupt as interruption:
         _save_summary(
@@ -252,11 +271,13 @@ def run_cases(command: str, cases, out_dir: Path, *, html: bool = True, progress
 
 
 def record_run(
-    command: str, stack, result: CaseResult, out_dir: Path, *, interrupted=None
-):
+    command: str, stack, result: CaseResult, out_dir: Path, *, interrupted=None,
+    plots=True,
+):  # fmt: skip
     """Writes the run of one case that did not come from ``run_cases`` (an
-    LCM process): its files, graphs and summary.json; returns the summary.
-    ``interrupted``: the signal's name when it was stopped early."""
+    LCM process): its files (plots with ``plots``), graphs and summary.json;
+    returns the summary. ``interrupted``: the signal's name when it was
+    stopped early."""
     summary = {
         "command": command,
         "versions": versions(),
@@ -270,7 +291,7 @@ def record_run(
     if interrupted:
         summary["signal"] = interrupted
     with interrupts_deferred():
-        _record_case(summary, stack, result, out_dir, None, first=True)
+        _record_case(summary, stack, result, out_dir, None, first=True, plots=plots)
         _save_summary(summary, out_dir, complete=interrupted is None)
     return summary
 
@@ -331,6 +352,7 @@ def run_experiment(arguments) -> int:
             cases,
             arguments.out,
             html=not arguments.no_html,
+            plots=not arguments.no_plots,
             progress=Progress,
         )
     if summary["cases"]:

@@ -459,7 +459,8 @@ def run_stability_command(arguments) -> int:
         write_json(arguments.out / "stability.json", result)
         text = format_report(result)
         write_text(arguments.out / "stability.md", text)
-        plot_study(result, arguments.out / "stability.png")
+        if not arguments.no_plots:
+            plot_study(result, arguments.out / "stability.png")
     print(text)
     if not result["passed"]:
         print("coopdrake: the stability checks failed (stability.md)", file=sys.stderr)

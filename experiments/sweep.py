@@ -585,12 +585,15 @@ def finished_records(sweep: Sweep, out_dir: Path) -> list[dict]:
     return records
 
 
-def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: str | None) -> dict:
-    """Writes results.parquet/.csv, plots and sweep.json from cases/."""
+def finish_sweep(
+    sweep: Sweep, out_dir: Path, *, interrupted: str | None, plots: bool = True
+) -> dict:
+    """Writes results.parquet/.csv, plots (with ``plots``) and sweep.json
+    from cases/."""
     records = finished_records(sweep, out_dir)
     rows = result_rows(sweep, records)
     write_tables(rows, out_dir)
-    if records:
+    if records and plots:
         from coopdrake.experiments.sweep_plots import plot_sweep
 
         plot_sweep(sweep, records, out_dir / "plots")
@@ -610,6 +613,11 @@ def finish_sweep(sweep: Sweep, out_dir: Path, *, interrupted: str | None) -> dic
     }
     write_json(out_dir / "sweep.json", summary)
     return summary
+
+
+def finish_without_plots(sweep: Sweep, out_dir: Path, interrupted: str | None):
+    """``finish_sweep`` for --no-plots."""
+    return finish_sweep(sweep, out_dir, interrupted=interrupted, plots=False)
 
 
 def result_rows(sweep: Sweep, records: list[dict]) -> list[dict]:
@@ -699,6 +707,9 @@ def add_engine_arguments(command, out: Path) -> None:
     )
     command.add_argument(
         "--resume", action="store_true", help="run only the cases with no result"
+    )
+    command.add_argument(
+        "--no-plots", action="store_true", help="write no plots (.png)"
     )
     for flag, what in (
         ("--tls-ca-file", "the certificate authority that signed the scheduler's"),
@@ -816,5 +827,6 @@ def run_sweep_command(arguments) -> int:
             security=security,
             resume=arguments.resume,
             save_logs=arguments.save_logs,
+            finish=finish_without_plots if arguments.no_plots else None,
         )
     return report_sweep(summary, arguments.out)

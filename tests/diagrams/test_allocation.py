@@ -98,8 +98,9 @@ def run_hold(tmp_path, monkeypatch, block: str):
     monkeypatch.syspath_prepend(tmp_path)
     monkeypatch.delitem(sys.modules, "my_allocation", raising=False)
     return coopdrake(
-        "hold", "--scenario", scenario, "--no-html", "--out", tmp_path / "out"
-    )
+        "hold", "--scenario", scenario, "--no-html", "--no-plots", "--out",
+        tmp_path / "out",
+    )  # fmt: skip
 
 
 def test_your_own_strategy_runs_in_hold(tmp_path, monkeypatch):

@@ -3,6 +3,7 @@ bias and noise, and the robustness command."""
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -187,6 +188,16 @@ def test_robustness_runs_the_sec_v_cases_with_drawn_errors(tmp_path):
         assert record["error"] == ""
     seeds = {record["seed"] for record in records}
     assert len(seeds) == 3
+    # Its finished cases, reported again without plots.
+    again = tmp_path / "again"
+    shutil.copytree(tmp_path / "cases", again / "cases")
+    arguments = ["--trials", 1, "--duration", 1.2, "--workers", 1, "--resume"]
+    result = coopdrake("robustness", *arguments, "--no-plots", "--out", again)
+    assert result.returncode in (0, 1), result.stderr
+    assert (again / "robustness.md").read_text() == (
+        tmp_path / "robustness.md"
+    ).read_text()
+    assert not (again / "robustness.png").exists() and not (again / "plots").exists()
 
 
 PLATE = ROOT / "examples/scenarios/plate_three_arms.yaml"

@@ -83,7 +83,9 @@ def test_an_arm_with_every_name_changed_gives_the_same_numbers(tmp_path):
 @pytest.fixture(scope="module")
 def pandas_hold_beam(tmp_path_factory):
     out = tmp_path_factory.mktemp("pandas")
-    result = coopdrake("hold-beam", "--scenario", PANDAS, "--no-html", "--out", out)
+    result = coopdrake(
+        "hold-beam", "--scenario", PANDAS, "--no-html", "--no-plots", "--out", out
+    )
     return result, json.loads((out / "summary.json").read_text())
 
 
@@ -106,7 +108,7 @@ def test_two_pandas_hold_the_beam_in_the_three_sec_v_cases(pandas_hold_beam):
 def test_two_pandas_carry_the_beam(tmp_path):
     result = coopdrake(
         "carry-beam", "--scenario", PANDAS, "--duration", "4", "--no-html",
-        "--out", tmp_path,
+        "--no-plots", "--out", tmp_path,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]

@@ -25,8 +25,9 @@ REACH_OUT = SCENARIOS / "plate_reach_out.yaml"
 
 def test_the_plate_hold_meets_its_acceptance(tmp_path):
     result = coopdrake(
-        "hold", "--scenario", PLATE, "--duration", 1.5, "--out", tmp_path, "--no-html"
-    )
+        "hold", "--scenario", PLATE, "--duration", 1.5, "--out", tmp_path, "--no-html",
+        "--no-plots",
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
     assert case["beta"] == pytest.approx([1 / 3] * 3, abs=1e-9)  # zero offset

@@ -244,12 +244,30 @@ def test_the_replay_opens_on_a_three_quarter_view(hold_run):
     assert any(b"position" in command for command in camera)
 
 
+def test_no_plots_writes_every_file_of_the_case_but_its_plots(hold_run, tmp_path):
+    out, _ = hold_run
+    plotted = json.loads((out / "summary.json").read_text())["files"]
+    result = coopdrake(
+        "hold-beam", "--beta", 0.7, 0.3, "--duration", 0.5, "--out", tmp_path,
+        "--no-plots",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    files = json.loads((tmp_path / "summary.json").read_text())["files"]
+    assert files == [name for name in plotted if not name.endswith(".png")]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [*files, "summary.json"]
+    )
+    assert any(name.endswith(".png") for name in plotted)
+
+
 def test_a_case_s_scenario_reruns_to_the_same_numbers(hold_run, tmp_path):
     out, _ = hold_run
     (case,) = json.loads((out / "summary.json").read_text())["cases"]
     path = tmp_path / "case.yaml"
     path.write_text(case["scenario"])
-    rerun = coopdrake("hold", "--scenario", path, "--out", tmp_path / "re", "--no-html")
+    rerun = coopdrake(
+        "hold", "--scenario", path, "--out", tmp_path / "re", "--no-html", "--no-plots"
+    )
     assert rerun.returncode == 0, rerun.stderr
     (again,) = json.loads((tmp_path / "re/summary.json").read_text())["cases"]
     assert again["arms"] == case["arms"]
@@ -265,8 +283,9 @@ def test_hold_runs_the_scenario_file_s_beta_and_a_rerun_cleans_up(tmp_path):
     (out / "old_case.npz").write_text("stale")
     (out / "mine.txt").write_text("not coopdrake's")
     result = coopdrake(
-        "hold", "--scenario", path, "--duration", 0.3, "--out", out, "--no-html"
-    )
+        "hold", "--scenario", path, "--duration", 0.3, "--out", out, "--no-html",
+        "--no-plots",
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     (case,) = json.loads((out / "summary.json").read_text())["cases"]
     assert case["beta"] == [0.6, 0.4]
@@ -286,8 +305,9 @@ def test_a_carry_too_fast_fails_its_tracking_and_torque_checks(tmp_path):
         "carry: {displacement: [0.0, 0.0, 1.5], start: 0.2, duration: 1.0}\n",
     )
     result = coopdrake(
-        "carry", "--scenario", path, "--duration", 1.5, "--out", tmp_path, "--no-html"
-    )
+        "carry", "--scenario", path, "--duration", 1.5, "--out", tmp_path, "--no-html",
+        "--no-plots",
+    )  # fmt: skip
     assert result.returncode == 1, result.stderr
     failed = [line for line in result.stderr.splitlines() if "check failed" in line]
     assert any("case carry: object_position_error_m = " in line for line in failed)
@@ -301,7 +321,9 @@ def test_a_carry_too_fast_fails_its_tracking_and_torque_checks(tmp_path):
     "command, duration", [("carry-beam", 4.0), ("capacity-drop", 2.5)]
 )
 def test_the_sec_v_presets_pass_their_checks(tmp_path, command, duration):
-    result = coopdrake(command, "--duration", duration, "--out", tmp_path, "--no-html")
+    result = coopdrake(
+        command, "--duration", duration, "--out", tmp_path, "--no-html", "--no-plots"
+    )
     assert result.returncode == 0, result.stderr
     (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
     if command == "capacity-drop":
@@ -326,7 +348,9 @@ def test_a_ctrl_c_lost_during_a_case_stops_the_run_after_it(tmp_path, monkeypatc
 
     simulate_case = runner.simulate_case
     monkeypatch.setattr(runner, "simulate_case", simulate_then_lose_a_ctrl_c)
-    result = coopdrake("hold-beam", "--duration", 0.3, "--out", tmp_path, "--no-html")
+    result = coopdrake(
+        "hold-beam", "--duration", 0.3, "--out", tmp_path, "--no-html", "--no-plots"
+    )
     assert result.returncode == 130, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["interrupted"] and len(summary["cases"]) == 1
@@ -365,8 +389,9 @@ def test_ctrl_c_keeps_the_finished_cases_and_exits_130(tmp_path):
 def test_hold_beam_with_an_empty_beta_runs_the_zero_offset_case(capsys, tmp_path):
     path = beam_with(tmp_path, "zero.yaml", "beta: []\nduration: 0.3\n")
     code, out, err = coopdrake(
-        "hold-beam", "--scenario", path, "--no-html", "--out", tmp_path / "o"
-    )
+        "hold-beam", "--scenario", path, "--no-html", "--no-plots", "--out",
+        tmp_path / "o",
+    )  # fmt: skip
     assert code == 0, err
     (case,) = json.loads((tmp_path / "o/summary.json").read_text())["cases"]
     assert case["name"] == "zero_offset_beta" and case["beta"] == [0.5, 0.5]

@@ -98,7 +98,17 @@ def test_a_rerun_on_two_workers_gives_the_same_table_to_the_bit(tmp_path, drop_s
 """
     study = write_study(tmp_path, subset + DROP + "trials: 1\nseed: 3\n")
     out = tmp_path / "out"
-    assert main(["compare", str(study), "--workers", "2", "--out", str(out)]) == 0
+    arguments = [
+        "compare",
+        str(study),
+        "--workers",
+        "2",
+        "--no-plots",
+        "--out",
+        str(out),
+    ]
+    assert main(arguments) == 0
+    assert not (out / "plots").exists()
     again, before = rows_by_case(out), rows_by_case(first)
     assert len(again) == 2
     for key, row in again.items():
@@ -197,7 +207,10 @@ trials: 0
 """
     study = write_study(tmp_path, text)
     out = tmp_path / "out"
-    assert main(["compare", str(study), "--workers", "1", "--out", str(out)]) == 1
+    assert (
+        main(["compare", str(study), "--workers", "1", "--no-plots", "--out", str(out)])
+        == 1
+    )
     error = capsys.readouterr().err
     assert "zero_offset on short, trial 0: non-finite limit_ratio_settled" in error
     assert json.loads((out / "study.json").read_text())["failed"] == 1
@@ -214,14 +227,16 @@ trials: 1
     study = write_study(tmp_path, text)
     out = tmp_path / "out"
     code, stderr = interrupt_after_first_case(
-        "compare", study, "--workers", 1, "--out", out, out=out
+        "compare", study, "--workers", 1, "--no-plots", "--out", out, out=out
     )
     assert code == 130, stderr
     record = json.loads((out / "study.json").read_text())
     assert record["interrupted"] and 1 <= record["finished"] < 4
     assert len(rows_by_case(out)) == record["finished"]  # the table so far
 
-    resumed = coopdrake("compare", study, "--workers", 1, "--out", out, "--resume")
+    resumed = coopdrake(
+        "compare", study, "--workers", 1, "--no-plots", "--out", out, "--resume"
+    )
     assert resumed.returncode == 0, resumed.stderr
     assert len(rows_by_case(out)) == 4
     assert json.loads((out / "study.json").read_text())["passed"]

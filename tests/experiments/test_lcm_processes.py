@@ -170,7 +170,8 @@ def test_control_without_robots_exits_2_after_the_startup_timeout(hub, tmp_path)
 
 
 def test_ctrl_c_stops_control_after_its_last_command_and_keeps_the_log(hub, tmp_path):
-    with robots_and_control(hub, tmp_path, 60, "--duration", 60) as (
+    arguments = ["--duration", 60, "--no-plots"]
+    with robots_and_control(hub, tmp_path, 60, *arguments) as (
         robots,
         control,
     ):
@@ -186,4 +187,6 @@ def test_ctrl_c_stops_control_after_its_last_command_and_keeps_the_log(hub, tmp_
     assert summary["interrupted"] and summary["signal"] == "SIGINT"
     assert summary["cases"][0]["commands_sent"] > 0
     assert (tmp_path / "control/control.npz").exists()
+    assert not [name for name in summary["files"] if name.endswith(".png")]
+    assert not list((tmp_path / "control").glob("*.png"))
     assert json.loads((tmp_path / "robots/summary.json").read_text())["interrupted"]

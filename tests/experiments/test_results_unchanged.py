@@ -120,7 +120,7 @@ def test_the_comparison_sees_a_change_of_one_part_in_a_billion():
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
 def test_summaries_equal_the_pinned_ones(tmp_path, name):
-    result = coopdrake(*COMMANDS[name], "--no-html", "--out", tmp_path)
+    result = coopdrake(*COMMANDS[name], "--no-html", "--no-plots", "--out", tmp_path)
     assert result.returncode in (0, 1), result.stderr
     found = json.loads((tmp_path / "summary.json").read_text())["cases"]
     assert differences(PINNED[name], found, tolerance=tolerances()) == []

@@ -66,7 +66,7 @@ def test_the_least_box_squeeze_is_m_g_over_2_mu():
     [["--hold-margin", "0.5"], ["--mu", "0.4", "--allocator-mu", "1.0"]],
 )
 def test_too_little_squeeze_slips_and_fails_held(tmp_path, arguments):
-    result, summary = squeeze(tmp_path, *arguments, "--duration", "1.5")
+    result, summary = squeeze(tmp_path, *arguments, "--duration", "1.5", "--no-plots")
     assert result.returncode == 1, result.stderr
     (case,) = summary["cases"]
     assert case["max_slip_m"] > 0.01
@@ -75,7 +75,9 @@ def test_too_little_squeeze_slips_and_fails_held(tmp_path, arguments):
 
 
 def test_the_paper_method_holds_the_wedge_too(tmp_path):
-    result, summary = squeeze(tmp_path, "--object", "wedge", "--method", "paper")
+    result, summary = squeeze(
+        tmp_path, "--object", "wedge", "--method", "paper", "--no-plots"
+    )
     assert result.returncode == 0, result.stderr
     (case,) = summary["cases"]
     assert case["method"] == "paper" and case["max_slip_m"] <= 0.002
@@ -84,7 +86,7 @@ def test_the_paper_method_holds_the_wedge_too(tmp_path):
 @pytest.mark.parametrize("flag", ["--mu", "--allocator-mu"])
 def test_a_wedge_no_squeeze_can_hold_exits_2_before_simulating(tmp_path, flag):
     # Faces leaning in by 10 degrees need mu > tan(10 deg) = 0.176.
-    result, summary = squeeze(tmp_path, "--object", "wedge", flag, "0.15")
+    result, summary = squeeze(tmp_path, "--object", "wedge", flag, "0.15", "--no-plots")
     assert result.returncode == 2
     assert "no squeeze can hold wedge with allocator mu 0.15" in result.stderr
     assert result.stderr.strip().count("\n") == 0

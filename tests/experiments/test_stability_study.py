@@ -61,10 +61,11 @@ def quick_extras(monkeypatch):
 def test_a_bound_the_simulations_disagree_with_exits_1(tmp_path, monkeypatch):
     monkeypatch.setattr(stability_study, "AGREEMENT", 1e-4)
     out = tmp_path / "out"
-    arguments = ["stability", "--gains", "100", "--rates", "500"]
+    arguments = ["stability", "--gains", "100", "--rates", "500", "--no-plots"]
     assert main([*arguments, "--workers", "1", "--out", str(out)]) == 1
     result = json.loads((out / "stability.json").read_text())
     assert not result["passed"] and not result["gains"][0]["agrees"]
+    assert (out / "stability.md").exists() and not (out / "stability.png").exists()
 
 
 @pytest.mark.parametrize(

@@ -315,10 +315,12 @@ def test_a_ctrl_c_lost_during_a_case_stops_the_sweep_after_it(tmp_path, monkeypa
     run_case_task = sweep_module.run_case_task
     monkeypatch.setattr(sweep_module, "run_case_task", run_then_lose_a_ctrl_c)
     out = tmp_path / "out"
-    code, _, stderr = sweep(write(tmp_path, SMALL), "--workers", 1, "--out", out)
+    path = write(tmp_path, SMALL)
+    code, _, stderr = sweep(path, "--workers", 1, "--no-plots", "--out", out)
     assert code == 130, stderr
     assert len(list((out / "cases").glob("*.json"))) == 1
     assert json.loads((out / "sweep.json").read_text())["finished"] == 1
+    assert (out / "results.parquet").exists() and not (out / "plots").exists()
 
 
 def test_a_case_that_fails_a_check_without_raising_is_recorded_as_failed():
