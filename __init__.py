@@ -1,11 +1,13 @@
 """coopdrake: cooperative multi-arm manipulation control on Drake.
 
-Subpackages, each importing only those before it: ``coopdrake.systems``
-(LeafSystems and the numpy math they wrap), ``coopdrake.diagrams`` (the
-scenario schema and the diagram builders), ``coopdrake.analysis`` (the
-allocator's stability), ``coopdrake.experiments`` (the application: the
-``coopdrake`` commands, runner, checks, sweeps) and ``coopdrake.models``
-(the ``coopdrake_models`` Drake package).
+Subpackages, imports pointing down only (``tests/test_layers.py``):
+``coopdrake.systems`` (LeafSystems and the numpy math they wrap) is imported
+by ``coopdrake.diagrams`` (the scenario schema and the diagram builders),
+both by ``coopdrake.analysis`` (the allocator's stability and limit ramps),
+and all three by ``coopdrake.experiments`` (the application: the scenario
+pipeline, the ``coopdrake`` commands, runner, checks, sweeps, studies and
+the LCM path). ``coopdrake.models`` (the ``coopdrake_models`` Drake package)
+is data and imports nothing.
 """
 
 from importlib.metadata import PackageNotFoundError, version

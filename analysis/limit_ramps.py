@@ -24,8 +24,8 @@ from coopdrake.analysis.stability import (
     free_directions,
     simulate_allocator,
 )
-from coopdrake.diagrams.allocator import build_allocator_diagram
 from coopdrake.systems.dynamic_allocator import (
+    DynamicAllocator,
     allocation_weights,
     check_limits,
     null_space_projector,
@@ -90,9 +90,7 @@ def ramp_peak(case: RampCase, K: float, rate: float) -> dict:
     from the equilibrium at the initial limits, and for ``TAIL`` ramp
     durations after it (the ratio falls once the limit stops); the peak
     ratio |h_tilde_k| / hbar_k and the time it spends above 1 + eps (s)."""
-    allocator = build_allocator_diagram(
-        case.p_OGs_O, list(case.beta), K=K, epsilon=case.epsilon
-    )
+    allocator = DynamicAllocator(case.p_OGs_O, list(case.beta), K, case.epsilon)
     seconds = case.ramp_seconds(rate)
     profile = wrench_limit_profile(
         case.initial_limits, [(0.0, seconds, case.index, case.final_limit)]

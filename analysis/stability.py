@@ -25,8 +25,8 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
-from coopdrake.diagrams.allocator import build_allocator_diagram
 from coopdrake.systems.dynamic_allocator import (
+    DynamicAllocator,
     allocator_flow,
     check_limits,
     lyapunov_hessian,
@@ -171,9 +171,9 @@ def check_stability(
     """
 
     def make_allocator():
-        return build_allocator_diagram(p_OGs_O, beta, lam=lam, K=K, epsilon=epsilon)
+        return DynamicAllocator(p_OGs_O, beta, K, epsilon, lam)
 
-    allocator = make_allocator().GetSubsystemByName("dynamic_allocator")
+    allocator = make_allocator()
     h = allocate_wrench(F_O, p_OGs_O, beta, lam)
     flow = _Flow(
         h,
@@ -301,8 +301,8 @@ def _finite_difference_jacobian(w, h, hbar, G_perp, K, epsilon, step=1e-6):
 
 
 def simulate_allocator(
-    allocator_diagram, F_O, limit_profile, duration: float, *, period: float = 1e-3,
-    w0=None, max_step: float = 0.01,
+    allocator: DynamicAllocator, F_O, limit_profile, duration: float, *,
+    period: float = 1e-3, w0=None, max_step: float = 0.01,
 ):  # fmt: skip
     """Simulates the allocator with constant F_O and a limit profile, from
     w = ``w0`` (None: 0), steps of at most ``max_step`` s.
@@ -310,29 +310,26 @@ def simulate_allocator(
     Returns (times, final w, phi, h_tilde), sampled every ``period`` s.
     """
     builder = DiagramBuilder()
-    allocator = builder.AddSystem(allocator_diagram)
+    builder.AddSystem(allocator)
     # F_O as a fixed input value, not a ConstantVectorSource: a source's
     # output counts as time- and state-dependent, so every integrator stage
-    # would recompute the static allocation below it.
-    builder.ExportInput(
-        allocator.GetInputPort("desired_object_wrench"), "desired_object_wrench"
-    )
+    # would recompute the static allocation.
+    builder.ExportInput(allocator.get_input_port_object_wrench(), "object_wrench")
     limits = builder.AddSystem(TrajectorySource(limit_profile))
-    builder.Connect(limits.get_output_port(), allocator.GetInputPort("wrench_limits"))
+    builder.Connect(limits.get_output_port(), allocator.get_input_port_wrench_limits())
     phi_log = LogVectorOutput(
-        allocator.GetOutputPort("lyapunov_value"), builder, period
+        allocator.get_output_port_lyapunov_value(), builder, period
     )
     wrench_log = LogVectorOutput(
-        allocator.GetOutputPort("arm_wrenches"), builder, period
+        allocator.get_output_port_grasp_wrenches(), builder, period
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)
     diagram.get_input_port().FixValue(
         simulator.get_mutable_context(), np.asarray(F_O, dtype=float)
     )
-    dynamic = allocator_diagram.GetSubsystemByName("dynamic_allocator")
     if w0 is not None:
-        dynamic.GetMyContextFromRoot(
+        allocator.GetMyContextFromRoot(
             simulator.get_mutable_context()
         ).SetContinuousState(w0)
     # Implicit and error-controlled: small limits make the flow stiff.
@@ -340,7 +337,7 @@ def simulate_allocator(
     simulator.get_mutable_integrator().set_target_accuracy(1e-6)
     simulator.AdvanceTo(duration)
     context = simulator.get_context()
-    w_final = dynamic.GetMyContextFromRoot(context).get_continuous_state_vector()
+    w_final = allocator.GetMyContextFromRoot(context).get_continuous_state_vector()
     wrenches = wrench_log.FindLog(context)
     return (
         wrenches.sample_times(),

@@ -23,11 +23,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from benchmarks.run import ROOT, machine, pid_hold_simulator
-from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
-from coopdrake.diagrams.scenario import Scenario
+from benchmarks.run import ROOT, machine, pid_hold_simulator, sec_v_case
+from coopdrake.diagrams.scenario import DynamicNullSpace
 from coopdrake.diagrams.stack import make_simulator
-from coopdrake.experiments.commands import capacity_drop_scenario
+from coopdrake.experiments.case_kinds import build_welded_case
 from coopdrake.experiments.outputs import write_json
 
 CASES = ("static", "dynamic", "baseline")
@@ -43,11 +42,12 @@ COUNTERS = {
 
 def make_case_simulator(case: str):
     """An initialized Simulator of ``case`` (see the module docstring)."""
-    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=2.0)
+    hold = sec_v_case(duration=2.0)
     if case == "baseline":
         return pid_hold_simulator(hold)
-    scenario = capacity_drop_scenario(hold) if case == "dynamic" else hold
-    return make_simulator(build_cooperative_stack(scenario))
+    if case == "dynamic":
+        hold = sec_v_case("capacity-drop", DynamicNullSpace, duration=2.0)
+    return make_simulator(build_welded_case(hold))
 
 
 def run_steps(case: str, steps: int) -> float:

@@ -11,6 +11,7 @@ the targets of issue 7 and prints which hold.
 import argparse
 import contextlib
 import cProfile
+import dataclasses
 import importlib
 import json
 import math
@@ -35,7 +36,10 @@ from coopdrake.diagrams.joint_hold import (
     build_joint_hold_diagram,
     holding_feedforward,
 )
-from coopdrake.diagrams.scenario import Scenario, with_overrides
+from coopdrake.diagrams.scenario import DynamicNullSpace, WeightedInverse
+from coopdrake.experiments.case_kinds import build_welded_case
+from coopdrake.experiments.pipeline import plan
+from coopdrake.experiments.settings import CaseScenario
 from coopdrake.systems.contact_forces import (
     hold_force_along_direction,
     hold_force_directions,
@@ -44,13 +48,34 @@ from coopdrake.systems.contact_forces import (
 from coopdrake.systems.dynamic_allocator import DynamicAllocator
 from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.impedance_controller import CartesianImpedanceController
-from coopdrake.systems.static_allocation import allocate_wrench, allocation_matrix
-from coopdrake.systems.static_allocator import StaticAllocator
+from coopdrake.systems.static_allocation import (
+    StaticAllocator,
+    allocate_wrench,
+    allocation_matrix,
+)
 
 SIZES = (2, 4, 8, 16, 32, 64)
 ROOT = Path(__file__).resolve().parents[1]
 TABLE_BEGIN = "<!-- benchmarks:begin -->"
 TABLE_END = "<!-- benchmarks:end -->"
+
+
+def sec_v_case(
+    command="hold", strategy=WeightedInverse, *, beta=(0.7, 0.3), lam=(0.7, 0.3),
+    **every,
+):  # fmt: skip
+    """The resolved Sec. V case of ``command`` (through the one pipeline)
+    with ``strategy``'s beta and lam (None: the zero-offset weights and
+    lambda = beta), ``every`` set on it (``duration=2.0``)."""
+    shares = strategy(beta=None if beta is None else list(beta), lam=list(lam or []))
+    ((_, scenario),) = plan(CaseScenario(allocation=shares), command, every=every)
+    return scenario
+
+
+def squeeze_case_scenario(seconds: float):
+    """squeeze-box's default case (box, SOCP, margin 1.5), ``seconds`` long."""
+    ((_, scenario),) = plan(CaseScenario(), "squeeze-box", every={"duration": seconds})
+    return scenario
 
 
 def machine() -> str:
@@ -191,10 +216,11 @@ def dynamic_allocator_context():
     p_OGs_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
     allocator = DynamicAllocator(p_OGs_O, [0.5, 0.5], 100.0, 0.05)
     context = allocator.CreateDefaultContext()
-    static = allocate_wrench([0.0, 0.0, 33.4, 0.0, 0.0, 0.0], p_OGs_O, [0.5, 0.5])
     limits = np.tile([50.0, 50.0, 50.0, 10.0, 10.0, 10.0], 2)
     limits[8] = 12.0
-    allocator.get_input_port_static_arm_wrenches().FixValue(context, static)
+    allocator.get_input_port_object_wrench().FixValue(
+        context, [0.0, 0.0, 33.4, 0.0, 0.0, 0.0]
+    )
     allocator.get_input_port_wrench_limits().FixValue(context, limits)
     return allocator, context
 
@@ -205,8 +231,8 @@ def system_step(quick: bool) -> dict:
     p_OGs_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
     allocator = StaticAllocator(p_OGs_O, [0.7, 0.3])
     context = allocator.CreateDefaultContext()
-    port = allocator.get_input_port_desired_object_wrench()
-    output = allocator.get_output_port_desired_arm_wrenches()
+    port = allocator.get_input_port_object_wrench()
+    output = allocator.get_output_port_grasp_wrenches()
     wrench = np.array([0.0, 0.0, 33.4, 0.0, 0.0, 0.0])
 
     def fix_only():
@@ -251,7 +277,7 @@ def full_stack(quick: bool, *, profile: bool = False, runs: int = 3) -> dict:
     beside it. ``profile`` profiles the first round's stack run.
     """
     seconds = simulated_seconds(2.0 if quick else 5.0)
-    scenario = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
+    scenario = sec_v_case(duration=seconds)
     rounds = []
     for round_index in range(runs):
         simulator = Simulator(build_cooperative_stack(scenario).diagram)
@@ -345,7 +371,7 @@ def python_system_times(make_simulator, seconds: float) -> dict:
     return {key: 1e6 * value / steps for key, value in sorted(totals.items())}
 
 
-def pid_hold_simulator(scenario: Scenario) -> Simulator:
+def pid_hold_simulator(scenario) -> Simulator:
     """An initialized Simulator of the C++ PidController hold of ``scenario``."""
     simulator = Simulator(build_joint_hold_diagram(scenario).diagram)
     simulator.Initialize()
@@ -385,24 +411,16 @@ def control_compute(quick: bool) -> dict:
     """
     from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
     from coopdrake.diagrams.stack import make_simulator
-    from coopdrake.experiments.commands import (
-        ContactOptions,
-        capacity_drop_scenario,
-        squeeze_box_scenario,
-    )
 
     seconds = simulated_seconds(2.0 if quick else 5.0)
-    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
+    hold = sec_v_case(duration=seconds)
+    drop = sec_v_case("capacity-drop", DynamicNullSpace, duration=seconds)
+    squeeze = squeeze_case_scenario(seconds)
 
     builders = {
         "static": lambda: build_cooperative_stack(hold),
-        "dynamic": lambda: build_cooperative_stack(capacity_drop_scenario(hold)),
-        "squeeze": lambda: build_squeeze_stack(
-            with_overrides(
-                squeeze_box_scenario(Scenario(), ContactOptions()),
-                {"duration": seconds},
-            )
-        ),
+        "dynamic": lambda: build_welded_case(drop),
+        "squeeze": lambda: build_squeeze_stack(squeeze),
     }
     results = {}
     for name, build in builders.items():
@@ -449,12 +467,11 @@ class _BaselineLawHold(CartesianImpedanceController):
 
     feedforward = None  # tau_ff of this arm, N·m: set by baseline_law_simulator
 
-    def _calc_joint_torques(self, context, output):
+    def calc_joint_torques(self, context, output):
         x = self._arm_state.Eval(context)
         n = self._joints
-        output.set_value(
-            self.feedforward + HOLD_KP * (self._q_nominal - x[:n]) - HOLD_KD * x[n:]
-        )
+        q_0 = context.get_numeric_parameter(self._posture).value()
+        output.set_value(self.feedforward + HOLD_KP * (q_0 - x[:n]) - HOLD_KD * x[n:])
 
 
 @contextlib.contextmanager
@@ -470,7 +487,7 @@ def controllers_replaced_by(controller_class):
         stack.CartesianImpedanceController = CartesianImpedanceController
 
 
-def baseline_law_simulator(scenario: Scenario) -> Simulator:
+def baseline_law_simulator(scenario) -> Simulator:
     """An initialized Simulator of the stack of ``scenario`` whose controllers
     run the baseline's law (``_BaselineLawHold``)."""
     from coopdrake.diagrams.stack import make_simulator
@@ -485,29 +502,10 @@ def baseline_law_simulator(scenario: Scenario) -> Simulator:
     return make_simulator(stack)
 
 
-def control_budget(quick: bool) -> dict:
-    """Where the static stack's control compute goes (µs per 1 ms step).
-
-    - ``controller_warm_us``: one controller Calc after a state change, called
-      back to back (nothing else between calls);
-    - ``controller_in_loop_us``: the same Calc of each arm in the simulation
-      loop, where the plant's step runs between calls;
-    - ``ports_only_us``: the stack with the baseline's law in its
-      controllers (``baseline_law_simulator``), less the C++ baseline
-      (paired): the cost of the Python systems, ports and logging alone;
-    - ``logging_us``: the stack logging every 10 ms less the same stack
-      logging nothing (paired): loggers, wrist sensors and monitor.
-
-    ``run`` adds ``wall_ratio_floor``, 1 + ports_only_us over the baseline's
-    step: the static wall ratio with no control law beyond the baseline's.
-    """
+def controller_warm_us(stack, quick: bool) -> float:
+    """One arm1 controller Calc after a state change, back to back (µs)."""
     from pydrake.math import RigidTransform
 
-    from coopdrake.diagrams.stack import make_simulator
-
-    seconds = simulated_seconds(2.0 if quick else 4.0)
-    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
-    stack = build_cooperative_stack(hold)
     controller = stack.control.diagram.GetSubsystemByName("arm1.impedance")
     context = controller.CreateDefaultContext()
     controller.get_input_port_desired_tool_pose().FixValue(
@@ -532,27 +530,56 @@ def control_budget(quick: bool) -> dict:
         torques.Eval(context)
 
     calls = 500 if quick else 3000
-    warm = median_us(change_and_calc, calls=calls, repeats=5) - median_us(
+    return median_us(change_and_calc, calls=calls, repeats=5) - median_us(
         change_state, calls=calls, repeats=5
     )
 
+
+def controller_in_loop_seconds(scenario, seconds: float) -> dict:
+    """Each arm's controller Calc in the simulation loop: name -> the wall
+    time of every call (s), over ``seconds`` of simulated time."""
+    from coopdrake.diagrams.stack import make_simulator
+
     in_loop = {}
-    calc = CartesianImpedanceController._calc_joint_torques
+    calc = CartesianImpedanceController.calc_joint_torques
 
     def timed(self, context, output):
         start = time.perf_counter()
         calc(self, context, output)
         in_loop.setdefault(self.get_name(), []).append(time.perf_counter() - start)
 
-    CartesianImpedanceController._calc_joint_torques = timed
+    CartesianImpedanceController.calc_joint_torques = timed
     try:
-        make_simulator(build_cooperative_stack(hold)).AdvanceTo(seconds / 2)
+        make_simulator(build_cooperative_stack(scenario)).AdvanceTo(seconds)
     finally:
-        CartesianImpedanceController._calc_joint_torques = calc
+        CartesianImpedanceController.calc_joint_torques = calc
+    return in_loop
 
-    silent = Scenario(
-        beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds, log_period=10.0
-    )
+
+def control_budget(quick: bool) -> dict:
+    """Where the static stack's control compute goes (µs per 1 ms step).
+
+    - ``controller_warm_us``: one controller Calc after a state change, called
+      back to back (nothing else between calls);
+    - ``controller_in_loop_us``: the same Calc of each arm in the simulation
+      loop, where the plant's step runs between calls;
+    - ``ports_only_us``: the stack with the baseline's law in its
+      controllers (``baseline_law_simulator``), less the C++ baseline
+      (paired): the cost of the Python systems, ports and logging alone;
+    - ``logging_us``: the stack logging every 10 ms less the same stack
+      logging nothing (paired): loggers, wrist sensors and monitor.
+
+    ``run`` adds ``wall_ratio_floor``, 1 + ports_only_us over the baseline's
+    step: the static wall ratio with no control law beyond the baseline's.
+    """
+    from coopdrake.diagrams.stack import make_simulator
+
+    seconds = simulated_seconds(2.0 if quick else 4.0)
+    hold = sec_v_case(duration=seconds)
+    warm = controller_warm_us(build_cooperative_stack(hold), quick)
+    in_loop = controller_in_loop_seconds(hold, seconds / 2)
+    # Logging (nearly) nothing: no check of its sampling, only its cost.
+    silent = dataclasses.replace(hold, log_period=10.0)
     return {
         "controller_warm_us": warm,
         "controller_in_loop_us": {
@@ -576,8 +603,8 @@ class _NudgedTorques(CartesianImpedanceController):
     """The impedance controller with every torque times 1 + 2^-52 (one or
     two units in the last place): a change of round-off size only."""
 
-    def _calc_joint_torques(self, context, output):
-        super()._calc_joint_torques(context, output)
+    def calc_joint_torques(self, context, output):
+        super().calc_joint_torques(context, output)
         output.set_value(output.get_value() * (1.0 + np.finfo(float).eps))
 
 
@@ -612,7 +639,7 @@ def roundoff_sensitivity(quick: bool) -> dict:
     from coopdrake.experiments.runner import simulate_case
 
     seconds = simulated_seconds(1.0 if quick else 2.0)
-    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=seconds)
+    hold = sec_v_case(duration=seconds)
     reference = simulate_case(hold, name="reference")[1].summary
     with controllers_replaced_by(_NudgedTorques):
         nudged = simulate_case(hold, name="nudged")[1].summary
@@ -623,14 +650,9 @@ def roundoff_sensitivity(quick: bool) -> dict:
 def squeeze_case(quick: bool) -> dict:
     """The default squeeze-box case (box, SOCP, margin 1.5): its speed."""
     from coopdrake.diagrams.squeeze_stack import build_squeeze_stack
-    from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 
     seconds = simulated_seconds(2.0 if quick else 4.0)
-    scenario = with_overrides(
-        squeeze_box_scenario(Scenario(), ContactOptions()),
-        {"duration": seconds},
-    )
-    stack = build_squeeze_stack(scenario)
+    stack = build_squeeze_stack(squeeze_case_scenario(seconds))
     simulator = Simulator(stack.diagram, stack.create_context())
     simulator.Initialize()
     start = time.perf_counter()
@@ -711,10 +733,9 @@ def case_build(quick: bool) -> dict:
     cached in the process, as in a sweep worker after its first case);
     medians."""
     from coopdrake.diagrams.model_files import caching
-    from coopdrake.diagrams.resolve import resolve_scenario
     from coopdrake.experiments.case_kinds import case_kind
 
-    scenario = resolve_scenario(Scenario())
+    scenario = sec_v_case(beta=None, lam=None)
     kind = case_kind(scenario)
     builds = 3 if quick else 10
 
@@ -736,12 +757,11 @@ def lcm_cycle(quick: bool) -> dict:
     the simulated robots in the same process on ``memq://``, stepped in
     turn (``run_lockstep``): the Python cost of one cycle with no bus or
     other process in the way; and the robots' wall per plant step."""
-    from coopdrake.diagrams.resolve import resolve_scenario
     from coopdrake.experiments.lcm_commands import run_lockstep
 
     seconds = simulated_seconds(1.0 if quick else 3.0)
     start = time.perf_counter()
-    control, robots = run_lockstep(resolve_scenario(Scenario(duration=seconds)))
+    control, robots = run_lockstep(sec_v_case(beta=None, lam=None, duration=seconds))
     wall = time.perf_counter() - start
     cycle_ms = sum(control.cycle_times.seconds) * 1e3
     return {
@@ -885,7 +905,7 @@ def check_targets(results: dict) -> list[dict]:
     return checks
 
 
-def format_table(results: dict) -> str:
+def _allocation_and_stack_lines(results: dict) -> list[str]:
     lines = [
         f"Machine: {results['machine']}; {results['mode']} run.",
         "",
@@ -924,6 +944,11 @@ def format_table(results: dict) -> str:
         + ", ".join(f"{ratio:.2f}" for ratio in stack["wall_ratio_rounds"])
         + ").",
     ]
+    return lines
+
+
+def _speed_lines(results: dict) -> list[str]:
+    lines = []
     for name, row in results["hold_force"].items():
         lines.append(
             f"Hold force, {name}: paper method {row['paper_method_us']:.0f} µs (cost"
@@ -954,6 +979,11 @@ def format_table(results: dict) -> str:
         f" {squeeze['wall_seconds']:.2f} s (real-time factor"
         f" {squeeze['real_time_factor']:.2f})."
     )
+    return lines
+
+
+def _compute_lines(results: dict) -> list[str]:
+    lines = []
     compute = results["control_compute"]
     lines += [
         "",
@@ -978,6 +1008,11 @@ def format_table(results: dict) -> str:
         )
         + "."
     )
+    return lines
+
+
+def _budget_and_target_lines(results: dict) -> list[str]:
+    lines = []
     budget = results["control_budget"]
     in_loop = budget["controller_in_loop_us"]
     lines.append(
@@ -1012,7 +1047,17 @@ def format_table(results: dict) -> str:
             f"| {check['target']} | {check['value']:.3g} |"
             f" {'yes' if check['met'] else 'no'} |"
         )
-    return "\n".join(lines)
+    return lines
+
+
+def format_table(results: dict) -> str:
+    """The benchmark report (docs/performance.md's table)."""
+    return "\n".join(
+        _allocation_and_stack_lines(results)
+        + _speed_lines(results)
+        + _compute_lines(results)
+        + _budget_and_target_lines(results)
+    )
 
 
 def update_docs(table: str) -> None:

@@ -1,26 +1,78 @@
 """One seam for every allocation strategy: the scenario's ``allocation``
-block to a system with the documented ports, wired the same way.
+block to a LeafSystem on one port contract, wired the same way.
 
-The port contract (every strategy): input ``object_wrench`` (6: h_o at O,
-in O, N and N·m); optional inputs ``wrench_limits`` (6N, N and N·m) and
-``arm_states`` (each arm's (q, v), stacked); output ``grasp_wrenches`` (6N:
-(f_i; t_i) each arm applies at its grasp, in O). The paper's two strategies
-(WeightedInverse, DynamicNullSpace) are the allocator diagram of
-``diagrams/allocator.py``; the others are one LeafSystem each, built here.
+The port contract of every strategy, the paper's two included:
 
-Notation: O object frame; wrenches (force; torque).
+- input ``object_wrench`` (6): h_o = F_O at O, in O, N and N·m;
+- optional inputs, fed when the system has them: ``wrench_limits`` (6N, N
+  and N·m: the strategy's ``limits``), ``arm_states`` (each arm's (q; v),
+  stacked, sum of 2 n_i) and ``feedforward_torques`` (sum of n_i, N·m: each
+  arm controller's torque at zero grasp wrench, stacked);
+- output ``grasp_wrenches`` (6N): (f_i; t_i) each arm applies at its grasp
+  G_i, in O;
+- optional outputs, logged beside it: ``reference_wrenches`` (the weighted
+  inverse's h, logged as ``static_arm_wrenches``), and ``infeasible``,
+  ``lyapunov_value``, ``saturation`` and ``state`` (logged as
+  ``allocator.<name>``).
+
+The strategies: ``!WeightedInverse`` (StaticAllocator, eq. 12),
+``!DynamicNullSpace`` (DynamicAllocator, eq. 20), ``!MoorePenrose``,
+``!LimitQP``, ``!MinimumEffort`` and ``!Custom`` (the user's factory).
+
+Notation: O object frame; wrenches (force; torque), stacked (f_1, t_1, ...,
+f_N, t_N).
 """
 
 import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import Multiplexer
 
-from coopdrake.diagrams.scenario import Custom, LimitQP, MinimumEffort, MoorePenrose
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.scenario import (
+    Custom,
+    DynamicNullSpace,
+    LimitQP,
+    MinimumEffort,
+    MoorePenrose,
+    ScriptedLimits,
+    WeightedInverse,
+)
+from coopdrake.systems.dynamic_allocator import (
+    DynamicAllocator,
+    max_stable_euler_step,
+    null_space_projector,
+)
 from coopdrake.systems.limit_qp_allocator import LimitQPAllocator, check_max_rate
 from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator
 from coopdrake.systems.moore_penrose_allocator import MoorePenroseAllocator
+from coopdrake.systems.payload_limits import wrench_limit_profile
+from coopdrake.systems.static_allocation import StaticAllocator
+from coopdrake.systems.wrench_convention import WRENCH_AXES
+
+#: A strategy's optional outputs and the log signals they become.
+LOGGED_OUTPUTS = {
+    "reference_wrenches": signals.STATIC_ARM_WRENCHES,
+    "infeasible": signals.ALLOCATOR_INFEASIBLE,
+    "lyapunov_value": signals.ALLOCATOR_LYAPUNOV_VALUE,
+    "saturation": signals.ALLOCATOR_SATURATION,
+    "state": signals.ALLOCATOR_STATE,
+}
+
+
+@dataclass(frozen=True)
+class StrategyInputs:
+    """What a strategy may read: the ``object_wrench`` port (6, in O), each
+    arm's state port ((q; v), in arm order) and ``limits()``, which adds the
+    strategy's wrench limits (6N) and returns their port (called only for a
+    strategy that takes them)."""
+
+    object_wrench: object
+    arm_states: list
+    limits: Callable
 
 
 def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
@@ -57,57 +109,120 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
     return system
 
 
-def strategy_system(allocation, cooperative, believed, period: float) -> LeafSystem:
-    """The LeafSystem of a strategy other than the paper's two (``period``:
-    the step of the discrete ones, s)."""
+def strategy_system(allocation, believed, period: float) -> LeafSystem:
+    """The LeafSystem of a resolved ``allocation`` block (beta filled in),
+    for the set-up as the controllers believe it (``period``: the step of
+    the discrete strategies, s)."""
+    p_OGs_O = believed.p_OGs_O
+    if isinstance(allocation, WeightedInverse):
+        return StaticAllocator(p_OGs_O, allocation.beta, allocation.lam or None)
+    if isinstance(allocation, DynamicNullSpace):
+        return DynamicAllocator(
+            p_OGs_O,
+            allocation.beta,
+            allocation.K,
+            allocation.epsilon,
+            allocation.lam or None,
+        )
     if isinstance(allocation, LimitQP):
         return LimitQPAllocator(
-            believed.p_OGs_O,
+            p_OGs_O,
             allocation.beta,
             allocation.lam or None,
-            check_max_rate(allocation.max_rate, len(cooperative.arms)),
+            check_max_rate(allocation.max_rate, len(p_OGs_O)),
             period,
         )
     if isinstance(allocation, MoorePenrose):
-        return MoorePenroseAllocator(believed.p_OGs_O, allocation.length_m)
+        return MoorePenroseAllocator(p_OGs_O, allocation.length_m)
     if isinstance(allocation, MinimumEffort):
         return MinimumEffortAllocator(
-            believed.p_OGs_O,
+            p_OGs_O,
             [(arm.plant, arm.tool_frame) for arm in believed.controller_arms],
             [RotationMatrix(X_OG.rotation()).matrix() for X_OG in believed.X_OGs],
         )
-    return custom_allocator(allocation, believed.p_OGs_O)
+    return custom_allocator(allocation, p_OGs_O)
 
 
-def add_strategy(
-    builder, scenario, cooperative, believed, object_wrench_port, limits_port=None
-):
-    """Adds the ``allocator`` of ``scenario.allocation``, fed by
-    ``object_wrench_port`` (the arms' states when it takes them, and the
-    wrench limits from ``limits_port()`` when it takes limits); returns it,
-    its ``grasp_wrenches`` port and the ports to log beside."""
+def scripted_limit_profile_args(limits: ScriptedLimits):
+    """(initial_limits (6N,), [(start, duration, index, value)]) of scripted
+    limits (validated with the scenario)."""
+    changes = [
+        (
+            change.start,
+            change.duration,
+            6 * (change.arm - 1) + WRENCH_AXES.index(change.axis),
+            change.value,
+        )
+        for change in limits.limit_changes
+    ]
+    return list(limits.initial_limits), changes
+
+
+def check_euler_step(scenario, p_OGs_O) -> None:
+    """Explicit Euler must be stable for a DynamicNullSpace's smallest
+    scripted limits.
+
+    Raises:
+        ValueError: naming the stable step, and what to change.
+    """
+    allocation = scenario.allocation
+    config = scenario.simulator_config
+    if not (
+        isinstance(allocation, DynamicNullSpace)
+        and isinstance(allocation.limits, ScriptedLimits)
+        and config.integration_scheme == "explicit_euler"
+    ):
+        return
+    profile = wrench_limit_profile(*scripted_limit_profile_args(allocation.limits))
+    smallest = profile.vector_values(profile.get_segment_times()).min(axis=1)
+    G_perp = null_space_projector(p_OGs_O, allocation.beta, allocation.lam or None)
+    bound = max_stable_euler_step(allocation.K, smallest, allocation.epsilon, G_perp)
+    if config.max_step_size > bound:
+        raise ValueError(
+            f"simulator_config: explicit_euler at {config.max_step_size:g}"
+            f" s is unstable for these limits (stable below {bound:.3g} s); lower K,"
+            " raise the limits, or use integration_scheme: implicit_euler"
+        )
+
+
+def add_strategy(builder, scenario, believed, inputs) -> tuple:
+    """Adds the ``allocator`` of ``scenario.allocation``, wired to
+    ``inputs`` (a ``StrategyInputs``: ``object_wrench`` port, the arms'
+    state ports, and ``limits()`` adding the strategy's wrench limits);
+    returns (the system, the ports to log by signal name). Its
+    ``feedforward_torques``, when it has one, is wired by
+    ``connect_feedforward`` once the controllers exist."""
+    check_euler_step(scenario, believed.p_OGs_O)
     system = builder.AddNamedSystem(
         "allocator",
-        strategy_system(scenario.allocation, cooperative, believed, scenario.time_step),
+        strategy_system(scenario.allocation, believed, scenario.time_step),
     )
     logged = {}
+    builder.Connect(inputs.object_wrench, system.GetInputPort("object_wrench"))
     if system.HasInputPort("wrench_limits"):
-        logged["wrench_limits"] = limits_port()
-        builder.Connect(logged["wrench_limits"], system.GetInputPort("wrench_limits"))
-    for output, name in (
-        ("reference_wrenches", "static_arm_wrenches"),
-        ("infeasible", "allocator.infeasible"),
-    ):
+        logged[signals.WRENCH_LIMITS] = inputs.limits()
+        builder.Connect(
+            logged[signals.WRENCH_LIMITS], system.GetInputPort("wrench_limits")
+        )
+    if system.HasInputPort("arm_states"):
+        _connect_stacked(builder, "arm_states", inputs.arm_states, system)
+    for output, name in LOGGED_OUTPUTS.items():
         if system.HasOutputPort(output):
             logged[name] = system.GetOutputPort(output)
-    builder.Connect(object_wrench_port, system.GetInputPort("object_wrench"))
-    if system.HasInputPort("arm_states"):
-        sizes = [2 * arm.num_joints for arm in cooperative.arms]
-        states = builder.AddNamedSystem("arm_states", Multiplexer(sizes))
-        for index in range(len(cooperative.arms)):
-            builder.Connect(
-                cooperative.get_output_port_arm_state(index),
-                states.get_input_port(index),
-            )
-        builder.Connect(states.get_output_port(0), system.GetInputPort("arm_states"))
-    return system, system.GetOutputPort("grasp_wrenches"), logged
+    return system, logged
+
+
+def connect_feedforward(builder, system, feedforward_ports) -> None:
+    """Feeds ``system``'s ``feedforward_torques`` input, when it has one,
+    with the controllers' ``feedforward_ports``, stacked in arm order."""
+    if system.HasInputPort("feedforward_torques"):
+        _connect_stacked(builder, "feedforward_torques", feedforward_ports, system)
+
+
+def _connect_stacked(builder, name: str, ports, system) -> None:
+    """``ports`` stacked by a Multiplexer named ``name`` into ``system``'s
+    input of that name."""
+    mux = builder.AddNamedSystem(name, Multiplexer([port.size() for port in ports]))
+    for index, port in enumerate(ports):
+        builder.Connect(port, mux.get_input_port(index))
+    builder.Connect(mux.get_output_port(0), system.GetInputPort(name))

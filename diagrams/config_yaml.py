@@ -19,6 +19,7 @@ import io
 import types
 import typing
 
+import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
@@ -27,6 +28,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 MAX_NODES = 200_000
 
 _MAP = "tag:yaml.org,2002:map"
+_NULL = "tag:yaml.org,2002:null"
 #: libyaml's C parser and emitter where PyYAML has them: the same node trees
 #: and text, several times faster (a sweep composes and serializes every
 #: case's scenario).
@@ -119,7 +121,7 @@ def mapping_pop(node: yaml.MappingNode, key: str) -> yaml.Node | None:
     return None
 
 
-def _field_types(schema) -> dict | None:
+def field_types(schema) -> dict | None:
     """{field name: type} of a dataclass or a Drake config struct, else None."""
     if dataclasses.is_dataclass(schema):
         hints = typing.get_type_hints(schema)
@@ -130,7 +132,7 @@ def _field_types(schema) -> dict | None:
     return None
 
 
-def _options(kind) -> tuple:
+def union_options(kind) -> tuple:
     """The alternatives of a union (None left out), or (kind,)."""
     if typing.get_origin(kind) in (typing.Union, types.UnionType):
         return tuple(option for option in typing.get_args(kind) if option is not None)
@@ -143,18 +145,63 @@ def _tag_name(option) -> str:
 
 def check_schema(node: yaml.Node, schema, where: str = "") -> None:
     """Raises ValueError naming the dotted path of the first unknown key or
-    unknown tag in ``node`` for ``schema``; types and values are left to
-    ``yaml_load_typed`` and to the validators."""
-    options = [option for option in _options(schema) if option is not type(None)]
-    structs = [option for option in options if _field_types(option) is not None]
-    if isinstance(node, yaml.SequenceNode):
-        if typing.get_origin(schema) is list:
-            (item,) = typing.get_args(schema) or (None,)
-            for index, child in enumerate(node.value):
-                check_schema(child, item, f"{where}[{index}]")
+    unknown tag in ``node`` for ``schema``, of a value that must be a
+    mapping and is not, or of numbers (``np.ndarray`` fields) that are not
+    numbers; types and values are left to ``yaml_load_typed`` and to the
+    validators."""
+    if schema is np.ndarray:
+        _check_numbers(node, where)
         return
-    if not isinstance(node, yaml.MappingNode) or not structs:
+    if isinstance(node, yaml.SequenceNode) and typing.get_origin(schema) is list:
+        (item,) = typing.get_args(schema) or (None,)
+        for index, child in enumerate(node.value):
+            check_schema(child, item, f"{where}[{index}]")
         return
+    if typing.get_origin(schema) is dict:
+        _check_dict(node, schema, where)
+        return
+    options = [option for option in union_options(schema) if option is not type(None)]
+    structs = [option for option in options if field_types(option) is not None]
+    if not structs or _is_null(node, schema):
+        return
+    if not isinstance(node, yaml.MappingNode):
+        got = yaml.safe_load(to_text(node))
+        raise ValueError(
+            f"{where or 'the file'} must be a mapping of keys to values, got {got!r}"
+        )
+    _check_struct(node, structs, where)
+
+
+def _is_null(node, schema) -> bool:
+    """A null where the schema allows None."""
+    optional = type(None) in typing.get_args(schema)
+    return optional and isinstance(node, yaml.ScalarNode) and node.tag == _NULL
+
+
+def _check_numbers(node, where: str) -> None:
+    values = node.value if isinstance(node, yaml.SequenceNode) else [node]
+    for value in values:
+        if isinstance(value, yaml.SequenceNode):
+            _check_numbers(value, where)
+            continue
+        number = yaml.safe_load(to_text(value)) if value.tag != _NULL else None
+        if isinstance(number, bool) or not isinstance(number, int | float):
+            raise ValueError(f"{where} must be numbers, got {value.value!r}")
+
+
+def _check_dict(node, schema, where: str) -> None:
+    if not isinstance(node, yaml.MappingNode):
+        if _is_null(node, schema):
+            return
+        raise ValueError(f"{where or 'the file'} must map names to entries")
+    _, item = typing.get_args(schema) or (None, None)
+    for key_node, child in node.value:
+        path = f"{where}.{key_node.value}" if where else key_node.value
+        check_schema(child, item, path)
+
+
+def _check_struct(node, structs, where: str) -> None:
+    """A mapping against one of ``structs`` (by its tag), key by key."""
     chosen = structs[0]
     if len(structs) > 1 or node.tag != _MAP:
         tags = {_tag_name(option): option for option in structs}
@@ -165,7 +212,7 @@ def check_schema(node: yaml.Node, schema, where: str = "") -> None:
                     f" {', '.join(tags)})"
                 )
             chosen = tags[node.tag]
-    fields = _field_types(chosen)
+    fields = field_types(chosen)
     for key_node, child in node.value:
         key = key_node.value
         path = f"{where}.{key}" if where else key
@@ -176,6 +223,18 @@ def check_schema(node: yaml.Node, schema, where: str = "") -> None:
             )
         if fields[key] is not None:
             check_schema(child, fields[key], path)
+
+
+def check_keys(node: yaml.MappingNode, keys, where: str = "") -> None:
+    """Raises ValueError naming the dotted path of the first key of
+    ``node`` (at ``where``) not in ``keys``."""
+    for key_node, _ in node.value:
+        if key_node.value not in keys:
+            path = f"{where}.{key_node.value}" if where else key_node.value
+            raise ValueError(
+                f"{path}: unknown key (the keys of {where or 'the file'} are"
+                f" {', '.join(keys)})"
+            )
 
 
 def load_typed(schema, node: yaml.MappingNode, *, defaults=None):

@@ -34,14 +34,13 @@ from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
     MultibodyPlant,
-    MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.solvers import SnoptSolver, SolverOptions
 
 from coopdrake.diagrams.arm_model import add_arm
 from coopdrake.diagrams.model_files import add_model
-from coopdrake.diagrams.scenario import ArmConfig, Scenario
+from coopdrake.diagrams.scenario import ArmConfig, Scenario, require_resolved
 from coopdrake.models import configure_parser
 from coopdrake.systems.grasp_wrench_sensor import GraspWrenchSensor
 from coopdrake.systems.wrench_convention import rotated_to_drake_order
@@ -70,6 +69,22 @@ class ArmHandles:
     @property
     def num_joints(self) -> int:
         return self.controller_plant.num_positions()
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    """The object as a stack models or believes it: its pose X_WO at t = 0,
+    the grasp (or fingertip) frames X_OGs, mass (kg), rotational inertia
+    I_OO_O (kg m^2, about O, in O) and gravity g_W (m/s^2, in W);
+    ``p_OGs_O`` (N, 3), m, in O: the object model's grasp points (None
+    where unused)."""
+
+    X_WO: object
+    X_OGs: list
+    mass: float
+    I_OO_O: np.ndarray
+    gravity_W: np.ndarray
+    p_OGs_O: np.ndarray | None = None
 
 
 @dataclass
@@ -103,6 +118,17 @@ class CooperativePlant:
         unit_inertia = self.object_body.default_spatial_inertia().get_unit_inertia()
         self.object_body.SetSpatialInertiaInBodyFrame(
             plant_context, SpatialInertia(self.object_mass, np.zeros(3), unit_inertia)
+        )
+
+    def object_model(self) -> ObjectModel:
+        """The object as modeled in this plant (the truth)."""
+        return ObjectModel(
+            self.X_WO,
+            self.X_OGs,
+            self.object_mass,
+            self.I_OO_O,
+            self.gravity_W,
+            self.p_OGs_O,
         )
 
     def get_output_port_arm_state(self, arm: int):
@@ -182,6 +208,15 @@ def make_controller_plant(
     model = _add_arm_model(plant, parser, scenario, arm, X_WA, rename=False)
     plant.Finalize()
     return ControllerArm(plant, model.tool_frame)
+
+
+def make_controller_arms(scenario: Scenario) -> list[ControllerArm]:
+    """Every arm's ControllerArm at its true base pose: what the IK, the
+    simulated drivers and (without calibration errors) the controllers
+    use."""
+    return [
+        make_controller_plant(scenario, index) for index in range(len(scenario.arms))
+    ]
 
 
 def solve_grasp_configuration(controller: ControllerArm, X_WT_target, q_nominal, name):
@@ -330,66 +365,78 @@ def grasp_frames(plant, object_instance, arms: list[ArmConfig]) -> list[RigidTra
     return X_OGs
 
 
-def object_grasp_points(scenario: Scenario) -> np.ndarray:
-    """p_OGs_O (N, 3), m, read from the object model alone (no arms, no IK).
+def parse_object_model(scenario: Scenario) -> ObjectModel:
+    """The object of a welded-grasp scenario read from its model alone (no
+    arms, no IK): grasp frames, grasp points, true mass and inertia, the
+    default gravity; X_WO at t = 0.
 
-    Checks the object model and the grasp frames as ``build_cooperative_plant``
-    does, so a scenario can be planned (e.g. its zero-offset beta found) and
-    rejected before anything is built. The model is parsed once per model
-    and set of grasps (a sweep plans thousands of cases on one object).
+    Checks the object model and the grasp frames as
+    ``build_cooperative_plant`` does, so a scenario can be planned (its
+    zero-offset beta found) and rejected before anything is built, and a
+    process without the simulation plant (``coopdrake control``) knows the
+    object. Parsed once per model, grasps and mass (a sweep plans
+    thousands of cases on one object).
     """
     grasps = tuple((arm.name, arm.grasp_frame) for arm in scenario.arms)
-    packages = tuple(scenario.package_paths)
-    return np.array(_object_grasp_points(scenario.object_model, grasps, packages))
+    X_OGs, mass, I_OO_O, gravity_W = _parsed_object(
+        scenario.object_model,
+        grasps,
+        tuple(scenario.package_paths),
+        scenario.object_mass,
+    )
+    return ObjectModel(
+        scenario.X_WO.GetDeterministicValue(),
+        list(X_OGs),
+        mass,
+        I_OO_O.copy(),
+        gravity_W.copy(),
+        np.array([X_OG.translation() for X_OG in X_OGs]),
+    )
 
 
-@functools.lru_cache(maxsize=32)
-def _object_grasp_points(object_model: str, grasps: tuple, packages: tuple) -> tuple:
-    plant = MultibodyPlant(0.0)
-    parser = configure_parser(Parser(plant), packages)
-    instance = _add_model(parser, object_model, "object_model")
-    arms = [ArmConfig(name=name, grasp_frame=frame) for name, frame in grasps]
-    X_OGs = grasp_frames(plant, instance, arms)
-    return tuple(tuple(X_OG.translation()) for X_OG in X_OGs)
+def object_grasp_points(scenario: Scenario) -> np.ndarray:
+    """p_OGs_O (N, 3), m, read from the object model alone
+    (``parse_object_model``)."""
+    return parse_object_model(scenario).p_OGs_O
 
 
 def object_mass(scenario: Scenario) -> float:
     """The object's true mass (kg): the model's, or ``object_mass`` when set."""
-    if scenario.object_mass is not None:
-        return scenario.object_mass
-    return _object_model_mass(scenario.object_model, tuple(scenario.package_paths))
+    return parse_object_model(scenario).mass
 
 
 @functools.lru_cache(maxsize=32)
-def _object_model_mass(object_model: str, packages: tuple) -> float:
+def _parsed_object(object_model: str, grasps: tuple, packages: tuple, mass):
     plant = MultibodyPlant(0.0)
-    instance = _add_model(
-        configure_parser(Parser(plant), packages), object_model, "object_model"
-    )
-    (body,) = [plant.get_body(index) for index in plant.GetBodyIndices(instance)]
-    return float(body.default_mass())
+    parser = configure_parser(Parser(plant), packages)
+    instance = _add_model(parser, object_model, "object_model")
+    body = _object_body(plant, instance, object_model)
+    arms = [ArmConfig(name=name, grasp_frame=frame) for name, frame in grasps]
+    X_OGs = tuple(grasp_frames(plant, instance, arms))
+    true_mass, I_OO_O = _object_inertia(body, mass)
+    gravity_W = np.array(plant.gravity_field().gravity_vector())
+    return X_OGs, true_mass, I_OO_O, gravity_W
 
 
-def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
-    """Adds the plant, scene graph and wrist sensors of ``scenario`` to builder.
+def build_cooperative_plant(
+    builder, scenario: Scenario, controller_arms=None
+) -> CooperativePlant:
+    """Adds the plant, scene graph and wrist sensors of a resolved
+    ``scenario`` to builder.
 
-    The plant is discrete (``scenario.time_step``, SAP with the lagged contact
-    approximation, which weld constraints need). Each arm's default positions
-    are an exact grasp configuration from inverse kinematics; the object's
-    default pose is ``scenario.X_WO``, at rest. With ``scenario.object_mass``
-    the plant's defaults keep the model's mass: call
-    ``CooperativePlant.set_object_inertia`` on each plant context
-    (``Stack.create_context`` does).
+    The plant is ``scenario.plant_config`` (discrete at ``time_step``; SAP's
+    lagged approximation for welded grasps). Each arm's default positions
+    are an exact grasp configuration (IK on its true model,
+    ``controller_arms``: ``make_controller_arms`` when None); the object's
+    default pose is ``scenario.X_WO``, at rest. With ``object_mass`` the
+    plant's defaults keep the model's mass: ``Stack.create_context`` calls
+    ``CooperativePlant.set_object_inertia``.
     """
-    plant, scene_graph = AddMultibodyPlant(_plant_config(scenario), builder)
-    parser = configure_parser(Parser(plant), scenario.package_paths)
-    object_body = _add_object(plant, parser, scenario)
-    models = [
-        _add_arm_model(
-            plant, parser, scenario, index, arm.X_WA.GetDeterministicValue(), True
-        )
-        for index, arm in enumerate(scenario.arms)
-    ]
+    require_resolved(scenario, "build_cooperative_plant")
+    if controller_arms is None:
+        controller_arms = make_controller_arms(scenario)
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    object_body, models = _add_models(plant, scenario)
     X_WO = scenario.X_WO.GetDeterministicValue()
     X_OGs = grasp_frames(plant, object_body.model_instance(), scenario.arms)
     contacts = None
@@ -403,11 +450,16 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
     _filter_collisions(
         plant, scene_graph, models, object_body, fingertips=contacts is not None
     )
-    object_mass, I_OO_O = _object_inertia(object_body, scenario)
+    object_mass, I_OO_O = _object_inertia(object_body, scenario.object_mass)
     plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO)
     arms = [
         _add_arm_handles(
-            builder, plant, scenario, index, model, X_WO @ X_OG, object_body
+            builder,
+            plant,
+            scenario.arms[index],
+            (model, controller_arms[index]),
+            X_WO @ X_OG,
+            object_body,
         )
         for index, (model, X_OG) in enumerate(zip(models, X_OGs, strict=True))
     ]
@@ -427,30 +479,32 @@ def build_cooperative_plant(builder, scenario: Scenario) -> CooperativePlant:
     )
 
 
-def _plant_config(scenario: Scenario) -> MultibodyPlantConfig:
-    """Welded grasps: SAP's lagged approximation (weld constraints need SAP);
-    point contacts: SAP with point contact."""
-    if scenario.contact is None:
-        return MultibodyPlantConfig(
-            time_step=scenario.time_step, discrete_contact_approximation="lagged"
+def _add_models(plant, scenario: Scenario):
+    """The object's body and every arm's ArmModel, added to ``plant``."""
+    parser = configure_parser(Parser(plant), scenario.package_paths)
+    object_body = _add_object(plant, parser, scenario)
+    models = [
+        _add_arm_model(
+            plant, parser, scenario, index, arm.X_WA.GetDeterministicValue(), True
         )
-    return MultibodyPlantConfig(
-        time_step=scenario.time_step,
-        discrete_contact_approximation="sap",
-        contact_model="point",
-    )
+        for index, arm in enumerate(scenario.arms)
+    ]
+    return object_body, models
 
 
 def _add_object(plant, parser, scenario: Scenario):
     """The object's one body, its model instance renamed ``object``."""
     instance = _add_model(parser, scenario.object_model, "object_model")
+    body = _object_body(plant, instance, scenario.object_model)
+    plant.RenameModelInstance(instance, "object")
+    return body
+
+
+def _object_body(plant, instance, url: str):
+    """The one body of the object's model instance; ValueError otherwise."""
     bodies = plant.GetBodyIndices(instance)
     if len(bodies) != 1:
-        raise ValueError(
-            f"object_model must hold one body, {scenario.object_model} has"
-            f" {len(bodies)}"
-        )
-    plant.RenameModelInstance(instance, "object")
+        raise ValueError(f"object_model must hold one body, {url} has {len(bodies)}")
     return plant.get_body(bodies[0])
 
 
@@ -485,9 +539,9 @@ def _fingertip_contacts(X_OCs, radius: float) -> FingertipContacts:
     return FingertipContacts(p_OCs_O, normals_O, X_OFs)
 
 
-def _object_inertia(object_body, scenario: Scenario) -> tuple[float, np.ndarray]:
+def _object_inertia(object_body, mass) -> tuple[float, np.ndarray]:
     """The object's true mass (kg) and rotational inertia I_OO_O (kg m^2):
-    the model's, both scaled by ``scenario.object_mass`` when it is set.
+    the model's, both scaled to ``mass`` (kg) when it is not None.
 
     Raises:
         ValueError: when the body frame is not at the center of mass.
@@ -498,22 +552,18 @@ def _object_inertia(object_body, scenario: Scenario) -> tuple[float, np.ndarray]
             f"object_model: the body frame must be at the center of mass, it is"
             f" {inertia.get_com().tolist()} m away"
         )
-    mass_scale = (
-        1.0
-        if scenario.object_mass is None
-        else scenario.object_mass / inertia.get_mass()
-    )
+    mass_scale = 1.0 if mass is None else mass / inertia.get_mass()
     return (
         inertia.get_mass() * mass_scale,
         inertia.CalcRotationalInertia().CopyToFullMatrix3() * mass_scale,
     )
 
 
-def _add_arm_handles(builder, plant, scenario, index: int, model, X_WG, object_body):
-    """Arm ``index``'s controller plant, grasp configuration q0 (set as the
-    plant's default) and ``<arm>.wrist_sensor``, as ArmHandles."""
-    config_arm = scenario.arms[index]
-    controller = make_controller_plant(scenario, index)
+def _add_arm_handles(builder, plant, config_arm, models, X_WG, object_body):
+    """One arm's grasp configuration q0 (set as the plant's default) on its
+    true controller plant and its ``<arm>.wrist_sensor``, as ArmHandles
+    (``models``: its ArmModel in the plant and its ControllerArm)."""
+    model, controller = models
     q0, position_error, angle_error = solve_grasp_configuration(
         controller, X_WG, config_arm.q_nominal, config_arm.name
     )

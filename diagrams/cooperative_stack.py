@@ -17,16 +17,17 @@ from dataclasses import dataclass, field
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
 
-from coopdrake.diagrams.control_diagram import ControlDiagram, build_control_diagram
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.control_diagram import ControlDiagram, build_control_side
 from coopdrake.diagrams.cooperative_plant import (
     CooperativePlant,
     build_cooperative_plant,
+    make_controller_arms,
 )
-from coopdrake.diagrams.errors import BelievedModel, add_sensor_model, believed_model
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.errors import add_sensor_model
+from coopdrake.diagrams.scenario import Scenario, require_resolved
+from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.stack import (
-    ObjectModel,
     arm_columns,
     create_stack_context,
     finish_stack,
@@ -37,113 +38,146 @@ from coopdrake.systems.internal_wrench_monitor import grasp_pairs
 from coopdrake.systems.wrench_convention import wrench_rotation
 
 
+class ControlSideViews:
+    """What a welded-grasp stack shows of its control side, for any class
+    with a ``diagram``, a ``control`` (``ControlDiagram``) and ``logs``."""
+
+    @property
+    def believed(self):
+        """The set-up as the controllers believe it (``BelievedModel``)."""
+        return self.control.believed
+
+    @property
+    def allocator(self):
+        """The strategy's system (inside ``control``)."""
+        return self.control.allocator
+
+    @property
+    def arm_names(self) -> list[str]:
+        return self.control.arm_names
+
+    def graphs(self) -> dict:
+        return {"diagram": (self.diagram, 2), "allocator": (self.allocator, None)}
+
+    def control_graph(self):
+        return control_graph(self.control)
+
+    def signal_columns(self) -> dict[str, list[str]]:
+        return welded_signal_columns(self.control.arms, self.logs)
+
+
 @dataclass
-class CooperativeStack:
-    """The built welded-grasp stack: its diagram, plant, what the
-    controllers believe, the allocator subsystem, and its loggers by name.
+class CooperativeStack(ControlSideViews):
+    """The built welded-grasp stack: its diagram, plant, the control side
+    (what the controllers believe, the allocator), and its loggers by name.
 
     Named subsystems: ``control`` (``ControlDiagram``: ``trajectory``,
-    ``object_inverse_dynamics``, ``allocator`` (a diagram:
-    ``static_allocator`` [, ``dynamic_allocator``]), ``arm_wrench_split``,
-    ``<arm>.impedance``, ``<arm>.payload_limits`` (with configuration
-    limits), ``wrench_limits``), the plant, the ``<arm>.wrist_sensor``
-    systems and each arm's ``<arm>.wrist_frame`` (the reading, O to T).
+    ``object_inverse_dynamics``, ``allocator`` (the strategy's system),
+    ``arm_wrench_split``, ``<arm>.impedance``, ``<arm>.payload_limits``
+    (with configuration limits), ``wrench_limits``), the plant, the
+    ``<arm>.wrist_sensor`` systems and each arm's ``<arm>.wrist_frame`` (the
+    reading, O to T).
 
     Exported outputs: ``desired_object_wrench``, ``arm_wrenches`` (sent to the
-    controllers), ``static_arm_wrenches``, ``object.state``,
-    ``object.desired_pose`` (quaternion w, x, y, z; position, m), and per arm
-    ``<arm>.state``, ``<arm>.desired_wrench``, ``<arm>.measured_wrench``,
-    ``<arm>.joint_torques``, ``<arm>.torque_saturated``; with dynamic
-    allocation also ``allocator.state`` (w), ``allocator.lyapunov_value``,
-    ``allocator.saturation`` and ``wrench_limits``. ``logs`` (loggers named
-    ``log.<signal>``) record the same signals every ``scenario.log_period``
-    seconds.
+    controllers), ``object.state``, ``object.desired_pose`` (quaternion w, x,
+    y, z; position, m), and per arm ``<arm>.state``, ``<arm>.desired_wrench``,
+    ``<arm>.measured_wrench``, ``<arm>.joint_torques``,
+    ``<arm>.torque_saturated``; with the strategy's own outputs
+    (``static_arm_wrenches``, ``allocator.state`` (w),
+    ``allocator.lyapunov_value``, ``allocator.saturation``,
+    ``allocator.infeasible``) and its ``wrench_limits``. ``logs`` (loggers
+    named ``log.<signal>``) record the same signals every
+    ``scenario.log_period`` seconds.
     """
 
     diagram: object
     cooperative: CooperativePlant
-    believed: BelievedModel
     control: ControlDiagram
     visualizer: object | None
     scenario: Scenario
     logs: dict = field(default_factory=dict)
 
-    @property
-    def allocator(self):
-        """The allocator subsystem (inside ``control``)."""
-        return self.control.allocator
-
     def create_context(self):
         """A default context with the scenario's object mass and noise seed."""
         return create_stack_context(self.diagram, self.scenario, self.cooperative)
 
-    def graphs(self) -> dict:
-        return {
-            "diagram": (self.diagram, 2),
-            "allocator": (self.allocator, None),
-        }
 
-    def control_graph(self):
-        torques = [f"{name}.joint_torques" for name in self.control.arm_names]
-        return self.control.diagram, torques
-
-    def signal_columns(self) -> dict[str, list[str]]:
-        arms = self.cooperative.arms
-
-        def stacked(what: str, unit: str | None = None) -> list[str]:
-            columns = [
-                f"{arm.name}.{column}"
-                for arm in arms
-                for column in wrench_columns(what)
-            ]
-            if unit is None:
-                return columns
-            return [f"{column.split(' (')[0]} ({unit})" for column in columns]
-
-        columns = {
-            **object_columns(),
-            "desired_object_wrench": wrench_columns("", "at O, in O"),
-            "arm_wrenches": stacked(""),
-            "static_arm_wrenches": stacked(""),
-            "internal.grasp_line_tensions": [
-                f"{arms[i].name}-{arms[j].name} tension (N)"
-                for i, j in grasp_pairs(len(arms))
-            ],
-            "internal.wrench": stacked(" internal"),
-            "internal.wrench_pinv": stacked(" internal, Moore-Penrose"),
-            "internal.norms": ["|f_int| (N)", "|t_int| (N·m)"],
-            "wrench_limits": stacked(" limit"),
-            "allocator.state": stacked(" w"),
-            "allocator.lyapunov_value": ["phi (N or N·m)"],
-            "allocator.saturation": stacked(" |h|/hbar", "1"),
-            **arm_columns(self.cooperative, "on O at the grasp, in O"),
-        }
-        for arm in arms:
-            columns[f"{arm.name}.measured_wrench"] = wrench_columns()
-            columns[f"{arm.name}.true_wrench"] = wrench_columns(", ideal sensor")
-        return {
-            key: value
-            for key, value in columns.items()
-            if key in self.logs or key == "time"
-        }
+def control_graph(control: ControlDiagram):
+    """(the control diagram, its boundary outputs: each arm's joint torques)."""
+    torques = [per_arm(name, signals.JOINT_TORQUES) for name in control.arm_names]
+    return control.diagram, torques
 
 
-def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeStack:
+def welded_signal_columns(arms, logs) -> dict[str, list[str]]:
+    """Column names, with units and frames, of the welded-grasp signals in
+    ``logs`` (``arms``: each with a ``name`` and ``num_joints``)."""
+    names = [arm.name for arm in arms]
+
+    def stacked(what: str, unit: str | None = None) -> list[str]:
+        columns = [
+            f"{name}.{column}" for name in names for column in wrench_columns(what)
+        ]
+        if unit is None:
+            return columns
+        return [f"{column.split(' (')[0]} ({unit})" for column in columns]
+
+    columns = {
+        **object_columns(),
+        signals.DESIRED_OBJECT_WRENCH: wrench_columns("", "at O, in O"),
+        signals.ARM_WRENCHES: stacked(""),
+        signals.STATIC_ARM_WRENCHES: stacked(""),
+        signals.INTERNAL_TENSIONS: [
+            f"{names[i]}-{names[j]} tension (N)" for i, j in grasp_pairs(len(names))
+        ],
+        signals.INTERNAL_WRENCH: stacked(" internal"),
+        signals.INTERNAL_WRENCH_PINV: stacked(" internal, Moore-Penrose"),
+        signals.INTERNAL_NORMS: ["|f_int| (N)", "|t_int| (N·m)"],
+        signals.WRENCH_LIMITS: stacked(" limit"),
+        signals.ALLOCATOR_STATE: stacked(" w"),
+        signals.ALLOCATOR_LYAPUNOV_VALUE: ["phi (N or N·m)"],
+        signals.ALLOCATOR_SATURATION: stacked(" |h|/hbar", "1"),
+        signals.ALLOCATOR_INFEASIBLE: ["infeasible (0/1)"],
+        **arm_columns(arms, "on O at the grasp, in O"),
+    }
+    for name in names:
+        columns[per_arm(name, signals.MEASURED_WRENCH)] = wrench_columns()
+        columns[per_arm(name, signals.TRUE_WRENCH)] = wrench_columns(", ideal sensor")
+    return {
+        key: value
+        for key, value in columns.items()
+        if key in logs or key == signals.TIME
+    }
+
+
+def build_cooperative_stack(
+    scenario: Scenario, *, monitored_limits=None, meshcat=None
+) -> CooperativeStack:
     """Builds the whole stack (``CooperativeStack`` lists its systems and
-    ports) for ``resolve_scenario(scenario)``. Simulate from
-    ``CooperativeStack.create_context()`` (it applies ``object_mass``)."""
-    scenario = resolve_scenario(scenario)
+    ports) of a resolved ``scenario`` (``resolve.resolve_scenario``).
+    Simulate from ``CooperativeStack.create_context()`` (it applies
+    ``object_mass``).
+
+    Args:
+        monitored_limits: wrench limits (a LimitsConfig) logged beside a
+            strategy that takes none; None: none.
+        meshcat: when given, a recording MeshcatVisualizer is added.
+    """
+    require_resolved(scenario, "build_cooperative_stack")
     builder = DiagramBuilder()
-    cooperative = build_cooperative_plant(builder, scenario)
-    believed = believed_model(scenario, cooperative)
-    control = build_control_diagram(
-        scenario, cooperative.arms, believed, believed_object(cooperative, believed)
+    true_arms = make_controller_arms(scenario)
+    cooperative = build_cooperative_plant(builder, scenario, true_arms)
+    control = build_control_side(
+        scenario,
+        true_arms,
+        cooperative.object_model(),
+        [arm.q0 for arm in cooperative.arms],
+        monitored_limits=monitored_limits,
     )
     builder.AddSystem(control.diagram)
     outputs = {
         signal: control.diagram.GetOutputPort(signal) for signal in control.signals
     }
-    outputs["object.state"] = cooperative.plant.get_state_output_port(
+    outputs[signals.OBJECT_STATE] = cooperative.plant.get_state_output_port(
         cooperative.object_body.model_instance()
     )
     for index, arm in enumerate(cooperative.arms):
@@ -158,30 +192,17 @@ def build_cooperative_stack(scenario: Scenario, *, meshcat=None) -> CooperativeS
             cooperative.get_input_port_arm_actuation(index),
         )
         if reading.modelled:
-            outputs[f"{arm.name}.true_wrench"] = reading.true_O
+            outputs[per_arm(arm.name, signals.TRUE_WRENCH)] = reading.true_O
     diagram, logs, visualizer = finish_stack(
         builder, outputs, scenario, cooperative, meshcat, "cooperative_stack"
     )
     return CooperativeStack(
         diagram=diagram,
         cooperative=cooperative,
-        believed=believed,
         control=control,
         visualizer=visualizer,
         scenario=scenario,
         logs=logs,
-    )
-
-
-def believed_object(cooperative: CooperativePlant, believed: BelievedModel):
-    """The object as the controllers believe it (``stack.ObjectModel``)."""
-    return ObjectModel(
-        cooperative.X_WO,
-        believed.X_OGs,
-        believed.object_mass,
-        believed.I_OO_O,
-        cooperative.gravity_W,
-        cooperative.p_OGs_O,
     )
 
 

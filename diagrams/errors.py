@@ -22,7 +22,7 @@ from pydrake.systems.primitives import RandomSource
 
 from coopdrake.diagrams.cooperative_plant import (
     ControllerArm,
-    CooperativePlant,
+    ObjectModel,
     make_controller_plant,
 )
 from coopdrake.diagrams.scenario import ArmErrorsConfig, Scenario
@@ -69,18 +69,21 @@ def arm_errors(scenario: Scenario) -> list[ArmErrorsConfig]:
     return scenario.errors.arms or [ArmErrorsConfig() for _ in scenario.arms]
 
 
-def believed_model(scenario: Scenario, cooperative: CooperativePlant) -> BelievedModel:
-    """The believed models of ``scenario.errors`` (true ones where zero)."""
+def believed_model(
+    scenario: Scenario, true_arms: list[ControllerArm], true_object: ObjectModel
+) -> BelievedModel:
+    """The believed models of ``scenario.errors``: the true arms
+    (``cooperative_plant.make_controller_arms``) and object where the errors
+    are zero, the same objects."""
     errors = scenario.errors
     X_OGs, controllers = [], []
-    for index, (arm, error) in enumerate(
-        zip(cooperative.arms, arm_errors(scenario), strict=True)
+    for index, (controller, error) in enumerate(
+        zip(true_arms, arm_errors(scenario), strict=True)
     ):
-        X_OG = cooperative.X_OGs[index]
+        X_OG = true_object.X_OGs[index]
         if np.any(error.grasp_position) or np.any(error.grasp_rotation):
             X_OG = perturbed(X_OG, error.grasp_position, error.grasp_rotation)
         X_OGs.append(X_OG)
-        controller = ControllerArm(arm.controller_plant, arm.controller_tool_frame)
         if np.any(error.base_position) or np.any(error.base_rotation):
             X_WA = perturbed(
                 scenario.arms[index].X_WA.GetDeterministicValue(),
@@ -97,8 +100,8 @@ def believed_model(scenario: Scenario, cooperative: CooperativePlant) -> Believe
         p_OGs_O=p_OGs_O,
         X_OGs=X_OGs,
         controller_arms=controllers,
-        object_mass=cooperative.object_mass * scale,
-        I_OO_O=cooperative.I_OO_O * scale,
+        object_mass=true_object.mass * scale,
+        I_OO_O=true_object.I_OO_O * scale,
     )
 
 

@@ -30,7 +30,7 @@ def export_graph(system, path_stem, *, max_depth: int | None = None) -> dict:
         says how to render the graph when no SVG could be made.
     """
     options = {} if max_depth is None else {"max_depth": max_depth}
-    return _write_graph(system.GetGraphvizString(**options), Path(path_stem))
+    return write_graph(system.GetGraphvizString(**options), Path(path_stem))
 
 
 class _RenderError(Exception):
@@ -47,7 +47,7 @@ def _render(renderer: str, dot_path: Path, svg_path: Path) -> None:
         raise _RenderError(result.stderr)
 
 
-def _write_graph(dot_text: str, stem: Path) -> dict:
+def write_graph(dot_text: str, stem: Path) -> dict:
     stem.parent.mkdir(parents=True, exist_ok=True)
     dot_path = stem.with_suffix(".dot")
     svg_path = stem.with_suffix(".svg")
@@ -175,4 +175,4 @@ def export_control_graph(diagram, path_stem, boundary_outputs=()) -> dict:
 
     Returns the same dict as ``export_graph``.
     """
-    return _write_graph(control_graph_dot(diagram, boundary_outputs), Path(path_stem))
+    return write_graph(control_graph_dot(diagram, boundary_outputs), Path(path_stem))

@@ -21,10 +21,9 @@ from coopdrake.diagrams.cooperative_plant import (
     build_cooperative_plant,
     holding_torques,
 )
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.scenario import Scenario, require_resolved
 from coopdrake.diagrams.visualization import add_recording_visualizer
-from coopdrake.systems.static_allocation import allocate_wrench
+from coopdrake.systems.static_allocation import allocate_wrench, zero_offset_weights
 
 #: Default joint PD gains of the hold: N·m/rad and N·m·s/rad.
 HOLD_KP = 100.0
@@ -40,13 +39,16 @@ def hold_at_rest_wrench(object_mass: float, gravity_W) -> np.ndarray:
 
 def holding_feedforward(cooperative: CooperativePlant, scenario: Scenario) -> list:
     """tau_ff (N·m, one array per arm): each arm's gravity compensation plus
-    the static torque of its share of h_o at q0 (beta and lam of the
-    resolved ``scenario``), as ``holding_torques``."""
+    the static torque of its share of h_o at q0, as ``holding_torques``:
+    the weighted inverse with the resolved strategy's beta and lam, or the
+    zero-offset weights of a strategy without them."""
+    allocation = scenario.allocation
+    beta = getattr(allocation, "beta", None) or zero_offset_weights(cooperative.p_OGs_O)
     h = allocate_wrench(
         hold_at_rest_wrench(cooperative.object_mass, cooperative.gravity_W),
         cooperative.p_OGs_O,
-        scenario.beta,
-        scenario.compensation_weights,
+        beta,
+        getattr(allocation, "lam", None) or None,
     ).reshape(-1, 6)
     R_WO = cooperative.X_WO.rotation().matrix()
     return [
@@ -72,12 +74,12 @@ def build_joint_hold_diagram(
     ``applied_spatial_force`` input (for external wrenches on the object).
 
     Args:
-        scenario: the set-up; beta and lam give the feedforward shares (an
-            empty beta: the zero-offset weights, as ``resolve_scenario``).
+        scenario: the resolved set-up; its strategy's beta and lam give the
+            feedforward shares (``holding_feedforward``).
         kp, kd: joint PD gains about q0.
         meshcat: when given, a recording MeshcatVisualizer is added.
     """
-    scenario = resolve_scenario(scenario)
+    require_resolved(scenario, "build_joint_hold_diagram")
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
     feedforward_torques = holding_feedforward(cooperative, scenario)

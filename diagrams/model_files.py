@@ -40,7 +40,7 @@ def caching(enabled: bool):
 
 
 @functools.lru_cache(maxsize=32)
-def _sdf_text(path: str, size: int, mtime_ns: int) -> str | None:
+def sdf_text(path: str, size: int, mtime_ns: int) -> str | None:
     """The SDF file's text, or None when it names files by relative paths."""
     with open(path, encoding="utf-8") as file:
         text = file.read()
@@ -54,7 +54,7 @@ def add_model(parser, url: str):
     if _CACHING[0] and url.endswith(".sdf"):
         path = parser.package_map().ResolveUrl(url)
         status = os.stat(path)
-        text = _sdf_text(path, status.st_size, status.st_mtime_ns)
+        text = sdf_text(path, status.st_size, status.st_mtime_ns)
     if text is None:
         (instance,) = parser.AddModels(url=url)
     else:

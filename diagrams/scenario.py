@@ -1,11 +1,14 @@
-"""Scenario configuration of the cooperative set-up, loadable from YAML.
+"""The cooperative cell as configuration, loadable from YAML.
 
 The defaults are the Sec. V experiment of the IROS'15 paper: two 7-DoF arms
 rigidly holding the 1 m, 3.405 kg beam at (0, -+0.4, 0) m from its center of
-mass, static allocation only. ``examples/scenarios/sec_v_beam.yaml`` holds the
-same values. Load with ``load_scenario(filename=...)``, which uses
+mass, allocated by the weighted inverse alone (``!WeightedInverse``, the
+command's default). ``examples/scenarios/sec_v_beam.yaml`` holds the same
+values. Load with ``load_scenario(filename=...)``, which uses
 ``pydrake.common.yaml.yaml_load_typed`` (unknown keys and wrong types are
-errors).
+errors); ``resolve.resolve_scenario`` checks a scenario against its models
+and fills in what the stack chooses. The application's settings extend
+``Scenario`` (``experiments/settings.py``).
 
 Units: m, rad, s, N, N·m; poses are ``pydrake.common.schema.Transform``
 (``translation: [x, y, z]``, ``rotation: !Rpy {deg: [r, p, y]}``).
@@ -19,6 +22,7 @@ from pathlib import Path
 import yaml
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from coopdrake.diagrams.config_yaml import (
@@ -26,6 +30,7 @@ from coopdrake.diagrams.config_yaml import (
     load_typed,
     mapping_get,
     mapping_pop,
+    mapping_set,
     override_node,
 )
 from coopdrake.models import model_url
@@ -37,30 +42,6 @@ def _transform(x: float, y: float, z: float) -> Transform:
     transform = Transform()
     transform.translation = [x, y, z]
     return transform
-
-
-#: The arm-driver message types ``DriverConfig.messages`` may name.
-DRIVER_MESSAGES = ("iiwa", "panda")
-
-
-@dataclass
-class DriverConfig:
-    """How one arm's driver speaks LCM (``coopdrake control`` and
-    ``coopdrake robots``): Drake's driver messages in torque mode."""
-
-    # "iiwa": lcmt_iiwa_command/status (drake-iiwa-driver, torque-only);
-    # "panda": lcmt_panda_command/status (drake-franka-driver, torque mode).
-    messages: str = "iiwa"
-    # Channels; empty: <IIWA|PANDA>_COMMAND_<arm>, <IIWA|PANDA>_STATUS_<arm>
-    # and FT_<arm> (the wrist F/T reading, lcmt_force_torque, in T).
-    command_channel: str = ""
-    status_channel: str = ""
-    wrench_channel: str = ""
-    # The driver's status period (s): the simulated robots publish at it.
-    status_period: float = 0.001
-    # The driver adds the robot's own gravity compensation to the torque it
-    # is sent (both torque modes do): the command is tau + tau_g(q).
-    compensates_gravity: bool = True
 
 
 @dataclass
@@ -95,8 +76,6 @@ class ArmConfig:
     q_nominal: list[float] = field(default_factory=lambda: [0.0] * 7)
     # Name of the grasp frame on the object model that the tool is welded to.
     grasp_frame: str = "grasp1"
-    # Its driver over LCM (None: iiwa messages on the default channels).
-    driver: DriverConfig | None = None
 
 
 def _default_arms() -> list[ArmConfig]:
@@ -194,21 +173,11 @@ LimitsConfig = ConfigurationLimits | ScriptedLimits
 
 
 @dataclass
-class DynamicAllocationConfig:
-    """The dynamic allocator (eq. 20); absent means static allocation only."""
-
-    # Gain K (N/s: w_dot = -K G_perp^T U h_tilde, U h_tilde dimensionless)
-    # and margin epsilon of eq. (18).
-    K: float = 100.0
-    epsilon: float = 0.05
-    limits: LimitsConfig = field(default_factory=ConfigurationLimits)
-
-
-@dataclass
 class WeightedInverse:
     """The static allocation of IROS'15: the weighted generalized inverse,
     eqs. (6), (10)-(13). Not set (or empty), beta is the zero-offset
-    weights of Proposition 1; empty lam is lambda = beta. The default."""
+    weights of Proposition 1; empty lam is lambda = beta. The default
+    strategy (the top-level ``beta`` and ``lam`` of earlier files)."""
 
     beta: list[float] | None = None
     lam: list[float] = field(default_factory=list)
@@ -218,7 +187,8 @@ class WeightedInverse:
 class DynamicNullSpace:
     """The weighted inverse with the null-space dynamic allocator of eq. (20)
     on top, away from the wrench limits (the top-level ``dynamic_allocation``
-    of earlier files)."""
+    of earlier files). Gain K (N/s: w_dot = -K G_perp^T U h_tilde, U h_tilde
+    dimensionless) and margin epsilon in (0, 1) of eq. (18)."""
 
     beta: list[float] | None = None
     lam: list[float] = field(default_factory=list)
@@ -259,9 +229,11 @@ class MinimumEffort:
 class Custom:
     """A strategy of your own: ``factory`` ("module:function", importable)
     is called as factory(p_OGs_O, **parameters), with the (N, 3) believed
-    grasp points (m, in O), and returns a LeafSystem with an input port
-    ``object_wrench`` (6, in O) and an output port ``grasp_wrenches`` (6N,
-    (f; t) per arm in O); an input ``arm_states`` is fed when it has one."""
+    grasp points (m, in O), and returns a LeafSystem on the strategies'
+    port contract (``diagrams/allocation.py``): input ``object_wrench`` (6,
+    in O), output ``grasp_wrenches`` (6N, (f; t) per arm in O), and the
+    optional inputs ``wrench_limits``, ``arm_states`` and
+    ``feedforward_torques``, fed when it has them."""
 
     factory: str = ""
     parameters: dict[str, float] = field(default_factory=dict)
@@ -351,46 +323,6 @@ class ErrorsConfig:
     arms: list[ArmErrorsConfig] = field(default_factory=list)
 
 
-@dataclass
-class RobustnessConfig:
-    """Standard deviations (per axis) of the errors ``coopdrake robustness``
-    draws, and the sensor noise and filter it applies to every trial."""
-
-    grasp_position_m: float = 0.002
-    grasp_rotation_rad: float = 0.5 * math.pi / 180.0
-    base_position_m: float = 0.001
-    base_rotation_rad: float = 0.2 * math.pi / 180.0
-    object_mass: float = 0.02
-    sensor_bias_N: float = 0.3
-    sensor_bias_Nm: float = 0.03
-    # Applied as they are (not drawn): white-noise sigma and low-pass cutoff.
-    sensor_noise_N: float = 0.2
-    sensor_noise_Nm: float = 0.02
-    sensor_cutoff_hz: float = 50.0
-
-
-@dataclass
-class ChecksConfig:
-    """Limits of the checks every case evaluates (``experiments/checks.py``)."""
-
-    # Joint torques may be clipped only during this first stretch (s).
-    torque_clip_grace_s: float = 0.2
-    # Largest object position error (m) against the desired path.
-    position_error_m: float = 5e-3
-    # At rest, |mean measured - mean desired| per arm and component over the
-    # last averaging_window_s: forces (N) and torques (N·m).
-    force_error_N: float = 0.5
-    torque_error_Nm: float = 0.05
-    averaging_window_s: float = 1.0
-    # Largest |G h - h_o| (N and N·m) of the allocated wrenches.
-    grasp_residual: float = 1e-9
-    # Dynamic allocation: limits are checked this long after the last limit
-    # change (s); phi may rise by this much (round-off) between samples
-    # while the limits and the object wrench are constant.
-    limit_settle_s: float = 0.5
-    lyapunov_rise: float = 1e-9
-
-
 def default_simulator_config() -> SimulatorConfig:
     """Fixed-step explicit Euler at 1 ms, publishing only at the loggers'
     periods (Drake's default, and the only choice in newer Drake, which has
@@ -404,10 +336,25 @@ def default_simulator_config() -> SimulatorConfig:
     )
 
 
+def unset_plant_config() -> MultibodyPlantConfig:
+    """Drake's MultibodyPlantConfig with the fields the stack chooses left
+    unset (``resolve_scenario`` fills them): ``time_step`` 0 (the top-level
+    ``time_step``), ``discrete_contact_approximation`` and ``contact_model``
+    "" (welded grasps: ``lagged``, which weld constraints need, and Drake's
+    default contact model; point contacts: ``sap`` with ``point``)."""
+    return MultibodyPlantConfig(
+        time_step=0.0, discrete_contact_approximation="", contact_model=""
+    )
+
+
 @dataclass(eq=False)
 class Scenario:
-    """The whole cooperative set-up; defaults: Sec. V (IROS'15).
+    """The cooperative cell: arms, object, impedance, allocation, Drake's
+    plant and simulator settings, and what the controllers get wrong;
+    defaults: Sec. V (IROS'15).
 
+    The application's settings (checks, robustness draws, monitored limits,
+    drivers) extend it in ``experiments/settings.py``; a file may hold both.
     Two scenarios are equal when their YAML texts are (``Transform`` has no
     value equality of its own).
     """
@@ -420,47 +367,57 @@ class Scenario:
     package_paths: list[str] = field(default_factory=list)
     # Pose X_WO of the object frame (its center of mass) at t = 0.
     X_WO: Transform = field(default_factory=lambda: _transform(0.45, 0.0, 0.4))
-    # Load shares beta (sum 1, each in (0, 1)) and compensation weights
-    # lambda (sum 1, each in [0, 1]; empty: lambda = beta).
-    # Not set (None) or empty, beta means the zero-offset weights of
-    # Proposition 1 (for the Sec. V beam: 0.5, 0.5); hold-beam runs its
-    # three Sec. V distributions only while beta is not set.
-    beta: list[float] | None = None
-    lam: list[float] = field(default_factory=list)
     # The object's true mass (kg), its inertia scaled with it; None: the
     # model's.
     object_mass: float | None = None
     impedance: ImpedanceConfig = field(default_factory=ImpedanceConfig)
-    # The allocation strategy; not set: the top-level beta, lam and
-    # dynamic_allocation of earlier files say which of the paper's two.
+    # The allocation strategy; not set: the command's default
+    # (``resolve_scenario`` records it).
     allocation: AllocationConfig | None = None
-    dynamic_allocation: DynamicAllocationConfig | None = None
-    # Wrench limits logged (and checked) beside a strategy that does not take
-    # limits (capacity-drop sets them); None: none.
-    monitored_limits: LimitsConfig | None = None
     carry: CarryConfig | None = None
     contact: ContactConfig | None = None
     # Simulated time (s), plant time step (s).
     duration: float = 5.0
     time_step: float = 1e-3
+    # Drake's plant settings (AddMultibodyPlant); its time_step is the one
+    # above, and unset fields are the stack's choice (``unset_plant_config``).
+    plant_config: MultibodyPlantConfig = field(default_factory=unset_plant_config)
     # Drake's simulator settings (ApplySimulatorConfig); the integrator
     # advances the continuous states (the dynamic allocator).
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
     # Sampling period of the loggers (s).
     log_period: float = 0.01
-    checks: ChecksConfig = field(default_factory=ChecksConfig)
     errors: ErrorsConfig = field(default_factory=ErrorsConfig)
-    robustness: RobustnessConfig = field(default_factory=RobustnessConfig)
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Scenario):
             return NotImplemented
         return scenario_to_yaml(self) == scenario_to_yaml(other)
 
-    @property
-    def compensation_weights(self) -> list[float] | None:
-        """lam, or None for lambda = beta."""
-        return list(self.lam) if self.lam else None
+    @classmethod
+    def upgrade_node(cls, node: yaml.MappingNode) -> None:
+        """Rewrites, in place, a composed file written for an earlier schema
+        (``upgrade_legacy_keys``); an extension adds its own keys."""
+        upgrade_legacy_keys(node)
+
+    def validate(self) -> None:
+        """``validate_scenario``; an extension checks its own fields too."""
+        validate_scenario(self)
+
+
+def require_resolved(scenario: Scenario, builder: str) -> None:
+    """Raises ValueError unless ``scenario`` was resolved
+    (``resolve.resolve_scenario``): a builder takes what the planning
+    checked, every choice filled in."""
+    shares = getattr(scenario.allocation, "beta", True)
+    welded_unset = scenario.contact is None and (
+        scenario.allocation is None or not shares
+    )
+    if welded_unset or scenario.plant_config.time_step != scenario.time_step:
+        raise ValueError(
+            f"{builder} needs a resolved scenario: pass it through"
+            " diagrams.resolve.resolve_scenario first"
+        )
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -476,17 +433,18 @@ def yaml_error_message(error: yaml.YAMLError) -> str:
     return f"{problem}{where}"
 
 
-def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
-    """Loads and validates a Scenario from a YAML file (or string).
+def load_scenario(filename=None, *, data: str | None = None, schema=Scenario):
+    """Loads and validates a scenario (``schema``: Scenario or an extension
+    of it) from a YAML file (or string).
 
     Defaults fill what the YAML leaves out. A model given as a file path
     (not a URL) becomes a file:// URL, relative to the file's folder. Files
-    written for earlier schemas load too (``upgrade_legacy_keys``).
+    written for earlier schemas load too (``schema.upgrade_node``).
 
     Raises:
         ValueError: one line naming the file and the problem: a missing file,
             malformed YAML, an unknown key or tag (with its dotted path), a
-            wrong type, or a value that ``validate_scenario`` rejects.
+            wrong type, or a value that ``schema.validate`` rejects.
     """
     source = "scenario data" if filename is None else f"scenario file {filename}"
     try:
@@ -495,12 +453,10 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
             if not path.is_file():
                 raise ValueError("no such file")
             data = path.read_text()
-        node = compose(data or "")
-        upgrade_legacy_keys(node)
-        scenario = load_typed(Scenario, node)
+        scenario = parse_scenario(data or "", schema)
         if filename is not None:
             _resolve_model_paths(scenario, path.resolve().parent)
-        validate_scenario(scenario)
+        scenario.validate()
     except yaml.YAMLError as error:
         raise ValueError(f"{source}: {yaml_error_message(error)}") from error
     except (RuntimeError, ValueError, TypeError) as error:
@@ -509,33 +465,80 @@ def load_scenario(filename=None, *, data: str | None = None) -> Scenario:
     return scenario
 
 
+def parse_scenario(data: str, schema=Scenario):
+    """The ``schema`` scenario of YAML text, upgraded from earlier schemas
+    but not validated: ``load_scenario`` validates it; a resolved case's own
+    text (``scenario_to_yaml``) was validated when it was resolved.
+
+    Raises:
+        ValueError, RuntimeError: for an unknown key or tag or a wrong type.
+        yaml.YAMLError: for malformed YAML.
+    """
+    node = compose(data)
+    schema.upgrade_node(node)
+    return load_typed(schema, node)
+
+
 def with_overrides(base: Scenario, overrides: dict) -> Scenario:
     """``base`` with each dotted path of ``overrides`` set (path -> plain
     value: ``{"duration": 2.0, "arms.1.X_WA.translation": [0, 0.4, 0]}``),
-    layered by ``yaml_load_typed(..., defaults=base)`` and validated.
+    layered by ``yaml_load_typed(..., defaults=base)``; not validated (the
+    case is, once, when it is resolved).
 
     An optional block that ``base`` lacks (``carry``) starts from its
-    defaults; a tagged one keeps its tag. Setting the top-level beta, lam or
-    dynamic_allocation replaces the base's ``allocation`` block.
+    defaults; a tagged one keeps its tag and its other fields (``beta`` on
+    ``allocation: !DynamicNullSpace {K: 50}`` keeps K). The paths of
+    earlier files name the allocation block: ``beta`` and ``lam`` are
+    ``allocation.beta`` and ``allocation.lam``; ``dynamic_allocation[.x]``
+    makes the allocation a DynamicNullSpace (keeping beta and lam) and sets
+    ``allocation[.x]``, and ``dynamic_allocation: None`` a WeightedInverse.
 
     Raises:
         ValueError: naming the path and the problem.
     """
     if not overrides:
         return base
-    legacy = [path for path in overrides if str(path).split(".")[0] in LEGACY_KEYS]
-    if legacy and base.allocation is not None and "allocation" not in overrides:
-        # An allocation given from outside the file replaces the file's own.
-        overrides = {**overrides, "allocation": None}
+    base, overrides = _allocation_paths(base, overrides)
     node = override_node(base, overrides)
-    upgrade_legacy_keys(node)
-    scenario = load_typed(Scenario, node, defaults=base)
-    validate_scenario(scenario)
-    return scenario
+    type(base).upgrade_node(node)
+    return load_typed(type(base), node, defaults=base)
 
 
-#: Top-level keys of earlier files that say which of the paper's allocators
-#: runs (``allocation`` says it now; the two exclude each other).
+def _allocation_paths(base: Scenario, overrides: dict) -> tuple[Scenario, dict]:
+    """(base, overrides) with the legacy allocation paths translated (see
+    ``with_overrides``)."""
+    translated, allocation = {}, base.allocation
+    for path, value in overrides.items():
+        head, _, rest = str(path).partition(".")
+        if head in ("beta", "lam") and not rest:
+            translated[f"allocation.{head}"] = value
+        elif head == "dynamic_allocation":
+            allocation = _as_paper_allocation(allocation, dynamic=value is not None)
+            if rest:
+                translated[f"allocation.{rest}"] = value
+            else:
+                for key, item in (value or {}).items():
+                    translated[f"allocation.{key}"] = item
+        else:
+            translated[path] = value
+    if allocation is not base.allocation:
+        base = dataclasses.replace(base, allocation=allocation)
+    return base, translated
+
+
+def _as_paper_allocation(allocation, *, dynamic: bool):
+    """``allocation`` as a DynamicNullSpace (``dynamic``) or a
+    WeightedInverse, keeping beta and lam (and a DynamicNullSpace's K,
+    epsilon and limits while it stays one)."""
+    kind = DynamicNullSpace if dynamic else WeightedInverse
+    if isinstance(allocation, kind):
+        return allocation
+    beta = getattr(allocation, "beta", None)
+    return kind(beta=beta, lam=list(getattr(allocation, "lam", [])))
+
+
+#: Top-level keys of earlier files that said which of the paper's
+#: allocators runs; read into the ``allocation`` block.
 LEGACY_KEYS = ("beta", "lam", "dynamic_allocation")
 #: Keys of earlier schemas that no longer load, and what replaced them.
 REMOVED_KEYS = {
@@ -552,22 +555,54 @@ LIMITS_SHORTHANDS = {
 def upgrade_legacy_keys(node) -> None:
     """Rewrites, in place, a composed scenario written for an earlier schema.
 
-    ``limits: configuration`` becomes ``!ConfigurationLimits {}``; ``limits:
-    scripted`` with ``initial_limits`` and ``limit_changes`` beside it becomes
-    ``!ScriptedLimits {initial_limits, limit_changes}`` (in
-    ``dynamic_allocation`` and in an ``allocation`` block alike).
+    The top-level ``beta``, ``lam`` and ``dynamic_allocation`` become the
+    ``allocation`` block: ``!DynamicNullSpace {beta, lam, K, epsilon,
+    limits}`` with a ``dynamic_allocation`` block, else ``!WeightedInverse
+    {beta, lam}``. ``limits: configuration`` becomes ``!ConfigurationLimits
+    {}``; ``limits: scripted`` with ``initial_limits`` and ``limit_changes``
+    beside it becomes ``!ScriptedLimits {initial_limits, limit_changes}``.
 
     Raises:
-        ValueError: for a removed key (``integrator``: one line naming
-            ``simulator_config``), or an unknown limits shorthand.
+        ValueError: for a file with both an ``allocation`` block and the
+            keys of earlier files, a removed key (``integrator``: one line
+            naming ``simulator_config``), or an unknown limits shorthand.
     """
     for key, replacement in REMOVED_KEYS.items():
         if mapping_get(node, key) is not None:
             raise ValueError(f"{key}: removed; use Drake's {replacement}")
+    _upgrade_allocation_keys(node)
     for key in ("dynamic_allocation", "allocation"):
         block = mapping_get(node, key)
         if isinstance(block, yaml.MappingNode):
             _upgrade_limits(block, key)
+
+
+def _is_null(value) -> bool:
+    return isinstance(value, yaml.ScalarNode) and value.tag.endswith(":null")
+
+
+def _upgrade_allocation_keys(node) -> None:
+    """The top-level beta, lam and dynamic_allocation as an ``allocation``
+    block (``upgrade_legacy_keys``)."""
+    present = [key for key in LEGACY_KEYS if mapping_get(node, key) is not None]
+    if not present:
+        return
+    if mapping_get(node, "allocation") is not None:
+        raise ValueError(
+            "allocation: set either an allocation block or the top-level"
+            f" {', '.join(present)} of earlier files, not both"
+        )
+    values = {key: mapping_pop(node, key) for key in present}
+    dynamic = values.pop("dynamic_allocation", None)
+    if dynamic is not None and _is_null(dynamic):
+        dynamic = None
+    if dynamic is not None and not isinstance(dynamic, yaml.MappingNode):
+        raise ValueError("dynamic_allocation must be a mapping of K, epsilon, limits")
+    items = [] if dynamic is None else list(dynamic.value)
+    for key, value in values.items():
+        items.append((yaml.ScalarNode("tag:yaml.org,2002:str", key), value))
+    tag = "!WeightedInverse" if dynamic is None else "!DynamicNullSpace"
+    mapping_set(node, "allocation", yaml.MappingNode(tag, items))
 
 
 def _upgrade_limits(block, where: str) -> None:
@@ -637,62 +672,87 @@ def validate_scenario(scenario: Scenario) -> None:
         f" ({scenario.time_step:g} s): the plant never steps otherwise",
     )
     _positive_finite(scenario.log_period, "log_period")
+    _validate_plant_config(scenario)
     _validate_simulator_config(scenario.simulator_config)
     count = len(scenario.arms)
     _require(count >= 2, f"arms: a cooperative grasp needs >= 2 arms, got {count}")
     names = [arm.name for arm in scenario.arms]
     _require(len(set(names)) == count, f"arms: names must be distinct, got {names}")
     _require(
-        scenario.allocation is None
-        or (
-            scenario.beta is None
-            and not scenario.lam
-            and scenario.dynamic_allocation is None
-        ),
-        "allocation: set either an allocation block or the top-level beta, lam"
-        " and dynamic_allocation of earlier files, not both",
+        scenario.contact is None or scenario.allocation is None,
+        "allocation: point contacts (contact:) take their forces from the friction"
+        " cones, not from an allocation strategy; leave allocation out",
     )
-    _validate_allocation(scenario.allocation, len(scenario.arms))
-    if scenario.monitored_limits is not None:
-        _validate_limits(scenario.monitored_limits, count, "monitored_limits")
-    _validate_checks(scenario.checks)
-    for key in ("beta", "lam"):
-        values = getattr(scenario, key) or []
-        _require(
-            len(values) in (0, count),
-            f"{key} must have one entry per arm ({count}) or none, got {len(values)}",
-        )
+    _validate_allocation(scenario.allocation, count)
     if scenario.object_mass is not None:
         _positive_finite(scenario.object_mass, "object_mass", "kg")
     for index, arm in enumerate(scenario.arms):
         _validate_arm(arm, f"arms[{index}]")
     _validate_errors(scenario.errors, count)
-    if scenario.dynamic_allocation is not None:
-        _validate_dynamic_allocation(scenario.dynamic_allocation, count)
     if scenario.contact is not None:
         _validate_contact(scenario.contact)
 
 
-def _validate_checks(checks: ChecksConfig) -> None:
-    for name in (
-        "averaging_window_s",
-        "position_error_m",
-        "force_error_N",
-        "torque_error_Nm",
-        "grasp_residual",
-    ):
-        _positive_finite(getattr(checks, name), f"checks.{name}", "")
-    for name in ("torque_clip_grace_s", "limit_settle_s", "lyapunov_rise"):
-        value = getattr(checks, name)
-        _require(
-            math.isfinite(value) and value >= 0.0,
-            f"checks.{name} must be finite and >= 0, got {value}",
-        )
+#: The values of MultibodyPlantConfig's choices ("" : the stack's choice).
+CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
+CONTACT_MODELS = ("", "point", "hydroelastic", "hydroelastic_with_fallback")
+
+
+def _validate_plant_config(scenario: Scenario) -> None:
+    config = scenario.plant_config
+    _require(
+        config.time_step in (0.0, scenario.time_step),
+        f"plant_config.time_step ({config.time_step:g} s) must be left out or equal"
+        f" time_step ({scenario.time_step:g} s): the plant steps at the top-level"
+        " time_step",
+    )
+    _require(
+        config.discrete_contact_approximation in CONTACT_APPROXIMATIONS,
+        "plant_config.discrete_contact_approximation must be one of"
+        f" {', '.join(repr(c) for c in CONTACT_APPROXIMATIONS)}, got"
+        f" {config.discrete_contact_approximation!r}",
+    )
+    _require(
+        scenario.contact is not None
+        or config.discrete_contact_approximation != "tamsi",
+        "plant_config.discrete_contact_approximation: welded grasps are SAP weld"
+        " constraints; tamsi has none (use sap, similar or lagged)",
+    )
+    _require(
+        config.contact_model in CONTACT_MODELS,
+        f"plant_config.contact_model must be one of"
+        f" {', '.join(repr(c) for c in CONTACT_MODELS)}, got {config.contact_model!r}",
+    )
+    _positive_finite(
+        config.penetration_allowance, "plant_config.penetration_allowance", "m"
+    )
+    _positive_finite(
+        config.stiction_tolerance, "plant_config.stiction_tolerance", "m/s"
+    )
+
+
+def _weights(values, count: int, name: str) -> None:
+    given = len(values or [])
+    _require(
+        given in (0, count),
+        f"{name} must have one entry per arm ({count}) or none, got {given}",
+    )
 
 
 def _validate_allocation(allocation, count: int) -> None:
-    if isinstance(allocation, LimitQP):
-        _validate_limits(allocation.limits, count, "allocation.limits")
+    """The checks of each strategy's own fields (shares are checked as load
+    shares when the scenario is resolved)."""
+    if hasattr(allocation, "beta"):
+        _weights(allocation.beta, count, "allocation.beta")
+        _weights(allocation.lam, count, "allocation.lam")
+    if hasattr(allocation, "limits"):
+        validate_limits(allocation.limits, count, "allocation.limits")
+    if isinstance(allocation, DynamicNullSpace):
+        _positive_finite(allocation.K, "allocation.K", "N/s")
+        _require(
+            math.isfinite(allocation.epsilon) and 0.0 < allocation.epsilon < 1.0,
+            f"allocation.epsilon must lie in (0, 1), got {allocation.epsilon}",
+        )
     if isinstance(allocation, LimitQP) and allocation.max_rate:
         rate = allocation.max_rate
         _require(
@@ -719,36 +779,9 @@ def _validate_allocation(allocation, count: int) -> None:
         )
 
 
-def paper_allocation(scenario: Scenario) -> Scenario:
-    """``scenario`` with a WeightedInverse or DynamicNullSpace block written
-    as the top-level beta, lam and dynamic_allocation that the stack reads
-    (the other strategies stay in ``allocation``)."""
-    allocation = scenario.allocation
-    if isinstance(allocation, WeightedInverse):
-        return dataclasses.replace(
-            scenario, allocation=None, beta=allocation.beta, lam=list(allocation.lam)
-        )
-    if isinstance(allocation, DynamicNullSpace):
-        dynamic = DynamicAllocationConfig(
-            K=allocation.K, epsilon=allocation.epsilon, limits=allocation.limits
-        )
-        return dataclasses.replace(
-            scenario,
-            allocation=None,
-            beta=allocation.beta,
-            lam=list(allocation.lam),
-            dynamic_allocation=dynamic,
-        )
-    return scenario
-
-
-def _validate_dynamic_allocation(config: DynamicAllocationConfig, count: int) -> None:
-    _positive_finite(config.K, "dynamic_allocation.K", "N/s")
-    _positive_finite(config.epsilon, "dynamic_allocation.epsilon", "")
-    _validate_limits(config.limits, count, "dynamic_allocation.limits")
-
-
-def _validate_limits(limits_config, count: int, where: str) -> None:
+def validate_limits(limits_config, count: int, where: str) -> None:
+    """Checks scripted limits (their size, values and changes); raises
+    ValueError naming ``where`` (the field's dotted path)."""
     if not isinstance(limits_config, ScriptedLimits):
         return
     limits = limits_config.initial_limits
@@ -790,13 +823,6 @@ def _validate_arm(arm: ArmConfig, where: str) -> None:
         not arm.effort_limits or arm.add_actuators,
         f"{where}.effort_limits are for add_actuators: true",
     )
-    if arm.driver is not None:
-        _require(
-            arm.driver.messages in DRIVER_MESSAGES,
-            f"{where}.driver.messages must be one of {', '.join(DRIVER_MESSAGES)},"
-            f" got {arm.driver.messages!r}",
-        )
-        _positive_finite(arm.driver.status_period, f"{where}.driver.status_period")
 
 
 def _validate_simulator_config(config: SimulatorConfig) -> None:

@@ -28,17 +28,16 @@ import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
+from coopdrake.diagrams import signals
 from coopdrake.diagrams.cooperative_plant import (
     ControllerArm,
     CooperativePlant,
     build_cooperative_plant,
 )
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.scenario import Scenario, require_resolved
 from coopdrake.diagrams.stack import (
     XYZ,
     ArmControl,
-    ObjectModel,
     add_arm_controller,
     add_object_motion,
     arm_columns,
@@ -77,6 +76,10 @@ class SqueezeStack:
     scenario: Scenario
     logs: dict = field(default_factory=dict)
 
+    @property
+    def arm_names(self) -> list[str]:
+        return [arm.name for arm in self.cooperative.arms]
+
     def create_context(self):
         """A default context with the scenario's object mass."""
         return create_stack_context(self.diagram, self.scenario, self.cooperative)
@@ -99,17 +102,19 @@ class SqueezeStack:
 
         return {
             **object_columns(),
-            "desired_object_wrench": wrench_columns("", "at O, in O"),
-            "allocated_forces": per_contact("f", "N"),
-            "hold_forces": per_contact("f_hold", "N"),
-            "allocator.feasible": ["feasible (0/1)"],
-            "contact.forces": per_contact("f", "N"),
-            "contact.normal_forces": [f"contact{i + 1}.f_n (N)" for i in range(count)],
-            "contact.tangential_forces": [
+            signals.DESIRED_OBJECT_WRENCH: wrench_columns("", "at O, in O"),
+            signals.ALLOCATED_FORCES: per_contact("f", "N"),
+            signals.HOLD_FORCES: per_contact("f_hold", "N"),
+            signals.ALLOCATOR_FEASIBLE: ["feasible (0/1)"],
+            signals.CONTACT_FORCES: per_contact("f", "N"),
+            signals.CONTACT_NORMAL_FORCES: [
+                f"contact{i + 1}.f_n (N)" for i in range(count)
+            ],
+            signals.CONTACT_TANGENTIAL_FORCES: [
                 f"contact{i + 1}.|f_t| (N)" for i in range(count)
             ],
-            "contact.fingertip_positions": per_contact("p_OF", "m"),
-            **arm_columns(self.cooperative, "at the fingertip, in O"),
+            signals.FINGERTIP_POSITIONS: per_contact("p_OF", "m"),
+            **arm_columns(self.cooperative.arms, "at the fingertip, in O"),
         }
 
 
@@ -207,7 +212,7 @@ def add_contact_sensor(builder, cooperative: CooperativePlant) -> ContactForceSe
 
 def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     """Builds the point-contact stack (``SqueezeStack`` lists its systems
-    and loggers) of ``scenario`` (``scenario.contact``).
+    and loggers) of a resolved ``scenario`` with ``contact``.
 
     Raises:
         ValueError: for a scenario without ``contact``, or when no squeeze
@@ -215,35 +220,29 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     """
     if scenario.contact is None:
         raise ValueError("build_squeeze_stack needs a scenario with contact")
-    scenario = resolve_scenario(scenario)
+    require_resolved(scenario, "build_squeeze_stack")
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
     check_holdable(scenario, cooperative)
     trajectory, inverse_dynamics = add_object_motion(
-        builder,
-        scenario,
-        ObjectModel(
-            cooperative.X_WO,
-            cooperative.X_OGs,
-            cooperative.object_mass,
-            cooperative.I_OO_O,
-            cooperative.gravity_W,
-        ),
+        builder, scenario, cooperative.object_model()
     )
     handover, outputs = _add_contact_allocation(
         builder, scenario, cooperative, inverse_dynamics
     )
     plant = cooperative.plant
-    outputs["object.state"] = plant.get_state_output_port(
+    outputs[signals.OBJECT_STATE] = plant.get_state_output_port(
         cooperative.object_body.model_instance()
     )
-    outputs["object.desired_pose"] = trajectory.get_output_port_object_pose_vector()
+    outputs[signals.OBJECT_DESIRED_POSE] = (
+        trajectory.get_output_port_object_pose_vector()
+    )
     sensor = add_contact_sensor(builder, cooperative)
     outputs |= {
-        "contact.forces": sensor.get_output_port_contact_forces(),
-        "contact.normal_forces": sensor.get_output_port_normal_forces(),
-        "contact.tangential_forces": sensor.get_output_port_tangential_forces(),
-        "contact.fingertip_positions": sensor.get_output_port_fingertip_positions(),
+        signals.CONTACT_FORCES: sensor.get_output_port_contact_forces(),
+        signals.CONTACT_NORMAL_FORCES: sensor.get_output_port_normal_forces(),
+        signals.CONTACT_TANGENTIAL_FORCES: (sensor.get_output_port_tangential_forces()),
+        signals.FINGERTIP_POSITIONS: sensor.get_output_port_fingertip_positions(),
     }
     outputs |= _add_fingertip_controllers(
         builder, scenario, cooperative, trajectory, handover
@@ -261,23 +260,28 @@ def _add_fingertip_controllers(builder, scenario, cooperative, trajectory, hando
     R_WO = cooperative.X_WO.rotation().matrix()
     for index, arm in enumerate(cooperative.arms):
         control = ArmControl(
+            arm.name,
             ControllerArm(arm.controller_plant, arm.controller_tool_frame),
             RotationMatrix(cooperative.X_OGs[index].rotation()),
             contact_stiffness(
                 scenario.impedance.stiffness, R_WO @ cooperative.normals_O[index]
             ),
             np.diag(scenario.impedance.damping),
+            arm.q0,
         )
-        outputs |= add_arm_controller(
+        _, ports = add_arm_controller(
             builder,
-            cooperative,
-            index,
             control,
-            scenario=scenario,
-            trajectory=trajectory,
+            cooperative.get_output_port_arm_state(index),
+            impedance=scenario.impedance,
+            targets=(
+                trajectory.get_output_port_grasp_pose(index),
+                trajectory.get_output_port_grasp_spatial_velocity(index),
+            ),
             desired_wrench_port=handover.get_output_port_desired_wrench(index),
             actuation_port=cooperative.get_input_port_arm_actuation(index),
         )
+        outputs |= ports
     return outputs
 
 
@@ -297,7 +301,7 @@ def _add_contact_allocation(builder, scenario, cooperative, inverse_dynamics):
         ),
     )
     wrench = inverse_dynamics.get_output_port_desired_object_wrench()
-    builder.Connect(wrench, allocator.get_input_port_desired_object_wrench())
+    builder.Connect(wrench, allocator.get_input_port_object_wrench())
     handover = builder.AddNamedSystem(
         "handover",
         GraspHandover(
@@ -317,8 +321,8 @@ def _add_contact_allocation(builder, scenario, cooperative, inverse_dynamics):
         cooperative.plant.get_applied_spatial_force_input_port(),
     )
     return handover, {
-        "desired_object_wrench": wrench,
-        "allocated_forces": allocator.get_output_port_contact_forces(),
-        "hold_forces": allocator.get_output_port_hold_forces(),
-        "allocator.feasible": allocator.get_output_port_feasible(),
+        signals.DESIRED_OBJECT_WRENCH: wrench,
+        signals.ALLOCATED_FORCES: allocator.get_output_port_contact_forces(),
+        signals.HOLD_FORCES: allocator.get_output_port_hold_forces(),
+        signals.ALLOCATOR_FEASIBLE: allocator.get_output_port_feasible(),
     }

@@ -19,11 +19,20 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.primitives import LogVectorOutput
 
-from coopdrake.diagrams.cooperative_plant import ControllerArm, CooperativePlant
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.cooperative_plant import (
+    ControllerArm,
+    CooperativePlant,
+    ObjectModel,
+)
 from coopdrake.diagrams.errors import has_sensor_noise
 from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.visualization import add_recording_visualizer
-from coopdrake.systems.impedance_controller import CartesianImpedanceController
+from coopdrake.systems.impedance_controller import (
+    CartesianGains,
+    CartesianImpedanceController,
+)
 from coopdrake.systems.object_inverse_dynamics import ObjectInverseDynamics
 from coopdrake.systems.object_trajectory_source import ObjectTrajectorySource
 from coopdrake.systems.wrench_convention import WRENCH_AXES
@@ -34,17 +43,20 @@ class Stack(Protocol):
 
     Attributes:
         diagram: the whole Diagram (plant, controllers, loggers).
-        cooperative: the plant and its arms (``CooperativePlant``).
+        cooperative: the plant and its arms (``CooperativePlant``; None for
+            the control side alone, which runs against drivers).
         scenario: the resolved scenario it was built from.
         logs: signal name -> its VectorLogSink (every ``log_period``).
         visualizer: the recording MeshcatVisualizer, or None.
+        arm_names: the arms' names, in the scenario's order.
     """
 
     diagram: object
-    cooperative: CooperativePlant
+    cooperative: CooperativePlant | None
     scenario: Scenario
     logs: dict
     visualizer: object | None
+    arm_names: list[str]
 
     def create_context(self):
         """A default context with the scenario's object mass and noise seed."""
@@ -72,7 +84,7 @@ def make_simulator(stack: Stack) -> Simulator:
 def logged_signals(logs: dict, context) -> dict:
     """Every logger's samples in ``context`` (a root context): signal name ->
     (T, n) array, and ``time`` -> (T,), s (the loggers share one period)."""
-    log = {"time": next(iter(logs.values())).FindLog(context).sample_times()}
+    log = {signals.TIME: next(iter(logs.values())).FindLog(context).sample_times()}
     for key, sink in logs.items():
         log[key] = sink.FindLog(context).data().T
     return log
@@ -88,21 +100,6 @@ def create_stack_context(diagram, scenario: Scenario, cooperative: CooperativePl
         plant = cooperative.plant
         cooperative.set_object_inertia(plant.GetMyMutableContextFromRoot(context))
     return context
-
-
-@dataclass(frozen=True)
-class ObjectModel:
-    """The object as a stack believes it: its pose X_WO at t = 0, the grasp
-    (or fingertip) frames X_OGs, mass (kg), rotational inertia I_OO_O (kg
-    m^2, about O, in O) and gravity g_W (m/s^2, in W); ``p_OGs_O`` (N, 3),
-    m, in O: the object model's grasp points (None where unused)."""
-
-    X_WO: object
-    X_OGs: list
-    mass: float
-    I_OO_O: np.ndarray
-    gravity_W: np.ndarray
-    p_OGs_O: np.ndarray | None = None
 
 
 def add_object_motion(builder, scenario: Scenario, model: ObjectModel):
@@ -143,77 +140,83 @@ def add_object_motion(builder, scenario: Scenario, model: ObjectModel):
 
 @dataclass(frozen=True)
 class ArmControl:
-    """What one arm's impedance controller believes and how stiff it is.
+    """One arm as its impedance controller sees it.
 
-    ``controller``: the arm alone, welded at its believed base, with its
-    tool frame; ``R_OT``: its tool's believed orientation in O; ``stiffness`` and
-    ``damping``: (6,) diagonals or (6, 6), (translation; rotation) in W
-    (N/m, N·m/rad; N·s/m, N·m·s/rad).
+    ``name``: the arm's; ``controller``: the arm alone, welded at its
+    believed base, with its tool frame; ``R_OT``: its tool's believed
+    orientation in O; ``stiffness`` and ``damping``: (6,) diagonals or
+    (6, 6), (translation; rotation) in W (N/m, N·m/rad; N·s/m, N·m·s/rad);
+    ``posture``: its nominal posture q_n (rad), the grasp configuration.
     """
 
+    name: str
     controller: ControllerArm
     R_OT: RotationMatrix
     stiffness: object
     damping: object
+    posture: np.ndarray
+
+    @property
+    def num_joints(self) -> int:
+        return self.controller.plant.num_positions()
 
 
 def add_arm_controller(
     builder,
-    cooperative,
-    index: int,
     control: ArmControl,
+    state_port,
     *,
-    scenario,
-    trajectory,
+    impedance,
+    targets,
     desired_wrench_port,
     actuation_port=None,
-) -> dict:
-    """Arm ``index``'s ``<arm>.impedance`` controller, wired from its state,
-    its target on the trajectory and ``desired_wrench_port``, and to
-    ``actuation_port`` when given (the control diagram exports its torques
-    instead). ``cooperative`` gives the arms and their state ports.
+):
+    """The ``<arm>.impedance`` controller of ``control``, wired from the
+    arm's ``state_port``, its ``targets`` (desired tool pose and spatial
+    velocity ports) and ``desired_wrench_port``, and to ``actuation_port``
+    when given (the control diagram exports its torques instead);
+    ``impedance`` gives the null-space gains.
 
     Returns:
-        The ports to log: ``<arm>.state``, ``<arm>.desired_wrench``,
-        ``<arm>.joint_torques`` and ``<arm>.torque_saturated``.
+        (the controller, the ports to log: ``<arm>.state``,
+        ``<arm>.desired_wrench``, ``<arm>.joint_torques`` and
+        ``<arm>.torque_saturated``).
     """
-    arm = cooperative.arms[index]
-    impedance = scenario.impedance
+    gains = CartesianGains(
+        control.stiffness,
+        control.damping,
+        impedance.nullspace_stiffness,
+        impedance.nullspace_damping,
+    )
     controller = builder.AddNamedSystem(
-        f"{arm.name}.impedance",
+        f"{control.name}.impedance",
         CartesianImpedanceController(
             control.controller.plant,
             control.controller.tool_frame,
-            stiffness=control.stiffness,
-            damping=control.damping,
-            nullspace_stiffness=impedance.nullspace_stiffness,
-            nullspace_damping=impedance.nullspace_damping,
-            q_nominal=arm.q0,
+            gains,
+            q_nominal=control.posture,
             R_OT=control.R_OT,
         ),
     )
-    state = cooperative.get_output_port_arm_state(index)
     torques = controller.get_output_port_joint_torques()
+    pose, velocity = targets
     for source, sink in (
-        (state, controller.get_input_port_arm_state()),
-        (
-            trajectory.get_output_port_grasp_pose(index),
-            controller.get_input_port_desired_tool_pose(),
-        ),
-        (
-            trajectory.get_output_port_grasp_spatial_velocity(index),
-            controller.get_input_port_desired_tool_spatial_velocity(),
-        ),
+        (state_port, controller.get_input_port_arm_state()),
+        (pose, controller.get_input_port_desired_tool_pose()),
+        (velocity, controller.get_input_port_desired_tool_spatial_velocity()),
         (desired_wrench_port, controller.get_input_port_desired_wrench()),
     ):
         builder.Connect(source, sink)
     if actuation_port is not None:
         builder.Connect(torques, actuation_port)
-    return {
-        f"{arm.name}.state": state,
-        f"{arm.name}.desired_wrench": desired_wrench_port,
-        f"{arm.name}.joint_torques": torques,
-        f"{arm.name}.torque_saturated": controller.get_output_port_torque_saturated(),
+    name = control.name
+    return controller, {
+        per_arm(name, signals.ARM_STATE): state_port,
+        per_arm(name, signals.DESIRED_WRENCH): desired_wrench_port,
+        per_arm(name, signals.JOINT_TORQUES): torques,
+        per_arm(name, signals.TORQUE_SATURATED): (
+            controller.get_output_port_torque_saturated()
+        ),
     }
 
 
@@ -258,24 +261,31 @@ def object_columns() -> dict[str, list[str]]:
         f"p_WO_{c} (m, in W)" for c in XYZ
     ]
     return {
-        "time": ["t (s)"],
-        "object.state": pose
+        signals.TIME: ["t (s)"],
+        signals.OBJECT_STATE: pose
         + [f"w_WO_{c} (rad/s, in W)" for c in XYZ]
         + [f"v_WO_{c} (m/s, in W)" for c in XYZ],
-        "object.desired_pose": pose,
+        signals.OBJECT_DESIRED_POSE: pose,
     }
 
 
-def arm_columns(cooperative: CooperativePlant, wrench_where: str) -> dict:
+def arm_columns(arms, wrench_where: str) -> dict:
     """Each arm's ``state``, ``desired_wrench`` (at ``wrench_where``),
-    ``joint_torques`` and ``torque_saturated`` columns."""
+    ``joint_torques`` and ``torque_saturated`` columns (``arms``: each with
+    a ``name`` and ``num_joints``)."""
     columns = {}
-    for arm in cooperative.arms:
+    for arm in arms:
         joints = range(1, arm.num_joints + 1)
-        columns[f"{arm.name}.state"] = [f"q{j} (rad)" for j in joints] + [
-            f"v{j} (rad/s)" for j in joints
+        columns[per_arm(arm.name, signals.ARM_STATE)] = [
+            f"q{j} (rad)" for j in joints
+        ] + [f"v{j} (rad/s)" for j in joints]
+        columns[per_arm(arm.name, signals.DESIRED_WRENCH)] = wrench_columns(
+            "", wrench_where
+        )
+        columns[per_arm(arm.name, signals.JOINT_TORQUES)] = [
+            f"tau{j} (N·m)" for j in joints
         ]
-        columns[f"{arm.name}.desired_wrench"] = wrench_columns("", wrench_where)
-        columns[f"{arm.name}.joint_torques"] = [f"tau{j} (N·m)" for j in joints]
-        columns[f"{arm.name}.torque_saturated"] = [f"clipped{j} (0/1)" for j in joints]
+        columns[per_arm(arm.name, signals.TORQUE_SATURATED)] = [
+            f"clipped{j} (0/1)" for j in joints
+        ]
     return columns

@@ -25,6 +25,7 @@ from pydrake.systems.analysis import Simulator
 
 from coopdrake.diagrams.graphviz import export_graph
 from coopdrake.diagrams.joint_hold import build_joint_hold_diagram
+from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.visualization import start_meshcat, write_replay
 
@@ -36,7 +37,7 @@ SAMPLE_PERIOD = 0.01
 def run(out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)  # fail before any work
     meshcat = start_meshcat()
-    hold = build_joint_hold_diagram(Scenario(), meshcat=meshcat)
+    hold = build_joint_hold_diagram(resolve_scenario(Scenario()), meshcat=meshcat)
     cooperative = hold.cooperative
     plant = cooperative.plant
     simulator = Simulator(hold.diagram)

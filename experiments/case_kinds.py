@@ -37,9 +37,17 @@ class CaseKind:
     format_table: Callable
 
 
+def build_welded_case(scenario, *, meshcat=None):
+    """The welded-grasp stack of a resolved case, its ``monitored_limits``
+    logged beside a strategy that takes none."""
+    return build_cooperative_stack(
+        scenario, monitored_limits=scenario.monitored_limits, meshcat=meshcat
+    )
+
+
 WELDED = CaseKind(
     "welded",
-    build_cooperative_stack,
+    build_welded_case,
     evaluate_welded_case,
     welded_plots,
     format_welded_table,

@@ -7,7 +7,7 @@ of every command and the ``passed`` fields of summary.json come from here.
 Notation: W world, O object frame at its center of mass; wrenches (f; t) in
 N and N·m on the object at each grasp, expressed in O. ``log`` maps each
 signal name of ``CooperativeStack.logs`` to its samples (T, n), and
-``log["time"]`` to the sample times (T,), s.
+``log[signals.TIME]`` to the sample times (T,), s.
 """
 
 import math
@@ -15,6 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.scenario import DynamicNullSpace
+from coopdrake.diagrams.signals import per_arm, per_arm_stack
 from coopdrake.systems.grasp import grasp_matrix
 
 
@@ -113,8 +116,12 @@ def rest_means(log: dict, arm_names, at_rest) -> list[dict]:
     return [
         {
             "name": name,
-            "desired": log[f"{name}.desired_wrench"][at_rest].mean(axis=0).tolist(),
-            "measured": log[f"{name}.measured_wrench"][at_rest].mean(axis=0).tolist(),
+            "desired": log[per_arm(name, signals.DESIRED_WRENCH)][at_rest]
+            .mean(axis=0)
+            .tolist(),
+            "measured": log[per_arm(name, signals.MEASURED_WRENCH)][at_rest]
+            .mean(axis=0)
+            .tolist(),
         }
         for name in arm_names
     ]
@@ -123,20 +130,21 @@ def rest_means(log: dict, arm_names, at_rest) -> list[dict]:
 def max_grasp_residual(log: dict, p_OGs_O) -> float:
     """max |G h - h_o| (N and N·m) of the allocated wrenches over the run."""
     G = grasp_matrix(p_OGs_O)
-    residual = log["arm_wrenches"] @ G.T - log["desired_object_wrench"]
+    residual = log[signals.ARM_WRENCHES] @ G.T - log[signals.DESIRED_OBJECT_WRENCH]
     return float(np.abs(residual).max())
 
 
 def position_errors(log: dict) -> np.ndarray:
     """|p_WO - p_WO desired| (m) at each sample."""
     return np.linalg.norm(
-        log["object.state"][:, 4:7] - log["object.desired_pose"][:, 4:7], axis=1
+        log[signals.OBJECT_STATE][:, 4:7] - log[signals.OBJECT_DESIRED_POSE][:, 4:7],
+        axis=1,
     )
 
 
 def clipped_fraction(log: dict, arm_names, after) -> float:
     """Fraction of the samples in ``after`` where some joint torque is clipped."""
-    clipped = np.hstack([log[f"{name}.torque_saturated"] for name in arm_names])
+    clipped = per_arm_stack(log, arm_names, signals.TORQUE_SATURATED)
     return float(clipped[after].any(axis=1).mean()) if after.any() else 0.0
 
 
@@ -144,9 +152,9 @@ def lyapunov_max_rise(log: dict) -> float:
     """Largest rise of phi (errata item 5b) between consecutive samples over
     which the wrench limits and the object wrench stay constant (only there
     is phi non-increasing); 0 when it never rises."""
-    phi = log["allocator.lyapunov_value"][:, 0]
-    constant = _unchanged(log["wrench_limits"]) & _unchanged(
-        log["desired_object_wrench"]
+    phi = log[signals.ALLOCATOR_LYAPUNOV_VALUE][:, 0]
+    constant = _unchanged(log[signals.WRENCH_LIMITS]) & _unchanged(
+        log[signals.DESIRED_OBJECT_WRENCH]
     )
     return float(np.diff(phi)[constant].max(initial=0.0))
 
@@ -167,7 +175,7 @@ WEAKENING_RATIO = 0.9
 def weakening_arm(log: dict, stepped) -> int | None:
     """Index of the arm whose f_z limit falls the most over the run, relative
     to where it started, when it ends below WEAKENING_RATIO of it; else None."""
-    f_z_limits = log["wrench_limits"][stepped][:, 2::6]
+    f_z_limits = log[signals.WRENCH_LIMITS][stepped][:, 2::6]
     if len(f_z_limits) < 2:
         return None
     ratios = f_z_limits[-1] / np.maximum(f_z_limits[0], 1e-12)
@@ -178,7 +186,7 @@ def weakening_arm(log: dict, stepped) -> int | None:
 def f_z_shares(log: dict, samples) -> np.ndarray:
     """Each arm's share of the allocated f_z (its f_z over the sum of all
     arms') at ``samples``, (T, N); NaN where the arms carry no f_z."""
-    f_z = log["arm_wrenches"][samples][:, 2::6]
+    f_z = log[signals.ARM_WRENCHES][samples][:, 2::6]
     total = f_z.sum(axis=1, keepdims=True)
     return f_z / np.where(np.abs(total) > 1e-9, total, np.nan)
 
@@ -188,7 +196,7 @@ def share_rise_while_weakening(log: dict, index: int, stepped) -> float:
     (``f_z_shares``) between consecutive samples over which its f_z limit
     falls (beyond round-off); 0 when it never rises there."""
     share = f_z_shares(log, stepped)[:, index]
-    limit = log["wrench_limits"][stepped][:, 6 * index + 2 : 6 * index + 3]
+    limit = log[signals.WRENCH_LIMITS][stepped][:, 6 * index + 2 : 6 * index + 3]
     falling = (np.diff(limit[:, 0]) < 0.0) & ~_unchanged(limit)
     return float(np.diff(share)[falling].max(initial=0.0))
 
@@ -200,10 +208,10 @@ def limit_ratios(log: dict, arm_names, settled) -> tuple[float, float]:
     settled fails these checks: nothing was verified)."""
     if not settled.any():
         return math.inf, math.inf
-    limits = np.maximum(log["wrench_limits"][settled], 1e-12)
-    measured = np.hstack([log[f"{name}.measured_wrench"] for name in arm_names])
+    limits = np.maximum(log[signals.WRENCH_LIMITS][settled], 1e-12)
+    measured = per_arm_stack(log, arm_names, signals.MEASURED_WRENCH)
     return (
-        float((np.abs(log["arm_wrenches"][settled]) / limits).max()),
+        float((np.abs(log[signals.ARM_WRENCHES][settled]) / limits).max()),
         float((np.abs(measured[settled]) / limits).max()),
     )
 
@@ -215,7 +223,7 @@ def case_checks(scenario, log: dict, arm_names, p_OGs_O, windows: Windows):
         (list of Check, the per-arm rest means of ``rest_means``).
     """
     limits = scenario.checks
-    times = log["time"]
+    times = log[signals.TIME]
     after_grace = windows.stepped & (times >= limits.torque_clip_grace_s)
     arms = rest_means(log, arm_names, windows.at_rest)
     checks = [
@@ -250,9 +258,9 @@ def case_checks(scenario, log: dict, arm_names, p_OGs_O, windows: Windows):
                 limits.torque_error_Nm,
             )
         )
-    if scenario.dynamic_allocation is not None:
+    if isinstance(scenario.allocation, DynamicNullSpace):
         checks += dynamic_allocation_checks(scenario, log, arm_names, windows.stepped)
-    elif "wrench_limits" in log:
+    elif signals.WRENCH_LIMITS in log:
         checks += strategy_limit_checks(scenario, log, arm_names)
     return checks, arms
 
@@ -267,10 +275,8 @@ def limits_settle_time(scenario) -> float:
 
 
 def limits_config(scenario):
-    """The wrench limits a case's log holds: its dynamic allocation's, its
-    strategy's, or those monitored beside it."""
-    if scenario.dynamic_allocation is not None:
-        return scenario.dynamic_allocation.limits
+    """The wrench limits a case's log holds: its strategy's, or those
+    monitored beside it."""
     return getattr(scenario.allocation, "limits", scenario.monitored_limits)
 
 
@@ -285,7 +291,7 @@ def strategy_limit_checks(scenario, log: dict, arm_names) -> list[Check]:
     """Limit ratios max |h_k| / hbar_k (no margin in the ratio) after
     settling, of a strategy other than the dynamic allocator: against
     1 + QP_LIMIT_TOLERANCE for LimitQP, 1 for those that ignore limits."""
-    settled = log["time"] >= limits_settle_time(scenario)
+    settled = log[signals.TIME] >= limits_settle_time(scenario)
     allocated, measured = limit_ratios(log, arm_names, settled)
     takes_limits = hasattr(scenario.allocation, "limits")
     limit = 1.0 + QP_LIMIT_TOLERANCE if takes_limits else 1.0
@@ -300,9 +306,9 @@ def dynamic_allocation_checks(scenario, log: dict, arm_names, stepped) -> list[C
     margin eps of eq. (18)), phi non-increasing while nothing changes, and,
     when an arm weakens (its f_z limit falls by a tenth or more), its share
     of the load never rising while its limit falls."""
-    settled = log["time"] >= limits_settle_time(scenario)
+    settled = log[signals.TIME] >= limits_settle_time(scenario)
     allocated, measured = limit_ratios(log, arm_names, settled)
-    bound = 1.0 + scenario.dynamic_allocation.epsilon  # (1 + eps) hbar, eq. (18)
+    bound = 1.0 + scenario.allocation.epsilon  # (1 + eps) hbar, eq. (18)
     checks = [
         Check("allocated_limit_ratio", allocated, bound),
         Check("measured_limit_ratio", measured, bound),
@@ -323,8 +329,8 @@ def dynamic_allocation_checks(scenario, log: dict, arm_names, stepped) -> list[C
 def internal_wrench_summary(log: dict, windows: Windows) -> dict:
     """Means at rest and maxima after the first step of the monitor's
     outputs (grasp-line tensions in pair order (1,2), (1,3), ..., (2,3))."""
-    tensions = log["internal.grasp_line_tensions"]
-    norms = log["internal.norms"]
+    tensions = log[signals.INTERNAL_TENSIONS]
+    norms = log[signals.INTERNAL_NORMS]
     return {
         "grasp_line_tensions_N": tensions[windows.at_rest].mean(axis=0).tolist(),
         "force_norm_N": float(norms[windows.at_rest, 0].mean()),
@@ -337,18 +343,15 @@ def internal_wrench_summary(log: dict, windows: Windows) -> dict:
 def infeasible_time(log: dict, log_period: float) -> dict:
     """``qp_infeasible_s``: how long LimitQP could not meet every limit (s),
     from its logged ``infeasible`` flag; {} for other strategies."""
-    if "allocator.infeasible" not in log:
+    if signals.ALLOCATOR_INFEASIBLE not in log:
         return {}
-    return {"qp_infeasible_s": float(log["allocator.infeasible"].sum() * log_period)}
+    infeasible = log[signals.ALLOCATOR_INFEASIBLE]
+    return {"qp_infeasible_s": float(infeasible.sum() * log_period)}
 
 
 def allocation_name(scenario) -> str:
-    """The strategy's YAML tag name (WeightedInverse, DynamicNullSpace, ...)."""
-    if scenario.allocation is not None:
-        return type(scenario.allocation).__name__
-    return (
-        "WeightedInverse" if scenario.dynamic_allocation is None else "DynamicNullSpace"
-    )
+    """The resolved strategy's YAML tag name (WeightedInverse, ...)."""
+    return type(scenario.allocation).__name__
 
 
 def evaluate_welded_case(stack, log: dict, windows: Windows):
@@ -359,16 +362,16 @@ def evaluate_welded_case(stack, log: dict, windows: Windows):
     G h = h_o is checked for the allocator's own (believed) grasp points.
     """
     scenario = stack.scenario
-    arm_names = [arm.name for arm in stack.cooperative.arms]
     checks, arms = case_checks(
-        scenario, log, arm_names, stack.believed.p_OGs_O, windows
+        scenario, log, stack.arm_names, stack.believed.p_OGs_O, windows
     )
     values = {check.name: check.value for check in checks}
-    beta = list(scenario.beta or [])
+    beta = list(getattr(scenario.allocation, "beta", None) or [])
+    lam = list(getattr(scenario.allocation, "lam", None) or beta)
     return checks, {
         "allocation": allocation_name(scenario),
         "beta": beta,
-        "lam": list(scenario.compensation_weights or beta),
+        "lam": lam,
         "arms": arms,
         "internal_wrench": internal_wrench_summary(log, windows),
         "max_grasp_residual": values["grasp_residual"],

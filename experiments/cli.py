@@ -11,34 +11,31 @@
     coopdrake robots [--scenario FILE] --lcm-url URL [--realtime] ...
     coopdrake control [--scenario FILE] --lcm-url URL [--dry-run] ...
 
-Every simulating command also takes --scenario FILE, --duration S, --out DIR,
---log-period S and --no-html (``coopdrake <command> --help`` lists them with
-their defaults).
+Each command takes exactly the flags it honours (``experiments/flags.py``
+declares the shared ones once; ``coopdrake <command> --help`` lists them
+with their defaults).
 
 Exit codes: 0 every check passed; 1 a check failed (one stderr line per
-failed check); 2 bad input (one stderr line, nothing simulated); 130 Ctrl-C
-(the finished cases are written and summary.json says "interrupted": true).
-A sweep exits 1 when some case failed a check or raised.
+failed check); 2 bad input (one stderr line, nothing simulated); 130 on
+Ctrl-C and 143 on SIGTERM (the finished cases are written and summary.json
+says "interrupted": true). A sweep exits 1 when some case failed a check or
+raised.
 """
 
 import argparse
 import re
 import sys
-from pathlib import Path
 
 import coopdrake
 from coopdrake.experiments.commands import EXPERIMENTS
 from coopdrake.experiments.compare import add_compare_arguments, run_compare_command
+from coopdrake.experiments.flags import CASE_FLAGS, add_flags
+from coopdrake.experiments.interrupts import INTERRUPTED_EXIT_CODES, StopRequests
 from coopdrake.experiments.lcm_commands import (
     add_control_arguments,
     add_robots_arguments,
     run_control_command,
     run_robots_command,
-)
-from coopdrake.experiments.outputs import (
-    INTERRUPTED_EXIT_CODES,
-    handle_signals,
-    signal_name,
 )
 from coopdrake.experiments.robustness import (
     add_robustness_arguments,
@@ -80,38 +77,6 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _add_case_arguments(command, out: Path) -> None:
-    """The options every simulating command takes."""
-    command.add_argument(
-        "--scenario",
-        type=Path,
-        metavar="FILE",
-        help="scenario YAML file (default: the Sec. V beam of"
-        " examples/scenarios/sec_v_beam.yaml)",
-    )
-    command.add_argument(
-        "--duration",
-        type=float,
-        metavar="S",
-        help="simulated seconds per case (default: the scenario's, 5 s)",
-    )
-    command.add_argument(
-        "--out", type=Path, default=out, metavar="DIR", help="output folder"
-    )
-    command.add_argument(
-        "--log-period",
-        type=float,
-        metavar="S",
-        help="logger sampling period (default: the scenario's, 0.01 s)",
-    )
-    command.add_argument(
-        "--no-html", action="store_true", help="write no Meshcat replay (.html)"
-    )
-    command.add_argument(
-        "--no-plots", action="store_true", help="write no plots (.png)"
-    )
-
-
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="coopdrake", description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -127,7 +92,7 @@ def make_parser() -> argparse.ArgumentParser:
             description=experiment.description,
             formatter_class=_HelpFormatter,
         )
-        _add_case_arguments(command, DEFAULT_OUT / experiment.out_subfolder)
+        add_flags(command, *CASE_FLAGS, out=DEFAULT_OUT / experiment.out_subfolder)
         experiment.add_arguments(command)
         command.set_defaults(run=run_experiment)
     for add_arguments, run in (
@@ -144,16 +109,17 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     arguments = make_parser().parse_args(argv)
-    handle_signals()
-    try:
-        return arguments.run(arguments)
-    except (OSError, ValueError) as error:
-        print(f"coopdrake: error: {' '.join(str(error).split())}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt as interruption:
-        name = signal_name(interruption)
-        print(f"coopdrake: interrupted ({name})", file=sys.stderr)
-        return INTERRUPTED_EXIT_CODES[name]
+    with StopRequests() as stop:
+        try:
+            return arguments.run(arguments, stop)
+        except (OSError, ValueError) as error:
+            message = " ".join(str(error).split())
+            print(f"coopdrake: error: {message}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt as interruption:
+            name = getattr(interruption, "signal", "SIGINT")
+            print(f"coopdrake: interrupted ({name})", file=sys.stderr)
+            return INTERRUPTED_EXIT_CODES[name]
 
 
 if __name__ == "__main__":

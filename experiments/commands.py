@@ -1,51 +1,46 @@
 """The commands as small experiment definitions.
 
-An experiment says how it turns the base scenario into cases; the runner
-(``experiments/runner.py``) builds, simulates, checks and writes them, and
-``experiments/cli.py`` only parses and dispatches.
+An experiment says how it turns the base scenario into cases, and which
+strategy runs when the scenario names none; the pipeline
+(``experiments/pipeline.py``) layers the overrides and resolves each case,
+the runner (``experiments/runner.py``) builds, simulates, checks and
+writes them, and ``experiments/cli.py`` only parses and dispatches.
 
-Layers, each on top of the one before: the scenario's defaults (Sec. V),
-the scenario file, the command line's ``--beta``/``--lam`` (they choose the
-cases), the experiment's own changes, and last ``--duration`` and
-``--log-period`` on every case (``with_overrides``).
-
-- ``hold``: hold the object at rest with the scenario's arms (two or more);
-  beta from ``--beta`` or the scenario (not set or empty: Proposition 1's
-  zero-offset weights).
+- ``hold``: hold the object at rest with the scenario's arms (two or more)
+  and strategy; beta from ``--beta`` or the scenario (not set or empty:
+  Proposition 1's zero-offset weights).
 - ``carry``: the same, moving the object along the scenario's ``carry``
   (default: 0.2 m up and 0.2 m sideways in 3 s).
 - ``hold-beam``: the Sec. V presets (Figs. 5-7): the three load distributions
   of the IROS'15 paper, unless ``--beta`` or the scenario file sets beta.
 - ``carry-beam``: ``carry`` under the Sec. V name.
-- ``capacity-drop``: dynamic allocation with scripted limits; arm 2's f_z
-  limit falls from 40 N to 12 N at t = 1 s (errata item 5b).
+- ``capacity-drop``: the scenario's strategy (default: dynamic allocation)
+  under scripted limits; arm 2's f_z limit falls from 40 N to 12 N at
+  t = 1 s (errata item 5b).
 - ``squeeze-box``: two fingertips squeeze a box (or a wedge) with friction
   and lift it (point contacts).
 """
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     CarryConfig,
     ContactConfig,
-    DynamicAllocationConfig,
+    DynamicNullSpace,
     ImpedanceConfig,
     LimitChange,
     Scenario,
     ScriptedLimits,
+    WeightedInverse,
     default_fingertip_arms,
-    load_scenario,
-    validate_scenario,
-    with_overrides,
 )
 from coopdrake.diagrams.squeeze_stack import object_name
-from coopdrake.experiments.checks import check_sampling
+from coopdrake.experiments.flags import add_flags
 from coopdrake.models import model_url
+from coopdrake.systems.argument_checks import as_compensation_weights, as_load_shares
 from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
-from coopdrake.systems.validation import as_compensation_weights, as_load_shares
 
 #: The three load distributions of Sec. V (Figs. 5-7): (beta, lambda).
 SECTION_V_CASES = (
@@ -76,7 +71,8 @@ class Experiment:
 
     ``cases(base, arguments)`` returns the (name, scenario) pairs to run
     (``arguments``: the parsed command line, or None for a sweep);
-    ``add_arguments(parser)`` declares the command's own options.
+    ``add_arguments(parser)`` declares the command's own options;
+    ``default_allocation`` is the strategy of a scenario that names none.
     """
 
     name: str
@@ -85,6 +81,7 @@ class Experiment:
     # Output folder below ./coopdrake-out ("" for the folder itself).
     out_subfolder: str
     add_arguments: Callable
+    default_allocation: object = field(default_factory=WeightedInverse)
 
 
 def case_name(beta, lam) -> str:
@@ -102,29 +99,33 @@ def carry_scenario(base: Scenario) -> Scenario:
     )
 
 
-def capacity_drop_scenario(base: Scenario) -> Scenario:
-    """Arm 2's f_z limit drops from 40 N to 12 N at 1 s (50 N / 10 N·m on the
-    other axes): the limits of the scenario's strategy when it takes limits,
-    logged and checked beside it when it does not; without a strategy,
-    dynamic allocation (the scenario's own ``dynamic_allocation`` when it
-    has one)."""
+def capacity_drop_limits(arm_count: int) -> ScriptedLimits:
+    """Arm 2's f_z limit drops from 40 N to 12 N at 1 s, 50 N / 10 N·m on
+    the other axes."""
     per_arm = [50.0, 50.0, 50.0, 10.0, 10.0, 10.0]
-    initial = per_arm * len(base.arms)
+    initial = per_arm * arm_count
     initial[6 + 2] = 40.0
     drop = LimitChange(
         start=CAPACITY_DROP_TIME, duration=0.0, arm=2, axis="f_z", value=12.0
     )
-    script = ScriptedLimits(initial_limits=initial, limit_changes=[drop])
-    allocation = base.allocation
-    if allocation is not None and hasattr(allocation, "limits"):
-        allocation = dataclasses.replace(allocation, limits=script)
+    return ScriptedLimits(initial_limits=initial, limit_changes=[drop])
+
+
+def capacity_drop_scenario(base):
+    """The scenario's strategy under scripted limits: its own
+    ``!ScriptedLimits`` when it has them, else ``capacity_drop_limits``.
+    A strategy that takes limits allocates within them; beside one that
+    does not, they are monitored (``monitored_limits``) and checked. A base
+    without a strategy gets dynamic allocation."""
+    allocation = base.allocation or DynamicNullSpace()
+    script = capacity_drop_limits(len(base.arms))
+    if hasattr(allocation, "limits"):
+        if not isinstance(allocation.limits, ScriptedLimits):
+            allocation = dataclasses.replace(allocation, limits=script)
         return dataclasses.replace(base, allocation=allocation)
-    if allocation is not None:
-        return dataclasses.replace(base, monitored_limits=script)
-    if base.dynamic_allocation is not None:
-        return base
-    config = DynamicAllocationConfig(K=100.0, epsilon=0.05, limits=script)
-    return dataclasses.replace(base, dynamic_allocation=config)
+    if isinstance(base.monitored_limits, ScriptedLimits):
+        return dataclasses.replace(base, allocation=allocation)
+    return dataclasses.replace(base, allocation=allocation, monitored_limits=script)
 
 
 #: Impedance of a fingertip (translation; rotation). A free fingertip leaves
@@ -175,8 +176,7 @@ def squeeze_box_scenario(base: Scenario, options: ContactOptions) -> Scenario:
         base,
         arms=default_fingertip_arms(),
         object_model=model_url(f"{options.object}.sdf"),
-        beta=None,
-        lam=[],
+        allocation=None,
         carry=CarryConfig([0.0, 0.0, 0.1], start=1.0, duration=2.0),
         duration=4.0,
         impedance=FINGERTIP_IMPEDANCE,
@@ -193,19 +193,30 @@ def _carry_cases(base, arguments):
 
 
 def _hold_beam_cases(base, arguments):
-    if base.beta is not None:
-        if not base.beta:
+    allocation = base.allocation
+    if not hasattr(allocation, "beta"):
+        raise ValueError(
+            f"hold-beam: the Sec. V cases set beta and lambda, and allocation"
+            f" !{type(allocation).__name__} takes none; use hold"
+        )
+    if allocation.beta is not None:
+        if not allocation.beta:
             return [("zero_offset_beta", base)]
-        return [(case_name(base.beta, base.lam or base.beta), base)]
+        return [(case_name(allocation.beta, allocation.lam or allocation.beta), base)]
     if len(base.arms) != 2:
         raise ValueError(
             f"hold-beam's Sec. V cases are for two arms, the scenario has"
-            f" {len(base.arms)}: give --beta, set beta in the scenario, or use hold"
+            f" {len(base.arms)}: give --beta, set allocation.beta, or use hold"
         )
     return [
         (
             case_name(beta, lam),
-            dataclasses.replace(base, beta=list(beta), lam=list(lam)),
+            dataclasses.replace(
+                base,
+                allocation=dataclasses.replace(
+                    allocation, beta=list(beta), lam=list(lam)
+                ),
+            ),
         )
         for beta, lam in SECTION_V_CASES
     ]
@@ -234,23 +245,8 @@ def _squeeze_box_cases(base, arguments):
 
 
 def add_weight_arguments(command) -> None:
-    """--beta and --lam (the welded-grasp commands)."""
-    command.add_argument(
-        "--beta",
-        type=float,
-        nargs="+",
-        metavar="B",
-        help="load shares, one per arm, summing to 1 (default: the scenario's;"
-        " empty there: zero-offset weights)",
-    )
-    command.add_argument(
-        "--lam",
-        type=float,
-        nargs="+",
-        metavar="L",
-        help="compensation weights, one per arm, summing to 1; needs --beta"
-        " (default: lambda = beta)",
-    )
+    """The welded-grasp commands' ``--beta`` and ``--lam``."""
+    add_flags(command, "beta", "lam")
 
 
 def add_contact_arguments(command) -> None:
@@ -322,56 +318,35 @@ EXPERIMENTS = {
         ),
         Experiment(
             "capacity-drop",
-            "arm 2's f_z limit falls from 40 N to 12 N at 1 s; dynamic allocation",
+            "arm 2's f_z limit falls from 40 N to 12 N at 1 s under the scenario's"
+            " strategy (default: dynamic allocation)",
             _capacity_drop_cases,
             "capacity-drop",
             add_weight_arguments,
+            DynamicNullSpace(),
         ),
     )
 }
 
 
-def weight_overrides(arguments, arm_count: int) -> dict:
-    """``--beta``/``--lam`` as scenario overrides, checked and named after
-    their flags."""
+def weight_overrides(arguments, base) -> dict:
+    """``--beta``/``--lam`` as overrides of ``base``'s strategy
+    (``allocation.beta``, ``allocation.lam``), checked and named after
+    their flags; ``--beta`` alone resets lam (lambda = beta)."""
     beta, lam = getattr(arguments, "beta", None), getattr(arguments, "lam", None)
     if lam is not None and beta is None:
         raise ValueError("--lam needs --beta")
-    overrides = {}
-    if beta is not None:
-        overrides["beta"] = as_load_shares(beta, arm_count, "--beta").tolist()
-        overrides["lam"] = []
-    if lam is not None:
-        overrides["lam"] = as_compensation_weights(lam, arm_count, "--lam").tolist()
-    return overrides
-
-
-def run_overrides(arguments) -> dict:
-    """``--duration`` and ``--log-period`` as overrides of every case."""
-    overrides = {}
-    for key in ("duration", "log_period"):
-        value = getattr(arguments, key, None)
-        if value is None:
-            continue
-        if not value > 0.0:
-            raise ValueError(f"--{key.replace('_', '-')} must be > 0 s, got {value}")
-        overrides[key] = value
-    return overrides
-
-
-def plan_cases(arguments) -> list[tuple[str, Scenario]]:
-    """The (name, resolved scenario) cases of a command; ValueError if bad."""
-    base = (
-        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
-    )
-    validate_scenario(base)
-    run = run_overrides(arguments)
-    base = with_overrides(base, weight_overrides(arguments, len(base.arms)))
-    experiment = EXPERIMENTS[arguments.command]
-    cases = [
-        (name, resolve_scenario(with_overrides(scenario, run)))
-        for name, scenario in experiment.cases(base, arguments)
-    ]
-    for _, scenario in cases:
-        check_sampling(scenario)
-    return cases
+    if beta is None:
+        return {}
+    allocation = base.allocation
+    if not hasattr(allocation, "beta"):
+        raise ValueError(
+            f"--beta: allocation !{type(allocation).__name__} takes no load shares"
+        )
+    count = len(base.arms)
+    return {
+        "allocation.beta": as_load_shares(beta, count, "--beta").tolist(),
+        "allocation.lam": []
+        if lam is None
+        else as_compensation_weights(lam, count, "--lam").tolist(),
+    }

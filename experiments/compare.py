@@ -32,24 +32,30 @@ exceeds a limit is a finding, a row of the table; the study fails (exit 1)
 only when a case raised or produced a non-finite metric.
 """
 
+import copy
 import dataclasses
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from coopdrake.diagrams.config_yaml import load_typed, mapping_get, read_file, to_text
+from coopdrake.diagrams.config_yaml import (
+    check_keys,
+    load_typed,
+    mapping_get,
+    read_file,
+)
 from coopdrake.diagrams.scenario import (
+    AllocationConfig,
     ConfigurationLimits,
-    Scenario,
-    load_scenario,
     yaml_error_message,
 )
-from coopdrake.experiments.checks import limits_config
-from coopdrake.experiments.commands import EXPERIMENTS
+from coopdrake.experiments.cluster import check_engine_arguments
+from coopdrake.experiments.flags import ENGINE_FLAGS, add_flags
+from coopdrake.experiments.interrupts import NEVER
 from coopdrake.experiments.metrics import METRICS, case_metrics
 from coopdrake.experiments.outputs import (
     check_writable,
@@ -59,26 +65,52 @@ from coopdrake.experiments.outputs import (
     write_json,
     write_text,
 )
+from coopdrake.experiments.pipeline import load_base, plan
 from coopdrake.experiments.robustness import draw_errors, spread
 from coopdrake.experiments.runner import DEFAULT_OUT, EXIT_FAILED, EXIT_PASSED
+from coopdrake.experiments.settings import CaseScenario
 from coopdrake.experiments.sweep import (
     SWEEP_COMMANDS,
     Sweep,
     add_case,
-    add_engine_arguments,
-    check_engine_arguments,
     derived_seed,
     exit_code,
     finished_records,
+    path_mappings,
     run_sweep,
-    with_values,
-    write_tables,
 )
+from coopdrake.experiments.tables import write_tables
 
-STUDY_KEYS = ("strategies", "scenarios", "trials", "seed")
-SCENARIO_KEYS = ("command", "scenario", "overrides")
 #: The columns of comparison.csv before the metrics.
 CASE_COLUMNS = ("strategy", "scenario", "trial", "allocation", "command")
+
+
+@dataclass
+class StudyScenarioFile:
+    """One scenario entry of a study file (``overrides`` beside it maps
+    dotted scenario paths to values)."""
+
+    # A welded-grasp command that takes a strategy (SWEEP_COMMANDS).
+    command: str = ""
+    # Its base scenario file, relative to the study file; empty: Sec. V.
+    scenario: str = ""
+
+
+@dataclass
+class StudyFile:
+    """A study file's typed keys."""
+
+    # Name -> an allocation block (a tagged union: ``!WeightedInverse {}``).
+    strategies: dict[str, AllocationConfig] = field(default_factory=dict)
+    scenarios: dict[str, StudyScenarioFile] = field(default_factory=dict)
+    # Error draws per (strategy, scenario) beside the ideal trial 0, and
+    # their seed.
+    trials: int = 8
+    seed: int = 0
+
+
+STUDY_KEYS = tuple(f.name for f in dataclasses.fields(StudyFile))
+SCENARIO_KEYS = (*(f.name for f in dataclasses.fields(StudyScenarioFile)), "overrides")
 
 
 @dataclass
@@ -88,7 +120,7 @@ class StudyScenario:
 
     name: str
     command: str
-    base: Scenario
+    base: CaseScenario
     overrides: dict
 
 
@@ -116,7 +148,7 @@ def load_study(path: Path, *, trials: int | None = None, seed: int | None = None
     path = Path(path)
     try:
         text, node = read_file(path)
-        study = _checked_study(node, text, path.resolve().parent, trials, seed)
+        study = read_study(node, text, path.resolve().parent, trials, seed)
         study.sweep = study_sweep(study)
         return study
     except yaml.YAMLError as error:
@@ -127,45 +159,43 @@ def load_study(path: Path, *, trials: int | None = None, seed: int | None = None
         raise ValueError(f"study file {path}: {message}") from error
 
 
-def _checked_study(node, text: str, folder: Path, trials, seed) -> Study:
-    unknown = [key.value for key, _ in node.value if key.value not in STUDY_KEYS]
-    if unknown:
-        raise ValueError(
-            f"unknown keys {unknown} (the keys of a study are {', '.join(STUDY_KEYS)})"
-        )
-    plain = {
-        key.value: yaml.safe_load(to_text(value))
-        for key, value in node.value
-        if key.value != "strategies"
-    }
-    trials = plain.get("trials", 8) if trials is None else trials
-    seed = plain.get("seed", 0) if seed is None else seed
+def read_study(node, text: str, folder: Path, trials, seed) -> Study:
+    """The study of a composed study file (its sweep not yet expanded)."""
+    check_keys(node, STUDY_KEYS)
+    _require_tags(mapping_get(node, "strategies"))
+    entries = mapping_get(node, "scenarios")
+    overrides = {}
+    if isinstance(entries, yaml.MappingNode):
+        for key, entry in entries.value:
+            if isinstance(entry, yaml.MappingNode):
+                where = f"scenarios.{key.value}"
+                check_keys(entry, SCENARIO_KEYS, where)
+                paths = path_mappings(entry, ["overrides"], where)
+                overrides[key.value] = paths["overrides"]
+    study_file = load_typed(StudyFile, node)
+    trials = study_file.trials if trials is None else trials
+    seed = study_file.seed if seed is None else seed
     for name, value in (("trials", trials), ("seed", seed)):
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+        if value < 0:
             raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
-    strategies = _strategies(mapping_get(node, "strategies"))
+    for name, value in (
+        ("strategies", study_file.strategies),
+        ("scenarios", study_file.scenarios),
+    ):
+        if not value:
+            raise ValueError(f"{name} must be a non-empty mapping of names to entries")
     scenarios = [
-        _study_scenario(name, entry, folder)
-        for name, entry in _mapping(plain.get("scenarios"), "scenarios").items()
+        _study_scenario(name, entry, overrides.get(name, {}), folder)
+        for name, entry in study_file.scenarios.items()
     ]
-    return Study(text, strategies, scenarios, trials, seed, sweep=None)
+    return Study(text, study_file.strategies, scenarios, trials, seed, sweep=None)
 
 
-def _mapping(value, name: str) -> dict:
-    if not (isinstance(value, dict) and value):
-        raise ValueError(f"{name} must be a non-empty mapping of names to entries")
-    return value
-
-
-def _strategies(node) -> dict:
-    """name -> allocation config, each typed as the scenario's ``allocation``
-    (a tagged union: ``!WeightedInverse {}``, ``!LimitQP {...}``)."""
-    if not (isinstance(node, yaml.MappingNode) and node.value):
-        raise ValueError(
-            "strategies must be a non-empty mapping of names to"
-            " allocation blocks (!WeightedInverse {}, ...)"
-        )
-    strategies = {}
+def _require_tags(node) -> None:
+    """Each strategy must name its tag (an untagged block would silently be
+    the first strategy of the union)."""
+    if not isinstance(node, yaml.MappingNode):
+        return
     for key, value in node.value:
         if value.tag in ("tag:yaml.org,2002:map", "tag:yaml.org,2002:null"):
             raise ValueError(
@@ -173,64 +203,50 @@ def _strategies(node) -> dict:
                 " !DynamicNullSpace, !MoorePenrose, !LimitQP, !MinimumEffort,"
                 " !Custom)"
             )
-        block = yaml.MappingNode("tag:yaml.org,2002:map", [])
-        block.value.append(
-            (yaml.ScalarNode("tag:yaml.org,2002:str", "allocation"), value)
-        )
-        try:
-            strategies[key.value] = load_typed(Scenario, block).allocation
-        except ValueError as error:
-            raise ValueError(f"strategies.{key.value}: {error}") from error
-    return strategies
 
 
-def _study_scenario(name: str, entry, folder: Path) -> StudyScenario:
+def _study_scenario(name: str, entry, overrides, folder: Path) -> StudyScenario:
     where = f"scenarios.{name}"
-    if not isinstance(entry, dict):
-        raise ValueError(f"{where} must be a mapping of {', '.join(SCENARIO_KEYS)}")
-    unknown = sorted(set(entry) - set(SCENARIO_KEYS))
-    if unknown:
-        raise ValueError(
-            f"{where}: unknown keys {unknown} (known: {', '.join(SCENARIO_KEYS)})"
-        )
-    command = entry.get("command")
-    if command not in SWEEP_COMMANDS:
+    if entry.command not in SWEEP_COMMANDS:
         raise ValueError(
             f"{where}.command must be one of {', '.join(SWEEP_COMMANDS)} (the"
             f" welded-grasp commands that take an allocation strategy), got"
-            f" {command!r}"
+            f" {entry.command!r}"
         )
-    base = Scenario()
-    if entry.get("scenario") is not None:
-        base = load_scenario(folder / str(entry["scenario"]))
+    base = load_base(folder / entry.scenario if entry.scenario else None)
     if base.contact is not None:
         raise ValueError(
             f"{where}: the scenario has point contacts (contact:), whose hold"
             " forces come from the friction cones, not from an allocation strategy"
         )
-    overrides = entry.get("overrides") or {}
-    if not isinstance(overrides, dict):
-        raise ValueError(f"{where}.overrides must map dotted paths to values")
-    return StudyScenario(name, command, base, overrides)
+    return StudyScenario(name, entry.command, base, overrides)
 
 
-def with_strategy(base: Scenario, strategy) -> Scenario:
-    """``base`` allocating with ``strategy`` instead of its own allocation."""
+def strategy_base(base: CaseScenario, strategy) -> CaseScenario:
+    """``base`` allocating with ``strategy`` instead of its own allocation;
+    the configuration limits (eq. (15)) monitored beside a strategy that
+    takes none (a scripted drop replaces them: ``capacity-drop``)."""
+    monitored = base.monitored_limits
+    if monitored is None and not hasattr(strategy, "limits"):
+        monitored = ConfigurationLimits()
     return dataclasses.replace(
-        base, allocation=strategy, beta=None, lam=[], dynamic_allocation=None
+        base, allocation=copy.deepcopy(strategy), monitored_limits=monitored
     )
 
 
-def case_scenario(entry: StudyScenario, strategy, errors) -> Scenario:
-    """The scenario of one case: the strategy, then the command, then the
-    overrides and the trial's errors; configuration limits monitored when
-    the strategy takes none."""
-    scenario = with_strategy(entry.base, strategy)
-    ((_, scenario),) = EXPERIMENTS[entry.command].cases(scenario, None)
-    scenario = with_values(scenario, entry.overrides, f"scenarios.{entry.name}")
-    if limits_config(scenario) is None:
-        scenario = dataclasses.replace(scenario, monitored_limits=ConfigurationLimits())
-    return dataclasses.replace(scenario, errors=errors)
+def case_scenarios(entry: StudyScenario, strategies: dict) -> dict:
+    """Each strategy's case on ``entry``, resolved once: the strategy, then
+    the command, then the overrides (trials replace only the errors)."""
+    cases = {}
+    for name, strategy in strategies.items():
+        ((_, scenario),) = plan(
+            strategy_base(entry.base, strategy),
+            entry.command,
+            every=entry.overrides,
+            where=f"strategy {name}, scenario {entry.name}",
+        )
+        cases[name] = scenario
+    return cases
 
 
 def trial_errors(study: Study, scenario_index: int, trial: int):
@@ -249,26 +265,26 @@ def study_sweep(study: Study) -> Sweep:
     sweep.measure = measure_case
     known = {}
     for index, entry in enumerate(study.scenarios):
+        cases = case_scenarios(entry, study.strategies)
         for trial in range(study.trials + 1):
             errors = trial_errors(study, index, trial)
-            for name, strategy in study.strategies.items():
+            for name, scenario in cases.items():
                 where = f"strategy {name}, scenario {entry.name}, trial {trial}"
-                scenario = case_scenario(entry, strategy, errors)
                 values = {"strategy": name, "scenario": entry.name, "trial": trial}
                 values |= {"command": entry.command}
                 seed = derived_seed(study.seed, index, trial)
-                add_case(sweep, scenario, values, seed, where, known=known)
+                case = dataclasses.replace(scenario, errors=errors)
+                add_case(sweep, case, values, seed, where, known=known)
     return sweep
 
 
 def measure_case(stack, result) -> dict:
     """The metrics of one finished case (runs in the worker)."""
-    arms = stack.cooperative.arms
     metrics = case_metrics(
         stack.scenario,
         result.log,
-        [arm.name for arm in arms],
-        [arm.controller_plant.GetEffortUpperLimits() for arm in arms],
+        stack.arm_names,
+        [arm.plant.GetEffortUpperLimits() for arm in stack.believed.controller_arms],
     )
     return {name: float(value) for name, value in metrics.items()}
 
@@ -361,9 +377,9 @@ def comparison_table(rows: list[dict], study: Study) -> str:
 def plot_metric(rows: list[dict], study: Study, metric: str, path: Path) -> None:
     """Per scenario, the strategies side by side: box plots of ``metric``
     over the trials with errors, the ideal run as a cross."""
-    from coopdrake.experiments.sweep_plots import _pyplot, _save
+    from coopdrake.experiments.figures import pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     count = len(study.scenarios)
     figure, axes = plt.subplots(1, count, figsize=(4.0 * count, 3.8), squeeze=False)
     names = list(study.strategies)
@@ -391,7 +407,7 @@ def plot_metric(rows: list[dict], study: Study, metric: str, path: Path) -> None
         ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
         ax.grid(True, alpha=0.3)
     axes[0][0].legend(fontsize=8)
-    _save(plt, figure, path)
+    save_figure(plt, figure, path)
 
 
 def finish_study(
@@ -448,20 +464,18 @@ def add_compare_arguments(commands, *, formatter_class):
         formatter_class=formatter_class,
     )
     compare.add_argument("file", type=Path, metavar="STUDY.yaml", help="study file")
-    compare.add_argument(
-        "--trials",
-        type=int,
-        metavar="K",
-        help="error draws per case (default: the study's)",
-    )
-    compare.add_argument(
-        "--seed", type=int, metavar="S", help="seed of the draws (default: the study's)"
-    )
-    add_engine_arguments(compare, DEFAULT_OUT / "compare")
+    add_flags(
+        compare, "trials", "seed", *ENGINE_FLAGS,
+        help={
+            "trials": "error draws per case (default: the study's)",
+            "seed": "seed of the draws (default: the study's)",
+        },
+        out=DEFAULT_OUT / "compare",
+    )  # fmt: skip
     return compare
 
 
-def run_compare_command(arguments) -> int:
+def run_compare_command(arguments, stop=NEVER) -> int:
     """The compare command: load, run on the sweep engine, report."""
     security = check_engine_arguments(arguments)
     for flag in ("trials", "seed"):
@@ -482,6 +496,7 @@ def run_compare_command(arguments) -> int:
             finish=lambda sweep, out, interrupted: finish_study(
                 study, out, interrupted=interrupted, plots=not arguments.no_plots
             ),
+            stop=stop,
         )
     print(
         f"{summary['finished']} of {summary['cases']} cases finished;"

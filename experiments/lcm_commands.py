@@ -3,8 +3,9 @@
     coopdrake robots  [--scenario FILE] --lcm-url URL [--realtime] ...
     coopdrake control [--scenario FILE] --lcm-url URL [--dry-run] ...
 
-Both take the common --duration, --out, --log-period and --no-html, and
---beta/--lam as ``hold``. Each writes ``<out>/summary.json`` and
+Both take --scenario, --lcm-url, --duration, --log-period and --out;
+control also --no-plots and --beta/--lam (as ``hold``), robots --no-html
+(its replay). Each writes ``<out>/summary.json`` and
 ``<out>/<command>.npz`` (the same format as a simulated case); the control
 process's summary has the welded-grasp checks (its object state from the
 first arm's kinematics) and the cycle times. ``run_lockstep`` runs both
@@ -21,22 +22,13 @@ from pathlib import Path
 
 from pydrake.lcm import DrakeLcm
 
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import (
-    Scenario,
-    load_scenario,
-    scenario_to_yaml,
-    validate_scenario,
-    with_overrides,
-)
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.scenario import scenario_to_yaml
 from coopdrake.diagrams.visualization import start_meshcat, write_replay
 from coopdrake.experiments.case_kinds import WELDED
-from coopdrake.experiments.checks import check_sampling, non_finite_count
-from coopdrake.experiments.commands import (
-    add_weight_arguments,
-    run_overrides,
-    weight_overrides,
-)
+from coopdrake.experiments.checks import non_finite_count
+from coopdrake.experiments.flags import add_flags
+from coopdrake.experiments.interrupts import INTERRUPTED_EXIT_CODES, NEVER
 from coopdrake.experiments.lcm_control import (
     CommandingStoppedError,
     ControlLoop,
@@ -52,15 +44,14 @@ from coopdrake.experiments.lcm_messages import (
 )
 from coopdrake.experiments.lcm_robots import COMMAND_TIMEOUT_S, RobotsLoop, run_robots
 from coopdrake.experiments.outputs import (
-    INTERRUPTED_EXIT_CODES,
     check_writable,
     output_lock,
     remove_previous_outputs,
     save_log_npz,
-    signals_as_requests,
     versions,
     write_json,
 )
+from coopdrake.experiments.pipeline import load_base, plan_command
 from coopdrake.experiments.runner import (
     DEFAULT_OUT,
     EXIT_BAD_INPUT,
@@ -80,23 +71,19 @@ STARTUP_TIMEOUT_S = 10.0
 START_GUARD_S = 0.5
 
 
-def lcm_scenario(arguments) -> Scenario:
-    """The resolved scenario of an LCM command; ValueError if bad."""
-    base = (
-        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
-    )
-    validate_scenario(base)
+def lcm_scenario(arguments):
+    """The resolved scenario of an LCM command (the pipeline's ``hold``
+    case); ValueError if bad."""
     check_lcm_url(arguments.lcm_url)
-    arm_channels(base)
+    base = load_base(arguments.scenario)
     if base.contact is not None:
         raise ValueError("scenario: contact: the LCM processes run welded grasps only")
-    base = with_overrides(base, weight_overrides(arguments, len(base.arms)))
-    scenario = resolve_scenario(with_overrides(base, run_overrides(arguments)))
-    check_sampling(scenario)
+    arm_channels(base)
+    ((_, scenario),) = plan_command(arguments, "hold", base)
     return scenario
 
 
-def run_lockstep(scenario: Scenario, *, dry_run: bool = False):
+def run_lockstep(scenario, *, dry_run: bool = False):
     """The control and robots loops on one ``memq://`` bus, in turn: the
     robots publish their status, the controller answers, the robots step.
     Returns (control loop, robots loop) after ``scenario.duration``."""
@@ -111,39 +98,12 @@ def run_lockstep(scenario: Scenario, *, dry_run: bool = False):
     return control, robots
 
 
-def _add_lcm_arguments(command, *, name: str) -> None:
-    command.add_argument(
-        "--scenario", type=Path, metavar="FILE",
-        help="scenario YAML file; each arm's driver: entry names its messages"
-        " and channels (default: the Sec. V beam, iiwa messages on"
-        " IIWA_STATUS_<arm>, IIWA_COMMAND_<arm>, FT_<arm>)",
-    )  # fmt: skip
-    command.add_argument(
-        "--lcm-url", required=True, metavar="URL",
-        help="the LCM bus: tcpq://HOST:PORT (LCM's TCP hub), udpm://GROUP:PORT"
-        " (a lab network) or memq:// (required: no default)",
-    )  # fmt: skip
-    command.add_argument(
-        "--duration", type=float, metavar="S",
-        help="seconds to run (default: the scenario's, 5 s)",
-    )  # fmt: skip
-    command.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT / name, metavar="DIR",
-        help="output folder",
-    )  # fmt: skip
-    command.add_argument(
-        "--log-period", type=float, metavar="S",
-        help="logger sampling period (default: the scenario's, 0.01 s)",
-    )  # fmt: skip
-    command.add_argument(
-        "--no-html", action="store_true",
-        help="write no Meshcat replay (.html; only robots writes one)",
-    )  # fmt: skip
-    command.add_argument(
-        "--no-plots", action="store_true",
-        help="write no plots (.png; only control writes them)",
-    )  # fmt: skip
-    add_weight_arguments(command)
+#: The help of the LCM commands' --scenario.
+SCENARIO_HELP = (
+    "scenario YAML file; its drivers: entries name each arm's messages and"
+    " channels (default: the Sec. V beam, iiwa messages on IIWA_STATUS_<arm>,"
+    " IIWA_COMMAND_<arm>, FT_<arm>)"
+)
 
 
 def add_control_arguments(commands, *, formatter_class):
@@ -156,7 +116,15 @@ def add_control_arguments(commands, *, formatter_class):
         " real drivers, or coopdrake robots.",
         formatter_class=formatter_class,
     )
-    _add_lcm_arguments(control, name="control")
+    add_flags(
+        control, "scenario", "lcm-url", "duration", "log-period", "out",
+        "no-plots", "beta", "lam",
+        help={
+            "scenario": SCENARIO_HELP,
+            "duration": "seconds to run (default: the scenario's, 5 s)",
+        },
+        out=DEFAULT_OUT / "control",
+    )  # fmt: skip
     control.add_argument(
         "--dry-run", action="store_true",
         help="run the loop on the statuses, publish no command",
@@ -186,7 +154,14 @@ def add_robots_arguments(commands, *, formatter_class):
         " a joint hold while no command arrives.",
         formatter_class=formatter_class,
     )
-    _add_lcm_arguments(robots, name="robots")
+    add_flags(
+        robots, "scenario", "lcm-url", "duration", "log-period", "out", "no-html",
+        help={
+            "scenario": SCENARIO_HELP,
+            "duration": "seconds to run (default: the scenario's, 5 s)",
+        },
+        out=DEFAULT_OUT / "robots",
+    )  # fmt: skip
     robots.add_argument(
         "--realtime", action="store_true", help="pace the simulation at wall-clock rate"
     )
@@ -204,7 +179,7 @@ def _positive(arguments, *names) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0 s, got {value}")
 
 
-def run_control_command(arguments) -> int:
+def run_control_command(arguments, stop=NEVER) -> int:
     """``coopdrake control``; the exit code."""
     scenario = lcm_scenario(arguments)
     _positive(arguments, "status_timeout", "startup_timeout")
@@ -219,7 +194,9 @@ def run_control_command(arguments) -> int:
         loop = ControlLoop(scenario, lcm, dry_run=arguments.dry_run)
         try:
             with gc_paused():
-                start, stopped, interruption = _command(loop, lcm, scenario, arguments)
+                start, stopped, interruption = _command(
+                    loop, lcm, scenario, arguments, stop
+                )
         except StartupTimeoutError as error:
             print(f"coopdrake: error: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -236,7 +213,7 @@ def run_control_command(arguments) -> int:
     return _report_control(run, summary, out, stopped, interruption)
 
 
-def _command(loop, lcm, scenario, arguments):
+def _command(loop, lcm, scenario, arguments, stop):
     """Waits for the arms, then commands them until the duration, a safety
     stop or a signal; (start time, the stop's message or None, the signal's
     name or None)."""
@@ -244,18 +221,17 @@ def _command(loop, lcm, scenario, arguments):
     dry = " (dry run: publishing nothing)" if arguments.dry_run else ""
     print(f"commanding {len(loop.channels)} arms{dry}", flush=True)
     start = time.perf_counter()
-    with signals_as_requests() as requested:
-        try:
-            command_until(
-                loop,
-                lcm,
-                scenario.duration,
-                arguments.status_timeout,
-                lambda: requested() is not None,
-            )
-        except CommandingStoppedError as error:
-            return start, str(error), requested()
-    return start, None, requested()
+    try:
+        command_until(
+            loop,
+            lcm,
+            scenario.duration,
+            arguments.status_timeout,
+            lambda: stop.requested is not None,
+        )
+    except CommandingStoppedError as error:
+        return start, str(error), stop.requested
+    return start, None, stop.requested
 
 
 def _control_summary(loop, scenario, wall, arguments, stopped) -> dict:
@@ -296,7 +272,7 @@ def _report_control(run, summary, out, stopped, interruption) -> int:
     return EXIT_PASSED if run["passed"] else EXIT_FAILED
 
 
-def run_robots_command(arguments) -> int:
+def run_robots_command(arguments, stop=NEVER) -> int:
     """``coopdrake robots``; the exit code."""
     scenario = lcm_scenario(arguments)
     _positive(arguments, "command_timeout")
@@ -312,14 +288,13 @@ def run_robots_command(arguments) -> int:
         )
         print(f"simulating {len(loop.channels)} arms", flush=True)
         start = time.perf_counter()
-        with signals_as_requests() as requested:
-            run_robots(
-                loop,
-                scenario.duration,
-                realtime=arguments.realtime,
-                stop=lambda: requested() is not None,
-            )
-        interruption = requested()
+        run_robots(
+            loop,
+            scenario.duration,
+            realtime=arguments.realtime,
+            stop=lambda: stop.requested is not None,
+        )
+        interruption = stop.requested
         wall = time.perf_counter() - start
         summary = _write_robots(loop, scenario, out, meshcat, wall, interruption)
     print(f"wrote {out}/summary.json")
@@ -340,7 +315,7 @@ def _write_robots(loop, scenario, out: Path, meshcat, wall, interruption) -> dic
         write_replay(loop.stack.visualizer, meshcat, out / "robots.html")
         files.append("robots.html")
     non_finite = non_finite_count(log)
-    p_WO = log["object.state"][:, 4:7]
+    p_WO = log[signals.OBJECT_STATE][:, 4:7]
     case = {
         "name": "robots",
         "stack": "robots",

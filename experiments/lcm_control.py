@@ -1,9 +1,12 @@
 """``coopdrake control``: the control diagram behind Drake's driver messages.
 
-Each cycle starts when every arm has sent a new status: the statuses (q, v)
-and the newest wrist F/T readings go into the control diagram
-(``diagrams/control_diagram.py``), the diagram is advanced to the arms'
-time, and each arm is sent its torque command (``DriverTorqueCommand``:
+The control side is built from the arms' and the object's own models
+(``ControlStack``): no simulation plant, no inverse kinematics. Each cycle
+starts when every arm has sent a new status: the statuses (q, v) and the
+newest wrist F/T readings go into the control diagram
+(``diagrams/control_diagram.py``; the first cycle's q are the postures the
+controllers hold), the diagram is advanced to the arms' time, and each arm
+is sent its torque command (``DriverTorqueCommand``:
 clipped to the effort limits, plus the believed gravity torque for drivers
 that compensate gravity themselves). The control clock is the drivers': t
 = the newest status ``utime`` less the first one seen, so the trajectory
@@ -31,10 +34,14 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from coopdrake.diagrams.control_diagram import build_control_diagram
-from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
-from coopdrake.diagrams.cooperative_stack import CooperativeStack, believed_object
-from coopdrake.diagrams.errors import believed_model
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.control_diagram import ControlDiagram, build_control_side
+from coopdrake.diagrams.cooperative_plant import (
+    make_controller_arms,
+    parse_object_model,
+)
+from coopdrake.diagrams.cooperative_stack import ControlSideViews
+from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.stack import finish_stack, logged_signals
 from coopdrake.experiments.lcm_messages import (
     Inbox,
@@ -86,33 +93,52 @@ class CycleTimes:
         }
 
 
-def build_control_stack(scenario) -> CooperativeStack:
-    """The control diagram with a ``<arm>.torque_command`` output per arm
-    (``DriverTorqueCommand``) and its loggers, as a ``CooperativeStack``
-    whose ``cooperative`` is only the set-up's model (never simulated):
-    ``object.state`` is logged from the first arm's kinematics."""
-    model_builder = DiagramBuilder()
-    cooperative = build_cooperative_plant(model_builder, scenario)
-    believed = believed_model(scenario, cooperative)
-    control = build_control_diagram(
-        scenario, cooperative.arms, believed, believed_object(cooperative, believed)
+@dataclass
+class ControlStack(ControlSideViews):
+    """The control side alone, as the LCM control process runs it: the
+    control diagram (``ControlDiagram``) with a ``<arm>.torque_command``
+    output per arm (``DriverTorqueCommand``) and its loggers. There is no
+    plant (``cooperative`` None): ``object.state`` is logged from the first
+    arm's kinematics."""
+
+    diagram: object
+    control: ControlDiagram
+    scenario: object
+    logs: dict
+    visualizer: object | None = None
+    cooperative: object | None = None
+
+    def create_context(self):
+        return self.diagram.CreateDefaultContext()
+
+
+def build_control_stack(scenario) -> ControlStack:
+    """The ``ControlStack`` of a resolved scenario, from the arms' and the
+    object's own models: no simulation plant, no IK. The nominal postures
+    are placeholders until the first statuses give them
+    (``ControlDiagram.set_postures``)."""
+    true_arms = make_controller_arms(scenario)
+    control = build_control_side(
+        scenario,
+        true_arms,
+        parse_object_model(scenario),
+        [np.zeros(arm.plant.num_positions()) for arm in true_arms],
     )
     builder = DiagramBuilder()
     builder.AddSystem(control.diagram)
     for index, (arm, channels) in enumerate(
-        zip(cooperative.arms, arm_channels(scenario), strict=True)
+        zip(control.arms, arm_channels(scenario), strict=True)
     ):
         command = builder.AddNamedSystem(
             f"{arm.name}.driver_command",
-            DriverTorqueCommand(
-                believed.controller_arms[index].plant, channels.compensates_gravity
-            ),
+            DriverTorqueCommand(arm.controller.plant, channels.compensates_gravity),
         )
-        state_name = f"{arm.name}.arm_state"
+        state_name = per_arm(arm.name, signals.ARM_STATE_INPUT)
         builder.ExportInput(control.get_input_port_arm_state(index), state_name)
         builder.ConnectInput(state_name, command.get_input_port_arm_state())
         builder.ExportInput(
-            control.get_input_port_wrist_wrench(index), f"{arm.name}.wrist_wrench"
+            control.get_input_port_wrist_wrench(index),
+            per_arm(arm.name, signals.WRIST_WRENCH_INPUT),
         )
         builder.Connect(
             control.get_output_port_joint_torques(index),
@@ -122,19 +148,13 @@ def build_control_stack(scenario) -> CooperativeStack:
             command.get_output_port_torque_command(), f"{arm.name}.torque_command"
         )
     ports = {name: control.diagram.GetOutputPort(name) for name in control.signals}
-    ports["object.state"] = control.diagram.GetOutputPort("object.estimated_state")
+    ports[signals.OBJECT_STATE] = control.diagram.GetOutputPort(
+        signals.OBJECT_ESTIMATED_STATE
+    )
     diagram, logs, _ = finish_stack(
-        builder, ports, scenario, cooperative, None, "control_process"
+        builder, ports, scenario, None, None, "control_process"
     )
-    return CooperativeStack(
-        diagram=diagram,
-        cooperative=cooperative,
-        believed=believed,
-        control=control,
-        visualizer=None,
-        scenario=scenario,
-        logs=logs,
-    )
+    return ControlStack(diagram, control, scenario, logs)
 
 
 class ControlLoop:
@@ -163,10 +183,12 @@ class ControlLoop:
         self._context = self._simulator.get_mutable_context()
         diagram = self.stack.diagram
         self._state_ports = [
-            diagram.GetInputPort(f"{c.arm}.arm_state") for c in self.channels
+            diagram.GetInputPort(per_arm(c.arm, signals.ARM_STATE_INPUT))
+            for c in self.channels
         ]
         self._wrench_ports = [
-            diagram.GetInputPort(f"{c.arm}.wrist_wrench") for c in self.channels
+            diagram.GetInputPort(per_arm(c.arm, signals.WRIST_WRENCH_INPUT))
+            for c in self.channels
         ]
         # Each input is fixed once and then written in place every cycle.
         self._fixed = [
@@ -228,6 +250,9 @@ class ControlLoop:
         for fixed in self._fixed:
             fixed.GetMutableData()  # tells the dependents the values changed
         if not self.cycle_times.seconds:
+            # The arms' configurations when commanding starts are the
+            # postures the controllers hold in their null space.
+            self.stack.control.set_postures(self._context, [q for _, q, _ in statuses])
             self._simulator.Initialize()
         torques = [self._checked_command(index) for index in range(len(statuses))]
         for c, torque, utime, (_, q, _) in zip(

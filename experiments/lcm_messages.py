@@ -1,6 +1,6 @@
 """Drake's arm-driver messages, per arm: channels, encoding and decoding.
 
-Each arm's ``driver`` entry (``scenario.DriverConfig``; default: iiwa
+Each arm's ``drivers`` entry (``settings.DriverConfig``; default: iiwa
 messages) names its message types and channels: status (the driver's joint
 state), command (joint torques, torque mode) and the wrist F/T reading
 (``lcmt_force_torque``, (f; t) the tool applies to the object, in the tool
@@ -23,7 +23,7 @@ from drake import (
     lcmt_panda_status,
 )
 
-from coopdrake.diagrams.scenario import DriverConfig, Scenario
+from coopdrake.experiments.settings import CaseScenario, driver_of
 
 #: lcmt_panda_command's control_mode_expected for torque control.
 PANDA_TORQUE_MODE = lcmt_panda_status.CONTROL_MODE_TORQUE
@@ -47,12 +47,12 @@ class ArmChannels:
     compensates_gravity: bool
 
 
-def arm_channels(scenario: Scenario) -> list[ArmChannels]:
+def arm_channels(scenario: CaseScenario) -> list[ArmChannels]:
     """Each arm's channels (defaults filled in); ValueError, one line, when
     two arms share a channel."""
     channels, owners = [], {}
     for arm in scenario.arms:
-        driver = arm.driver or DriverConfig()
+        driver = driver_of(scenario, arm.name)
         prefix = driver.messages.upper()
         entry = ArmChannels(
             arm.name,

@@ -19,9 +19,11 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from coopdrake.diagrams import signals
 from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
 from coopdrake.diagrams.cooperative_stack import add_wrist_wrench_reading
 from coopdrake.diagrams.joint_hold import HOLD_KD, HOLD_KP, holding_feedforward
+from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.stack import (
     arm_columns,
     create_stack_context,
@@ -58,7 +60,7 @@ class RobotsStack:
         cooperative = build_cooperative_plant(builder, scenario)
         feedforward = holding_feedforward(cooperative, scenario)
         outputs = {
-            "object.state": cooperative.plant.get_state_output_port(
+            signals.OBJECT_STATE: cooperative.plant.get_state_output_port(
                 cooperative.object_body.model_instance()
             )
         }
@@ -86,9 +88,11 @@ class RobotsStack:
             for port in ("torque_command", "command_active"):
                 builder.ExportInput(driver.GetInputPort(port), f"{arm.name}.{port}")
             reading = add_wrist_wrench_reading(builder, scenario, cooperative, index)
-            outputs[f"{arm.name}.state"] = state
-            outputs[f"{arm.name}.wrist_wrench"] = reading.in_T
-            outputs[f"{arm.name}.joint_torques"] = driver.get_output_port_actuation()
+            outputs[per_arm(arm.name, signals.ARM_STATE)] = state
+            outputs[per_arm(arm.name, signals.WRIST_WRENCH)] = reading.in_T
+            outputs[per_arm(arm.name, signals.JOINT_TORQUES)] = (
+                driver.get_output_port_actuation()
+            )
         self.diagram, self.logs, self.visualizer = finish_stack(
             builder, outputs, scenario, cooperative, meshcat, "robots"
         )
@@ -96,12 +100,16 @@ class RobotsStack:
         self.scenario = scenario
 
     def signal_columns(self) -> dict:
-        columns = {key: object_columns()[key] for key in ("time", "object.state")}
-        for name, value in arm_columns(self.cooperative, "").items():
-            if name.endswith((".state", ".joint_torques")):
+        columns = {
+            key: object_columns()[key] for key in (signals.TIME, signals.OBJECT_STATE)
+        }
+        for name, value in arm_columns(self.cooperative.arms, "").items():
+            if name.endswith((f".{signals.ARM_STATE}", f".{signals.JOINT_TORQUES}")):
                 columns[name] = value
         for arm in self.cooperative.arms:
-            columns[f"{arm.name}.wrist_wrench"] = wrench_columns("", "at T, in T")
+            columns[per_arm(arm.name, signals.WRIST_WRENCH)] = wrench_columns(
+                "", "at T, in T"
+            )
         return columns
 
 
@@ -155,13 +163,17 @@ class RobotsLoop:
             if t < self._next_status[index] - 1e-9:
                 continue
             self._next_status[index] += c.status_period
-            x = diagram.GetOutputPort(f"{c.arm}.state").Eval(context)
+            x = diagram.GetOutputPort(per_arm(c.arm, signals.ARM_STATE)).Eval(context)
             n = len(x) // 2
-            tau = diagram.GetOutputPort(f"{c.arm}.joint_torques").Eval(context)
+            tau = diagram.GetOutputPort(per_arm(c.arm, signals.JOINT_TORQUES)).Eval(
+                context
+            )
             self._lcm.Publish(
                 c.status, encode_status(c.messages, utime, x[:n], x[n:], tau)
             )
-            wrench = diagram.GetOutputPort(f"{c.arm}.wrist_wrench").Eval(context)
+            wrench = diagram.GetOutputPort(per_arm(c.arm, signals.WRIST_WRENCH)).Eval(
+                context
+            )
             self._lcm.Publish(c.wrench, encode_wrench(utime, wrench))
 
     def step(self) -> None:

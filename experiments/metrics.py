@@ -1,7 +1,7 @@
 """What a comparison of allocation strategies measures in one case.
 
 Every metric is computed from the case's log (``CooperativeStack.logs``:
-signal name -> samples (T, n), ``log["time"]`` the sample times, s) and the
+signal name -> samples (T, n), ``log[signals.TIME]`` the sample times, s) and the
 arms' effort limits, the same way for every strategy. Wrenches are (f; t)
 on the object at each grasp, in the object frame O, N and N·m; torques are
 the joint torques each arm's controller commands, N·m.
@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.signals import per_arm, per_arm_stack
 from coopdrake.experiments.checks import (
     case_windows,
     limits_settle_time,
@@ -63,8 +65,8 @@ def internal_wrench_metrics(log: dict, at_rest, after_start) -> dict:
     - ``internal_force_peak_N``: A*, largest force norm after start-up;
     - ``internal_force_mp_N``: Moore-Penrose, mean force norm at rest.
     """
-    force, torque = stacked_norms(log["internal.wrench"])
-    force_mp, _ = stacked_norms(log["internal.wrench_pinv"])
+    force, torque = stacked_norms(log[signals.INTERNAL_WRENCH])
+    force_mp, _ = stacked_norms(log[signals.INTERNAL_WRENCH_PINV])
     return {
         "internal_force_N": float(force[at_rest].mean()),
         "internal_torque_Nm": float(torque[at_rest].mean()),
@@ -77,7 +79,7 @@ def torque_ratios(log: dict, arm_names, effort_limits) -> np.ndarray:
     """|tau_j| / tau_max,j of every joint of every arm, (T, sum n_i)."""
     return np.hstack(
         [
-            np.abs(log[f"{name}.joint_torques"]) / np.asarray(limits)
+            np.abs(log[per_arm(name, signals.JOINT_TORQUES)]) / np.asarray(limits)
             for name, limits in zip(arm_names, effort_limits, strict=True)
         ]
     )
@@ -116,9 +118,9 @@ def limit_metrics(log: dict, arm_names, settled, after_start, log_period: float)
 
     NaN when no sample has settled (the run ends before the limits may).
     """
-    limits = np.maximum(log["wrench_limits"], 1e-12)
-    allocated = np.abs(log["arm_wrenches"]) / limits
-    measured = np.hstack([log[f"{name}.measured_wrench"] for name in arm_names])
+    limits = np.maximum(log[signals.WRENCH_LIMITS], 1e-12)
+    allocated = np.abs(log[signals.ARM_WRENCHES]) / limits
+    measured = per_arm_stack(log, arm_names, signals.MEASURED_WRENCH)
     measured = np.abs(measured) / limits
     worst, worst_measured = allocated.max(axis=1), measured.max(axis=1)
 
@@ -152,10 +154,10 @@ def motion_metrics(log: dict, after_start) -> dict:
       ``torque_rate_peak``, N·m/s).
     """
     rotation = rotation_angles(
-        log["object.state"][:, :4], log["object.desired_pose"][:, :4]
+        log[signals.OBJECT_STATE][:, :4], log[signals.OBJECT_DESIRED_POSE][:, :4]
     )
-    times = log["time"][after_start]
-    h = log["arm_wrenches"][after_start].reshape(len(times), -1, 6)
+    times = log[signals.TIME][after_start]
+    h = log[signals.ARM_WRENCHES][after_start].reshape(len(times), -1, 6)
     dt = np.diff(times)[:, None, None]
     rate = np.abs(np.diff(h, axis=0)) / dt if len(times) > 1 else np.zeros((1, 1, 6))
     return {
@@ -171,8 +173,8 @@ def saturation_metrics(log: dict, arm_names, after_start, log_period: float):
       at which some joint torque is clipped to its effort limit;
     - ``qp_infeasible_s``: how long LimitQP could not meet every limit (s;
       0 for strategies without a QP)."""
-    clipped = np.hstack([log[f"{name}.torque_saturated"] for name in arm_names])
-    infeasible = log.get("allocator.infeasible")
+    clipped = per_arm_stack(log, arm_names, signals.TORQUE_SATURATED)
+    infeasible = log.get(signals.ALLOCATOR_INFEASIBLE)
     return {
         "torque_clipped_fraction": float(clipped[after_start].any(axis=1).mean()),
         "qp_infeasible_s": (
@@ -184,9 +186,11 @@ def saturation_metrics(log: dict, arm_names, after_start, log_period: float):
 def case_metrics(scenario, log: dict, arm_names, effort_limits) -> dict:
     """Every metric of one case (``METRICS`` and the per-arm extras):
     name -> value, in the units of the name."""
-    windows = case_windows(scenario, log["time"])
-    after_start = windows.stepped & (log["time"] >= scenario.checks.torque_clip_grace_s)
-    settled = windows.stepped & (log["time"] >= limits_settle_time(scenario))
+    windows = case_windows(scenario, log[signals.TIME])
+    after_start = windows.stepped & (
+        log[signals.TIME] >= scenario.checks.torque_clip_grace_s
+    )
+    settled = windows.stepped & (log[signals.TIME] >= limits_settle_time(scenario))
     period = scenario.log_period
     return {
         **internal_wrench_metrics(log, windows.at_rest, after_start),

@@ -1,15 +1,15 @@
 """Writing a run's files: atomically (``diagrams.files.atomic_write``),
-self-describing (the versions that made them, the columns of each log), and
-never half-written when Ctrl-C arrives."""
+self-describing (the versions that made them, the columns of each log), in
+an output folder one run holds at a time (``output_lock``). Ctrl-C never
+interrupts a write: signals only ask the loops to stop
+(``experiments/interrupts.py``)."""
 
 import contextlib
 import datetime
 import json
 import os
 import platform
-import signal
 import sys
-import threading
 import time
 from importlib.metadata import version
 from pathlib import Path
@@ -64,27 +64,6 @@ def remove_previous_outputs(out_dir: Path) -> None:
             (out_dir / f".{name}.partial").unlink(missing_ok=True)
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (what batch schedulers send at a time limit), handled as
-    Ctrl-C is: the finished work is kept."""
-
-
-#: Exit codes of an interrupted command, by the signal that stopped it.
-INTERRUPTED_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
-
-
-#: The signals received through ``handle_signals``'s handler whose
-#: interruption has not been handled yet.
-_pending: list[int] = []
-
-
-def signal_name(interruption: KeyboardInterrupt) -> str:
-    """The name of the signal behind ``interruption``, which is handled
-    from now on (no longer pending)."""
-    _pending.clear()
-    return "SIGTERM" if isinstance(interruption, Terminated) else "SIGINT"
-
-
 def report_interruption(summary: dict) -> None:
     """One stderr line when a run or sweep was interrupted."""
     if summary["interrupted"]:
@@ -93,73 +72,6 @@ def report_interruption(summary: dict) -> None:
             " written",
             file=sys.stderr,
         )
-
-
-def _interruption(signum: int) -> KeyboardInterrupt:
-    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
-
-
-def _raise_interruption(signum, frame):
-    _pending.append(signum)
-    raise _interruption(signum)
-
-
-def handle_signals() -> None:
-    """From now on Ctrl-C raises KeyboardInterrupt and SIGTERM raises
-    ``Terminated`` in the main thread, and each stays pending until handled
-    (see ``raise_pending_signal``)."""
-    _pending.clear()
-    signal.signal(signal.SIGINT, _raise_interruption)
-    signal.signal(signal.SIGTERM, _raise_interruption)
-
-
-def raise_pending_signal() -> None:
-    """Raises again the interruption of a signal whose exception was lost.
-    Python prints and drops an exception raised in ``__del__`` or a weakref
-    callback ("Exception ignored in ..."): a Ctrl-C arriving while garbage
-    is collected would stop nothing. Loops over cases call this after each
-    case."""
-    if _pending:
-        raise _interruption(_pending[0])
-
-
-@contextlib.contextmanager
-def signals_as_requests():
-    """While inside, Ctrl-C and SIGTERM only ask to stop: yields a callable
-    giving the first signal's name ("SIGINT" or "SIGTERM"), or None. Loops
-    that call into Drake check it between steps, so that no
-    KeyboardInterrupt is raised inside a system's Calc called from C++.
-    (Only the main thread receives signals; elsewhere nothing is asked.)"""
-    if threading.current_thread() is not threading.main_thread():
-        yield lambda: None
-        return
-    received = []
-    previous = {
-        signum: signal.signal(signum, lambda number, _: received.append(number))
-        for signum in (signal.SIGINT, signal.SIGTERM)
-    }
-
-    def requested() -> str | None:
-        if not received:
-            return None
-        return "SIGTERM" if received[0] == signal.SIGTERM else "SIGINT"
-
-    try:
-        yield requested
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-
-
-@contextlib.contextmanager
-def interrupts_deferred():
-    """Holds back Ctrl-C and SIGTERM while a case's files and summary are
-    written, so a case is either written whole or not at all; re-raises the
-    first afterwards."""
-    with signals_as_requests() as requested:
-        yield
-    if requested() is not None:
-        raise Terminated if requested() == "SIGTERM" else KeyboardInterrupt
 
 
 #: The lock file of an output folder in use.

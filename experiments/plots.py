@@ -10,33 +10,27 @@ from pathlib import Path
 
 import numpy as np
 
+from coopdrake.diagrams import signals
+from coopdrake.diagrams.signals import per_arm
 from coopdrake.experiments.checks import f_z_shares
+from coopdrake.experiments.figures import pyplot, write_figure
 from coopdrake.systems.internal_wrench_monitor import grasp_pairs
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
-    return plt
 
 
 def _stepped(log: dict, time_step: float) -> np.ndarray:
     """Samples after the plant's first step (no reaction force before it)."""
-    return log["time"] >= time_step * (1.0 - 1e-9)
+    return log[signals.TIME] >= time_step * (1.0 - 1e-9)
 
 
 def plot_shares(result, path: Path, arm_names, time_step: float) -> None:
     """Each arm's share of the allocated f_z (its f_z over all arms') above
     its f_z limit (N): how dynamic allocation follows the limits."""
-    plt = _pyplot()
+    plt = pyplot()
     log = result.log
     stepped = _stepped(log, time_step)
-    times = log["time"][stepped]
+    times = log[signals.TIME][stepped]
     shares = f_z_shares(log, stepped)
-    limits = log["wrench_limits"][stepped][:, 2::6]
+    limits = log[signals.WRENCH_LIMITS][stepped][:, 2::6]
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     for index, arm in enumerate(arm_names):
         (line,) = top.plot(times, shares[:, index], label=arm)
@@ -48,9 +42,7 @@ def plot_shares(result, path: Path, arm_names, time_step: float) -> None:
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
     figure.suptitle(f"{result.name}: load shares and their limits")
-    figure.tight_layout()
-    figure.savefig(path, dpi=110, format="png")
-    plt.close(figure)
+    write_figure(plt, figure, path, dpi=110)
 
 
 def _plot_wrench_panels(axes, log: dict, arm_names, stepped) -> None:
@@ -59,20 +51,20 @@ def _plot_wrench_panels(axes, log: dict, arm_names, stepped) -> None:
         for row, (axis, label) in enumerate(((2, "f_z (N)"), (3, "t_x (N·m)"))):
             ax = axes[row, column]
             ax.plot(
-                log["time"][stepped],
-                log[f"{arm}.measured_wrench"][stepped, axis],
+                log[signals.TIME][stepped],
+                log[per_arm(arm, signals.MEASURED_WRENCH)][stepped, axis],
                 label="measured",
             )
             ax.plot(
-                log["time"],
-                log[f"{arm}.desired_wrench"][:, axis],
+                log[signals.TIME],
+                log[per_arm(arm, signals.DESIRED_WRENCH)][:, axis],
                 "--",
                 label="desired",
             )
-            if "wrench_limits" in log and row == 0:
+            if signals.WRENCH_LIMITS in log and row == 0:
                 ax.plot(
-                    log["time"],
-                    log["wrench_limits"][:, 6 * column + axis],
+                    log[signals.TIME],
+                    log[signals.WRENCH_LIMITS][:, 6 * column + axis],
                     ":",
                     color="gray",
                     label="limit",
@@ -89,14 +81,14 @@ def _plot_wrench_panels(axes, log: dict, arm_names, stepped) -> None:
 
 def _plot_internal_panels(axes, log: dict, arm_names, stepped) -> None:
     """Row 3: the internal-wrench monitor (tensions; norms of h_int)."""
-    times = log["time"][stepped]
-    tensions = log["internal.grasp_line_tensions"][stepped]
+    times = log[signals.TIME][stepped]
+    tensions = log[signals.INTERNAL_TENSIONS][stepped]
     ax = axes[2, 0]
     for pair, (i, j) in enumerate(grasp_pairs(len(arm_names))):
         ax.plot(times, tensions[:, pair], label=f"{arm_names[i]}-{arm_names[j]}")
     ax.set_ylabel("grasp-line tension (N)")
     ax.legend(loc="best", fontsize=8)
-    norms = log["internal.norms"][stepped]
+    norms = log[signals.INTERNAL_NORMS][stepped]
     for column in range(1, len(arm_names)):
         ax = axes[2, column]
         (force,) = ax.plot(times, norms[:, 0], label="|f_int| (N)")
@@ -115,7 +107,7 @@ def _plot_internal_panels(axes, log: dict, arm_names, stepped) -> None:
 
 def plot_case(result, path: Path, arm_names, time_step: float) -> None:
     """The case's wrench plot (module docstring)."""
-    plt = _pyplot()
+    plt = pyplot()
     log = result.log
     stepped = _stepped(log, time_step)
     figure, axes = plt.subplots(
@@ -130,17 +122,15 @@ def plot_case(result, path: Path, arm_names, time_step: float) -> None:
         figure.suptitle(f"{result.name}: beta = ({beta}), lambda = ({lam})")
     else:
         figure.suptitle(f"{result.name}: {summary['allocation']} allocation")
-    figure.tight_layout()
-    figure.savefig(path, dpi=110, format="png")
-    plt.close(figure)
+    write_figure(plt, figure, path, dpi=110)
 
 
 def welded_plots(stack, result) -> dict:
     """{file suffix: write(path)}: the wrench plot, and with wrench limits
     the load-share plot."""
-    arm_names = [arm.name for arm in stack.cooperative.arms]
+    arm_names = stack.arm_names
     time_step = stack.scenario.time_step
     plots = {"": lambda path: plot_case(result, path, arm_names, time_step)}
-    if "wrench_limits" in result.log:
+    if signals.WRENCH_LIMITS in result.log:
         plots["_shares"] = lambda path: plot_shares(result, path, arm_names, time_step)
     return plots

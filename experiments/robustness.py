@@ -16,18 +16,14 @@ Units: N and N·m.
 """
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 
-from coopdrake.diagrams.scenario import (
-    ArmErrorsConfig,
-    ErrorsConfig,
-    Scenario,
-    load_scenario,
-    with_overrides,
-)
-from coopdrake.experiments.commands import SECTION_V_CASES, case_name
+from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig
+from coopdrake.experiments.cluster import check_engine_arguments
+from coopdrake.experiments.figures import pyplot, write_figure
+from coopdrake.experiments.flags import ENGINE_FLAGS, add_flags
+from coopdrake.experiments.interrupts import NEVER
 from coopdrake.experiments.outputs import (
     atomic_write,
     check_writable,
@@ -35,12 +31,17 @@ from coopdrake.experiments.outputs import (
     write_json,
     write_text,
 )
+from coopdrake.experiments.pipeline import (
+    load_base,
+    plan,
+    run_overrides,
+    with_default_allocation,
+)
 from coopdrake.experiments.runner import DEFAULT_OUT
+from coopdrake.experiments.settings import CaseScenario
 from coopdrake.experiments.sweep import (
     Sweep,
     add_case,
-    add_engine_arguments,
-    check_engine_arguments,
     derived_seed,
     finish_without_plots,
     finished_records,
@@ -49,7 +50,7 @@ from coopdrake.experiments.sweep import (
 )
 
 
-def draw_errors(scenario: Scenario, rng: np.random.Generator, seed: int):
+def draw_errors(scenario: CaseScenario, rng: np.random.Generator, seed: int):
     """One trial's ErrorsConfig drawn from ``scenario.robustness``."""
     sigma = scenario.robustness
 
@@ -74,8 +75,12 @@ def draw_errors(scenario: Scenario, rng: np.random.Generator, seed: int):
     )
 
 
-def robustness_sweep(base: Scenario, *, trials: int, seed: int) -> Sweep:
-    """The Sec. V cases times ``trials`` error draws, as a sweep."""
+def robustness_sweep(
+    base: CaseScenario, *, trials: int, seed: int, every=None
+) -> Sweep:
+    """The Sec. V cases (hold-beam's three, whatever beta ``base`` sets),
+    each resolved once with ``every`` applied, times ``trials`` error draws,
+    as a sweep."""
     if trials < 1:
         raise ValueError(f"--trials must be >= 1, got {trials}")
     if len(base.arms) != 2:
@@ -83,21 +88,22 @@ def robustness_sweep(base: Scenario, *, trials: int, seed: int) -> Sweep:
             f"robustness runs the two-arm Sec. V cases; the scenario has"
             f" {len(base.arms)} arms"
         )
+    base = with_default_allocation(base, "hold-beam")
+    if hasattr(base.allocation, "beta"):
+        unset = dataclasses.replace(base.allocation, beta=None, lam=[])
+        base = dataclasses.replace(base, allocation=unset)
     sweep = Sweep("robustness", f"robustness: trials {trials}, seed {seed}", [], [])
     sweep.grid_paths = ["case"]
     known = {}
-    for case_index, (beta, lam) in enumerate(SECTION_V_CASES):
+    for case_index, (name, scenario) in enumerate(plan(base, "hold-beam", every=every)):
         for trial in range(trials):
             trial_seed = derived_seed(seed, case_index, trial)
             rng = np.random.default_rng(trial_seed)
-            scenario = dataclasses.replace(
-                base,
-                beta=list(beta),
-                lam=list(lam),
-                errors=draw_errors(base, rng, trial_seed),
+            drawn = dataclasses.replace(
+                scenario, errors=draw_errors(base, rng, trial_seed)
             )
-            values = {"case": case_name(beta, lam), "trial": trial}
-            add_case(sweep, scenario, values, trial_seed, f"trial {trial}", known=known)
+            values = {"case": name, "trial": trial}
+            add_case(sweep, drawn, values, trial_seed, f"trial {trial}", known=known)
     return sweep
 
 
@@ -145,11 +151,7 @@ def format_table(table: dict) -> str:
 
 def plot_robustness(records: list[dict], path) -> None:
     """Box plots per case: each arm's f_z and t_x errors, and |f_int|."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
+    plt = pyplot()
     finished = [record for record in records if record["summary"]]
     cases = list(dict.fromkeys(record["values"]["case"] for record in finished))
     arms = [arm["name"] for arm in finished[0]["summary"]["arms"]]
@@ -185,9 +187,7 @@ def plot_robustness(records: list[dict], path) -> None:
         f"Sec. V cases under calibration, model and sensor errors"
         f" ({len(finished)} trials): measured - desired at rest"
     )
-    figure.tight_layout()
-    figure.savefig(path, dpi=100, format="png")
-    plt.close(figure)
+    write_figure(plt, figure, path, dpi=100)
 
 
 def write_report(records: list[dict], out_dir, *, plots: bool = True) -> str:
@@ -214,40 +214,29 @@ def add_robustness_arguments(commands, *, formatter_class):
         " scenario's robustness error distribution, on the sweep engine.",
         formatter_class=formatter_class,
     )
-    robustness.add_argument(
-        "--trials", type=int, default=8, metavar="K", help="error draws per case"
-    )
-    robustness.add_argument(
-        "--seed", type=int, default=0, metavar="S", help="seed of the draws"
-    )
-    robustness.add_argument(
-        "--scenario",
-        type=Path,
-        metavar="FILE",
-        help="scenario YAML file; its robustness block sets the standard"
-        " deviations (default: the Sec. V beam, 2 mm / 0.5 deg grasps, 1 mm /"
-        " 0.2 deg bases, 2 %% mass, 0.3 N / 0.03 N·m bias, 0.2 N / 0.02 N·m"
-        " noise, 50 Hz)",
-    )
-    robustness.add_argument(
-        "--duration",
-        type=float,
-        metavar="S",
-        help="simulated seconds per trial (default: the scenario's, 5 s)",
-    )
-    add_engine_arguments(robustness, DEFAULT_OUT / "robustness")
+    add_flags(
+        robustness, "scenario", "duration", "trials", "seed", *ENGINE_FLAGS,
+        help={
+            "scenario": "scenario YAML file; its robustness block sets the"
+            " standard deviations (default: the Sec. V beam, 2 mm / 0.5 deg"
+            " grasps, 1 mm / 0.2 deg bases, 2 %% mass, 0.3 N / 0.03 N·m bias,"
+            " 0.2 N / 0.02 N·m noise, 50 Hz)",
+            "duration": "simulated seconds per trial (default: the scenario's, 5 s)",
+        },
+        trials=8, seed=0, out=DEFAULT_OUT / "robustness",
+    )  # fmt: skip
     return robustness
 
 
-def run_robustness_command(arguments) -> int:
+def run_robustness_command(arguments, stop=NEVER) -> int:
     """The robustness command: draw, run on the sweep engine, report."""
     security = check_engine_arguments(arguments)
-    base = (
-        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
+    sweep = robustness_sweep(
+        load_base(arguments.scenario),
+        trials=arguments.trials,
+        seed=arguments.seed,
+        every=run_overrides(arguments),
     )
-    if arguments.duration is not None:
-        base = with_overrides(base, {"duration": arguments.duration})
-    sweep = robustness_sweep(base, trials=arguments.trials, seed=arguments.seed)
     check_writable(arguments.out)
     with output_lock(arguments.out, "robustness"):
         summary = run_sweep(
@@ -258,6 +247,7 @@ def run_robustness_command(arguments) -> int:
             security=security,
             resume=arguments.resume,
             finish=finish_without_plots if arguments.no_plots else None,
+            stop=stop,
         )
         records = finished_records(sweep, arguments.out)
         print(write_report(records, arguments.out, plots=not arguments.no_plots))

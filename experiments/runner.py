@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coopdrake.diagrams import signals
 from coopdrake.diagrams.graphviz import export_control_graph, export_graph
 from coopdrake.diagrams.scenario import Scenario, scenario_to_yaml
 from coopdrake.diagrams.stack import Stack, logged_signals, make_simulator
@@ -34,21 +35,22 @@ from coopdrake.diagrams.visualization import (
 )
 from coopdrake.experiments.case_kinds import CaseKind, case_kind, format_cases
 from coopdrake.experiments.checks import case_windows
-from coopdrake.experiments.commands import plan_cases
-from coopdrake.experiments.outputs import (
+from coopdrake.experiments.interrupts import (
     INTERRUPTED_EXIT_CODES,
+    NEVER,
+    Interrupted,
+)
+from coopdrake.experiments.outputs import (
     atomic_write,
     check_writable,
-    interrupts_deferred,
     output_lock,
-    raise_pending_signal,
     remove_previous_outputs,
     report_interruption,
     save_log_npz,
-    signal_name,
     versions,
     write_json,
 )
+from coopdrake.experiments.pipeline import plan_command
 
 #: Exit codes of every command (143 after SIGTERM: INTERRUPTED_EXIT_CODES).
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -67,13 +69,15 @@ class CaseResult:
 
 
 def simulate_case(
-    scenario: Scenario, *, name: str, meshcat=None, progress=None
+    scenario: Scenario, *, name: str, meshcat=None, progress=None, stop=NEVER
 ) -> tuple[Stack, CaseResult]:
-    """Builds and simulates one case; returns the stack and its result.
+    """Builds and simulates one resolved case; returns the stack and its
+    result.
 
     Args:
         progress: called as progress(simulated_s, duration_s) every 0.1 s of
             simulated time.
+        stop: asked (``StopRequests.check``) every 0.1 s of simulated time.
     """
     kind = case_kind(scenario)
     stack = kind.build(scenario, meshcat=meshcat)
@@ -85,6 +89,7 @@ def simulate_case(
     start = time.perf_counter()
     for now in np.linspace(0.0, duration, max(2, int(duration / 0.1) + 1))[1:]:
         simulator.AdvanceTo(now)
+        stop.check()
         if progress is not None:
             progress(now, duration)
     wall = time.perf_counter() - start
@@ -97,7 +102,7 @@ def simulate_case(
 def summarize(kind: CaseKind, stack, log: dict, *, name: str, wall_seconds: float):
     """The summary of one case (see the module docstring)."""
     scenario = stack.scenario
-    windows = case_windows(scenario, log["time"])
+    windows = case_windows(scenario, log[signals.TIME])
     checks, fields = kind.evaluate(stack, log, windows)
     return {
         "name": name,
@@ -217,13 +222,15 @@ def _record_case(summary, stack, result, out_dir: Path, meshcat, *, first, plots
 
 
 def run_cases(
-    command: str, cases, out_dir: Path, *, html=True, plots=True, progress=None
-):
+    command: str, cases, out_dir: Path, *, html=True, plots=True, progress=None,
+    stop=NEVER,
+):  # fmt: skip
     """Runs (name, scenario) cases into out_dir; returns the run summary.
 
     The run summary has ``command``, ``versions``, ``cases`` (their
     summaries), ``files``, ``passed`` (every case passed), ``complete`` and
-    ``interrupted``. Ctrl-C or SIGTERM stops the run after writing what
+    ``interrupted``. A stop request (Ctrl-C or SIGTERM, ``stop``) ends the
+    run at the next 0.1 s of simulated time or finished case, keeping what
     finished (``interrupted: true``, ``signal``).
 
     Args:
@@ -254,17 +261,15 @@ def run_cases(
                 name=name,
                 meshcat=meshcat,
                 progress=progress(label) if progress else None,
+                stop=stop,
             )
-            with interrupts_deferred():
-                _record_case(
-                    summary, stack, result, out_dir, meshcat,
-                    first=index == 1, plots=plots,
-                )  # fmt: skip
-            raise_pending_signal()
-    except KeyboardInterrupt as interruption:
-        _save_summary(
-            summary, out_dir, interrupted=True, signal=signal_name(interruption)
-        )
+            _record_case(
+                summary, stack, result, out_dir, meshcat,
+                first=index == 1, plots=plots,
+            )  # fmt: skip
+            stop.check()
+    except Interrupted as interruption:
+        _save_summary(summary, out_dir, interrupted=True, signal=interruption.signal)
         return summary
     _save_summary(summary, out_dir, complete=True)
     return summary
@@ -290,9 +295,8 @@ def record_run(
     }
     if interrupted:
         summary["signal"] = interrupted
-    with interrupts_deferred():
-        _record_case(summary, stack, result, out_dir, None, first=True, plots=plots)
-        _save_summary(summary, out_dir, complete=interrupted is None)
+    _record_case(summary, stack, result, out_dir, None, first=True, plots=plots)
+    _save_summary(summary, out_dir, complete=interrupted is None)
     return summary
 
 
@@ -341,10 +345,10 @@ class Progress:
             self._next = simulated + max(1.0, duration / 4)
 
 
-def run_experiment(arguments) -> int:
+def run_experiment(arguments, stop=NEVER) -> int:
     """A simulating command from its parsed arguments: plan (exit 2 on bad
     input before anything is simulated), run, print; the exit code."""
-    cases = plan_cases(arguments)
+    cases = plan_command(arguments)
     check_writable(arguments.out)
     with output_lock(arguments.out, arguments.command):
         summary = run_cases(
@@ -354,6 +358,7 @@ def run_experiment(arguments) -> int:
             html=not arguments.no_html,
             plots=not arguments.no_plots,
             progress=Progress,
+            stop=stop,
         )
     if summary["cases"]:
         print(format_cases(summary["cases"]))

@@ -13,8 +13,10 @@ fingertip centers; forces in N, lengths in m.
 
 import numpy as np
 
+from coopdrake.diagrams import signals
 from coopdrake.diagrams.squeeze_stack import check_holdable
 from coopdrake.experiments.checks import Check, non_finite_count, position_errors
+from coopdrake.experiments.figures import pyplot, write_figure
 
 #: A fingertip presses on its face when its normal force exceeds this (N).
 CONTACT_FORCE_N = 0.5
@@ -22,7 +24,7 @@ CONTACT_FORCE_N = 0.5
 
 def slips(log: dict, normals_O, after) -> np.ndarray:
     """Slip (T, N) of each contact (m), from the first sample in ``after``."""
-    tips = log["contact.fingertip_positions"].reshape(len(log["time"]), -1, 3)
+    tips = log[signals.FINGERTIP_POSITIONS].reshape(len(log[signals.TIME]), -1, 3)
     start = int(np.argmax(after))
     drift = tips - tips[start]
     normals = np.asarray(normals_O)
@@ -34,8 +36,8 @@ def slips(log: dict, normals_O, after) -> np.ndarray:
 
 def friction_usage(log: dict, mu: float, after) -> np.ndarray:
     """Largest |f_t| / (mu f_n) of each contact while it presses (nan if never)."""
-    normal = log["contact.normal_forces"]
-    tangential = log["contact.tangential_forces"]
+    normal = log[signals.CONTACT_NORMAL_FORCES]
+    tangential = log[signals.CONTACT_TANGENTIAL_FORCES]
     pressing = (normal > CONTACT_FORCE_N) & after[:, None]
     usage = np.where(pressing, tangential / (mu * np.maximum(normal, 1e-12)), 0.0)
     return np.where(pressing.any(axis=0), usage.max(axis=0), np.nan)
@@ -47,13 +49,13 @@ def evaluate_squeeze_case(stack, log: dict, windows) -> tuple[list[Check], dict]
     contact = scenario.contact
     normals = cooperative.normals_O
     count = len(normals)
-    after_grasp = windows.stepped & (log["time"] >= contact.handover_s)
+    after_grasp = windows.stepped & (log[signals.TIME] >= contact.handover_s)
     slip = slips(log, normals, after_grasp)
     rest = windows.at_rest
-    allocated = log["allocated_forces"][rest].mean(axis=0).reshape(count, 3)
+    allocated = log[signals.ALLOCATED_FORCES][rest].mean(axis=0).reshape(count, 3)
     desired_normal = np.einsum("ij,ij->i", allocated, normals)
-    measured_normal = log["contact.normal_forces"][rest].mean(axis=0)
-    hold = log["hold_forces"][rest].mean(axis=0).reshape(count, 3)
+    measured_normal = log[signals.CONTACT_NORMAL_FORCES][rest].mean(axis=0)
+    hold = log[signals.HOLD_FORCES][rest].mean(axis=0).reshape(count, 3)
     usage = friction_usage(log, contact.mu, after_grasp)
     position_error = float(position_errors(log)[windows.stepped].max())
     checks = [
@@ -121,35 +123,33 @@ def _plot_slip(ax, times, slip_mm, limit_m: float) -> None:
 def plot_squeeze(result, path, stack) -> None:
     """Rows: desired vs measured normal force, friction usage with the 1.0
     line, slip (mm); one column per contact."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
+    plt = pyplot()
     log = result.log
     scenario = stack.scenario
     contact = scenario.contact
     normals = stack.cooperative.normals_O
     count = len(normals)
-    times = log["time"]
+    times = log[signals.TIME]
     stepped = times >= scenario.time_step * (1.0 - 1e-9)
     after = stepped & (times >= contact.handover_s)
-    allocated = log["allocated_forces"].reshape(len(times), count, 3)
+    allocated = log[signals.ALLOCATED_FORCES].reshape(len(times), count, 3)
     slip = slips(log, normals, after)
     figure, axes = plt.subplots(3, count, figsize=(5 * count, 8), sharex=True)
     for i in range(count):
         ax = axes[0, i]
         ax.plot(
-            times[stepped], log["contact.normal_forces"][stepped, i], label="measured"
+            times[stepped],
+            log[signals.CONTACT_NORMAL_FORCES][stepped, i],
+            label="measured",
         )
         ax.plot(times, allocated[:, i] @ normals[i], "--", label="allocated")
         ax.set_title(f"contact {i + 1}: normal force")
         ax.set_ylabel("f_n, along the face normal (N)")
         ax.legend(loc="best", fontsize=8)
-        normal = log["contact.normal_forces"][:, i]
+        normal = log[signals.CONTACT_NORMAL_FORCES][:, i]
         usage = np.where(
             normal > CONTACT_FORCE_N,
-            log["contact.tangential_forces"][:, i]
+            log[signals.CONTACT_TANGENTIAL_FORCES][:, i]
             / (contact.mu * np.maximum(normal, 1e-12)),
             np.nan,
         )
@@ -166,9 +166,7 @@ def plot_squeeze(result, path, stack) -> None:
         f"{result.name}: {contact.method}, hold margin {contact.hold_margin:g},"
         f" mu {contact.mu:g} (allocator {contact.believed_mu:g})"
     )
-    figure.tight_layout()
-    figure.savefig(path, dpi=110, format="png")
-    plt.close(figure)
+    write_figure(plt, figure, path, dpi=110)
 
 
 def squeeze_plots(stack, result) -> dict:

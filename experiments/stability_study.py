@@ -18,6 +18,7 @@ certificate finds a negative curvature, or a local check fails.
 """
 
 import dataclasses
+import functools
 import math
 import sys
 from pathlib import Path
@@ -32,10 +33,20 @@ from coopdrake.analysis.limit_ramps import (
     ramp_peak,
 )
 from coopdrake.analysis.stability import check_stability
+from coopdrake.diagrams import signals
 from coopdrake.diagrams.cooperative_plant import object_grasp_points, object_mass
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import Scenario, load_scenario
-from coopdrake.experiments.commands import capacity_drop_scenario
+from coopdrake.diagrams.scenario import (
+    DynamicNullSpace,
+    parse_scenario,
+    scenario_to_yaml,
+)
+from coopdrake.experiments.cluster import (
+    check_engine_arguments,
+    dask_map,
+    default_workers,
+)
+from coopdrake.experiments.flags import ENGINE_FLAGS, add_flags
+from coopdrake.experiments.interrupts import NEVER
 from coopdrake.experiments.outputs import (
     check_writable,
     output_lock,
@@ -43,13 +54,9 @@ from coopdrake.experiments.outputs import (
     write_json,
     write_text,
 )
+from coopdrake.experiments.pipeline import load_base, plan, resolve_case
 from coopdrake.experiments.runner import DEFAULT_OUT, EXIT_FAILED, EXIT_PASSED
-from coopdrake.experiments.sweep import (
-    _default_workers,
-    add_engine_arguments,
-    check_engine_arguments,
-    dask_map,
-)
+from coopdrake.experiments.settings import CaseScenario
 
 #: Gains of the study unless --gains says otherwise, N/s.
 DEFAULT_GAINS = (25.0, 100.0, 400.0)
@@ -62,16 +69,30 @@ AXES = ("f_x", "f_y", "f_z", "t_x", "t_y", "t_z")
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
 
 
-def ramp_case(base: Scenario) -> tuple[RampCase, float]:
-    """The scenario's capacity drop as a ramp case (its first limit change)
-    and the scenario's own gain K."""
-    scenario = resolve_scenario(capacity_drop_scenario(base))
-    dynamic = scenario.dynamic_allocation
+def dynamic_base(base: CaseScenario) -> CaseScenario:
+    """``base`` allocating with the dynamic allocator: its own
+    ``!DynamicNullSpace``, or one with its strategy's beta and lam."""
+    allocation = base.allocation
+    if isinstance(allocation, DynamicNullSpace):
+        return base
+    dynamic = DynamicNullSpace(
+        beta=getattr(allocation, "beta", None),
+        lam=list(getattr(allocation, "lam", [])),
+    )
+    return dataclasses.replace(base, allocation=dynamic)
+
+
+def ramp_case(base: CaseScenario) -> tuple[RampCase, float]:
+    """The scenario's capacity drop (``capacity-drop`` with the dynamic
+    allocator) as a ramp case (its first limit change) and the scenario's
+    own gain K."""
+    ((_, scenario),) = plan(dynamic_base(base), "capacity-drop")
+    dynamic = scenario.allocation
     limits = dynamic.limits
-    if not getattr(limits, "limit_changes", None):
+    if not limits.limit_changes:
         raise ValueError(
             "stability needs scripted limits with a limit change"
-            " (dynamic_allocation.limits: !ScriptedLimits)"
+            " (allocation.limits: !ScriptedLimits)"
         )
     change = limits.limit_changes[0]
     index = 6 * (change.arm - 1) + AXES.index(change.axis)
@@ -85,7 +106,7 @@ def ramp_case(base: Scenario) -> tuple[RampCase, float]:
     weight_O = R_WO.inverse().multiply(-object_mass(scenario) * GRAVITY_W)
     case = RampCase(
         p_OGs_O=object_grasp_points(scenario),
-        beta=tuple(scenario.beta),
+        beta=tuple(dynamic.beta),
         F_O=np.r_[weight_O, np.zeros(3)],
         initial_limits=initial,
         index=index,
@@ -131,16 +152,22 @@ def gain_task(case_json: dict, K: float, rates: list | None) -> dict:
     }
 
 
-def run_gains(case: RampCase, gains, rates, *, workers, scheduler, security):
+def run_gains(
+    case: RampCase, gains, rates, *, workers, scheduler, security, stop=NEVER
+):
     """gain_task of every gain: in this process with one worker, else on
-    Dask; in the order of ``gains``."""
+    Dask; in the order of ``gains``. ``stop`` is asked between gains."""
     tasks = {f"gain-{K:g}": (case_to_json(case), K, rates) for K in gains}
-    if (workers or _default_workers()) == 1 and scheduler is None:
-        return [gain_task(*arguments) for arguments in tasks.values()]
+    if (workers or default_workers()) == 1 and scheduler is None:
+        results = []
+        for arguments in tasks.values():
+            stop.check()
+            results.append(gain_task(*arguments))
+        return results
     results = {}
     for key, result, _ in dask_map(
-        gain_task, tasks, workers=workers or _default_workers(),
-        scheduler=scheduler, security=security,
+        gain_task, tasks, workers=workers or default_workers(),
+        scheduler=scheduler, security=security, stop=stop,
     ):  # fmt: skip
         if isinstance(result, Exception):
             raise result
@@ -187,29 +214,43 @@ def format_report(result: dict) -> str:
             f" relative Hessian eigenvalue {check['min_relative_eigenvalue']:.2e}"
             f" ({'holds' if check['holds'] else 'FAILS'})"
         )
-    carry = result.get("carry")
-    if carry is not None:
-        lines += [
-            "",
-            f"Carry: the limit falls at up to {carry['largest_fall_rate']:.1f} N/s in"
-            f" the {carry['reference_duration']:g} s carry (peak ratio"
-            f" {carry['reference_peak_ratio']:.3f}); shortest carry within (1 + eps)"
-            f" hbar: predicted {carry['predicted_shortest_s']:.2f} s, measured"
-            f" {carry['measured_shortest_s']:.2f} s (bisected to 5 %; measured /"
-            f" predicted {1.0 + carry['relative_error']:.3f},"
-            f" {'agrees' if carry['agrees'] else 'DISAGREES'} within 25 %).",
-        ]
+    if result.get("carry") is not None:
+        lines += ["", carry_report(result["carry"])]
     local = result["local"]
     lines += ["", f"Local checks at the final limits, K = {local['K']:g}:", "", "```"]
     lines += [local["report"], "```"]
     return "\n".join(lines) + "\n"
 
 
+def carry_report(carry: dict) -> str:
+    """The carry study in one paragraph."""
+    head = (
+        f"Carry: the limit falls at up to {carry['largest_fall_rate']:.1f} N/s in"
+        f" the {carry['reference_duration']:g} s carry (peak ratio"
+        f" {carry['reference_peak_ratio']:.3f}); "
+    )
+    verdict = "agrees" if carry["agrees"] else "DISAGREES"
+    if carry["predicted_shortest_s"] == 0.0:
+        check = carry["runs"][-1]
+        return head + (
+            "no carry speed overloads the arm (the bound: even an instant fall"
+            " keeps the allocation within (1 + eps) hbar); a carry of"
+            f" {check['duration']:.2f} s peaks at {check['peak_ratio']:.3f}"
+            f" ({verdict})."
+        )
+    return head + (
+        f"shortest carry within (1 + eps) hbar: predicted"
+        f" {carry['predicted_shortest_s']:.2f} s, measured"
+        f" {carry['measured_shortest_s']:.2f} s (bisected to 5 %; measured /"
+        f" predicted {1.0 + carry['relative_error']:.3f}, {verdict} within 25 %)."
+    )
+
+
 def plot_study(result: dict, path: Path) -> None:
     """Peak ratio against fall rate per K, the bounds as dashed lines."""
-    from coopdrake.experiments.sweep_plots import _pyplot, _save
+    from coopdrake.experiments.figures import pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     figure, ax = plt.subplots(figsize=(7.0, 4.2))
     for gain in result["gains"]:
         points = sorted(gain["points"], key=lambda point: point["rate"])
@@ -225,7 +266,7 @@ def plot_study(result: dict, path: Path) -> None:
     ax.set_title("Allocation against a falling limit; dashed: derived bounds")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    _save(plt, figure, path)
+    save_figure(plt, figure, path)
 
 
 # The carry: a limit that falls because the arm reaches out.
@@ -235,11 +276,11 @@ def plot_study(result: dict, path: Path) -> None:
 CARRY_TAIL_S = 0.5
 
 
-def carry_scenario_at(base: Scenario, duration: float) -> Scenario:
+def carry_scenario_at(base: CaseScenario, duration: float) -> CaseScenario:
     """``base``'s carry lasting ``duration`` s, the run ending CARRY_TAIL_S
-    after it."""
+    after it, resolved."""
     carry = base.carry
-    return resolve_scenario(
+    return resolve_case(
         dataclasses.replace(
             base,
             carry=dataclasses.replace(carry, duration=duration),
@@ -248,7 +289,7 @@ def carry_scenario_at(base: Scenario, duration: float) -> Scenario:
     )
 
 
-def carry_task(scenario_yaml: str, duration: float) -> dict:
+def carry_task(scenario_yaml: str, duration: float, stop=NEVER) -> dict:
     """One carry of ``duration`` s on the full stack (runs in a worker): the
     weakening arm's f_z entry k, its peak allocated |h_k| / hbar_k from the
     carry's start, and what the prediction needs from the run (the limit's
@@ -256,29 +297,31 @@ def carry_task(scenario_yaml: str, duration: float) -> dict:
     from coopdrake.experiments.checks import weakening_arm
     from coopdrake.experiments.runner import simulate_case
 
-    scenario = carry_scenario_at(load_scenario(data=scenario_yaml), duration)
-    _, result = simulate_case(scenario, name="carry")
+    base = parse_scenario(scenario_yaml, CaseScenario)  # validated when loaded
+    scenario = carry_scenario_at(base, duration)
+    _, result = simulate_case(scenario, name="carry", stop=stop)
     log, start = result.log, scenario.carry.start
-    arm = weakening_arm(log, log["time"] >= scenario.time_step)
+    arm = weakening_arm(log, log[signals.TIME] >= scenario.time_step)
     if arm is None:
         raise ValueError("no arm's f_z limit falls by a tenth in the carry")
     k = 6 * arm + 2
-    moving = log["time"] >= start - 1e-9
-    ratio = np.abs(log["arm_wrenches"][moving, k]) / log["wrench_limits"][moving, k]
+    moving = log[signals.TIME] >= start - 1e-9
+    h, limits = log[signals.ARM_WRENCHES], log[signals.WRENCH_LIMITS]
+    ratio = np.abs(h[moving, k]) / limits[moving, k]
     first = int(np.argmax(moving))
-    during = moving & (log["time"] <= start + duration + 1e-9)
+    during = moving & (log[signals.TIME] <= start + duration + 1e-9)
     return {
         "duration": duration,
         "index": k,
         "peak_ratio": float(ratio.max()),
-        "times": log["time"][during].tolist(),
-        "limits": log["wrench_limits"][during, k].tolist(),
-        "h_tilde_start": log["arm_wrenches"][first].tolist(),
-        "limits_start": log["wrench_limits"][first].tolist(),
+        "times": log[signals.TIME][during].tolist(),
+        "limits": limits[during, k].tolist(),
+        "h_tilde_start": h[first].tolist(),
+        "limits_start": limits[first].tolist(),
     }
 
 
-def predicted_shortest_carry(scenario: Scenario, run: dict) -> float:
+def predicted_shortest_carry(scenario: CaseScenario, run: dict) -> float:
     """The shortest carry duration (s) the bound allows, from one run's
     logged limit profile (``slowest_overload_stretch`` times its duration)."""
     from coopdrake.systems.dynamic_allocator import null_space_projector
@@ -287,8 +330,10 @@ def predicted_shortest_carry(scenario: Scenario, run: dict) -> float:
         slowest_overload_stretch,
     )
 
-    dynamic = scenario.dynamic_allocation
-    G_perp = null_space_projector(object_grasp_points(scenario), scenario.beta)
+    dynamic = scenario.allocation
+    G_perp = null_space_projector(
+        object_grasp_points(scenario), dynamic.beta, dynamic.lam or None
+    )
     M_kk, c, rho0 = ramp_coefficients(
         np.array(run["h_tilde_start"]), np.array(run["limits_start"]),
         run["index"], G_perp, dynamic.K, dynamic.epsilon,
@@ -299,11 +344,11 @@ def predicted_shortest_carry(scenario: Scenario, run: dict) -> float:
     return stretch * run["duration"]
 
 
-def measured_shortest_carry(scenario: Scenario, guess: float, run_carry) -> dict:
+def measured_shortest_carry(scenario: CaseScenario, guess: float, run_carry) -> dict:
     """The shortest carry duration (s) whose peak ratio stays within 1 + eps,
     bisected (geometrically) to 5 % from ``guess``; ``run_carry(duration)``
     returns carry_task's result."""
-    bound = 1.0 + scenario.dynamic_allocation.epsilon
+    bound = 1.0 + scenario.allocation.epsilon
     runs = []
 
     def tracks(duration):
@@ -326,35 +371,63 @@ def measured_shortest_carry(scenario: Scenario, guess: float, run_carry) -> dict
             "runs": peaks}  # fmt: skip
 
 
-def carry_study(base: Scenario) -> dict:
-    """The carry-speed consequence: predicted (from the logged fall of the
-    limit at the scenario's own duration) and measured shortest carry."""
-    if base.carry is None or base.dynamic_allocation is None:
+def check_carry_base(base: CaseScenario, where: str) -> None:
+    """Raises ValueError unless ``base`` has a carry and a DynamicNullSpace
+    strategy (``allocation: !DynamicNullSpace``, or the
+    ``dynamic_allocation`` block of earlier files)."""
+    if base.carry is None or not isinstance(base.allocation, DynamicNullSpace):
         raise ValueError(
-            "the carry scenario needs carry: and dynamic_allocation: blocks"
+            f"{where}: needs a carry: block and allocation: !DynamicNullSpace"
         )
-    from coopdrake.diagrams.scenario import scenario_to_yaml
 
+
+def carry_study(base: CaseScenario, stop=NEVER) -> dict:
+    """The carry-speed consequence: predicted (from the logged fall of the
+    limit at the scenario's own duration) and measured shortest carry
+    (``stop`` asked every 0.1 s of simulated time)."""
+    check_carry_base(base, "the carry scenario")
     text = scenario_to_yaml(base)
-    reference = carry_task(text, base.carry.duration)
-    scenario = resolve_scenario(base)
+    reference = carry_task(text, base.carry.duration, stop)
+    scenario = resolve_case(base)
     predicted = predicted_shortest_carry(scenario, reference)
-    found = measured_shortest_carry(
-        scenario, predicted, lambda duration: carry_task(text, duration)
-    )
-    error = found["shortest"] / predicted - 1.0
-    return {
+    result = {
         "reference_duration": base.carry.duration,
         "reference_peak_ratio": reference["peak_ratio"],
         "largest_fall_rate": float(
             -np.min(np.gradient(reference["limits"], reference["times"]))
         ),
         "predicted_shortest_s": predicted,
+    }
+    run_carry = functools.partial(carry_task, text, stop=stop)
+    if predicted == 0.0:
+        return result | unbounded_carry(scenario, run_carry)
+    found = measured_shortest_carry(scenario, predicted, run_carry)
+    error = found["shortest"] / predicted - 1.0
+    return result | {
         "measured_shortest_s": found["shortest"],
         "bracket_s": [found["fast"], found["slow"]],
         "relative_error": error,
         "agrees": abs(error) <= AGREEMENT,
         "runs": found["runs"],
+    }
+
+
+#: Where the bound says no carry speed overloads the arm, one carry this
+#: many times faster than the scenario's checks it.
+UNBOUNDED_CHECK_SPEEDUP = 4.0
+
+
+def unbounded_carry(scenario: CaseScenario, run_carry) -> dict:
+    """The measurement where the bound predicts no shortest carry: one carry
+    UNBOUNDED_CHECK_SPEEDUP times faster stays within (1 + eps) hbar."""
+    run = run_carry(scenario.carry.duration / UNBOUNDED_CHECK_SPEEDUP)
+    peak = {"duration": run["duration"], "peak_ratio": run["peak_ratio"]}
+    return {
+        "measured_shortest_s": None,
+        "bracket_s": [],
+        "relative_error": None,
+        "agrees": run["peak_ratio"] <= 1.0 + scenario.allocation.epsilon,
+        "runs": [peak],
     }
 
 
@@ -391,11 +464,6 @@ def add_stability_arguments(commands, *, formatter_class):
         formatter_class=formatter_class,
     )
     stability.add_argument(
-        "--scenario", type=Path, metavar="FILE",
-        help="scenario YAML file whose capacity drop is ramped (default: the"
-        " Sec. V beam, arm 2's f_z limit 40 -> 12 N)",
-    )  # fmt: skip
-    stability.add_argument(
         "--gains", type=float, nargs="+", metavar="K",
         help="allocator gains, N/s (default:"
         f" {' '.join(f'{gain:g}' for gain in DEFAULT_GAINS)})",
@@ -407,36 +475,39 @@ def add_stability_arguments(commands, *, formatter_class):
     )  # fmt: skip
     stability.add_argument(
         "--carry", type=Path, metavar="FILE",
-        help="also a carry scenario (carry: and dynamic_allocation: blocks)"
-        " whose limit falls as the arm reaches out: the shortest carry"
+        help="also a carry scenario (carry: and allocation: !DynamicNullSpace"
+        " blocks) whose limit falls as the arm reaches out: the shortest carry"
         " duration the bound predicts against the one found by bisection"
         " (default: none)",
     )  # fmt: skip
-    add_engine_arguments(stability, DEFAULT_OUT / "stability")
+    add_flags(
+        stability, "scenario",
+        *(flag for flag in ENGINE_FLAGS if flag != "resume"),
+        help={
+            "scenario": "scenario YAML file whose capacity drop is ramped"
+            " (default: the Sec. V beam, arm 2's f_z limit 40 -> 12 N)",
+        },
+        out=DEFAULT_OUT / "stability",
+    )  # fmt: skip
     return stability
 
 
-def run_stability_command(arguments) -> int:
+def run_stability_command(arguments, stop=NEVER) -> int:
     """The stability command: plan, run, report; the exit code."""
     security = check_engine_arguments(arguments)
     gains = check_numbers(arguments.gains, "--gains") or list(DEFAULT_GAINS)
     rates = check_numbers(arguments.rates, "--rates")
-    base = (
-        Scenario() if arguments.scenario is None else load_scenario(arguments.scenario)
-    )
-    case, scenario_K = ramp_case(base)
-    carry_base = None if arguments.carry is None else load_scenario(arguments.carry)
-    if carry_base is not None and (
-        carry_base.carry is None or carry_base.dynamic_allocation is None
-    ):
-        raise ValueError(
-            f"--carry {arguments.carry}: needs carry: and dynamic_allocation: blocks"
-        )
+    case, scenario_K = ramp_case(load_base(arguments.scenario))
+    carry_base = None
+    if arguments.carry is not None:
+        carry_base = load_base(arguments.carry)
+        check_carry_base(carry_base, f"--carry {arguments.carry}")
+        resolve_case(carry_base, where=f"--carry {arguments.carry}")
     check_writable(arguments.out)
     with output_lock(arguments.out, "stability"):
         gain_results = run_gains(
             case, gains, rates, workers=arguments.workers,
-            scheduler=arguments.scheduler, security=security,
+            scheduler=arguments.scheduler, security=security, stop=stop,
         )  # fmt: skip
         certificate = [
             hessian_certificate(arms, samples) for arms, samples in CERTIFICATE_SAMPLES
@@ -444,7 +515,7 @@ def run_stability_command(arguments) -> int:
         for check in certificate:
             check["holds"] = check["min_relative_eigenvalue"] >= -CERTIFICATE_TOLERANCE
         local = local_checks(case, scenario_K)
-        carry = None if carry_base is None else carry_study(carry_base)
+        carry = None if carry_base is None else carry_study(carry_base, stop)
         result = {
             "command": "stability",
             "versions": versions(),

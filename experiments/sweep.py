@@ -15,20 +15,23 @@ grid and random draws::
       impedance.nullspace_stiffness: {distribution: uniform, low: 5.0, high: 20.0}
       X_WO.translation: {distribution: normal, mean: [0.45, 0, 0.4], std: [0, 0.01, 0]}
 
-Dotted paths go through Scenario's fields and list indices
-(``arms.1.X_WA.translation``); an optional block that is absent (``carry``,
-``dynamic_allocation``) starts from its defaults. Every case is loaded back
-through ``load_scenario`` and resolved, so a value of the wrong type, a bad
-path or an invalid value makes the sweep file bad (exit 2) before anything
-runs.
+The file is read with Drake's ``yaml_load_typed`` into ``SweepFile`` (an
+unknown key or a wrong type is one line naming it); ``overrides`` and
+``grid`` map dotted paths to values, typed at their paths by the scenario's
+schema. Dotted paths go through the scenario's fields and list indices
+(``arms.1.X_WA.translation``); an optional block that is absent (``carry``)
+starts from its defaults. Every case is planned through the one pipeline
+(``experiments/pipeline.py``: the command's cases, then the overrides and
+the case's values, resolved once), so a value of the wrong type, a bad path
+or an invalid value makes the sweep file bad (exit 2) before anything runs.
 
-Engine: Dask distributed. Each task gets plain data (the resolved scenario
-as YAML text) and returns plain JSON (``run_case_task``); it builds its own
-diagram in the worker, so no Drake object crosses a process boundary. By
-default a LocalCluster of processes forked from a server that imports this
-module once (``_local_cluster``), one per core with one thread each;
-``scheduler`` sends the same tasks to an existing cluster (``dask scheduler``
-and ``dask worker ADDRESS``); ``workers=1`` runs in this process.
+Engine: Dask distributed (``experiments/cluster.py``). Each task gets plain
+data (the resolved scenario as YAML text) and returns plain JSON
+(``run_case_task``); it builds its own diagram in the worker, so no Drake
+object crosses a process boundary. By default a LocalCluster of one
+single-threaded process per core; ``scheduler`` sends the same tasks to an
+existing cluster (``dask scheduler`` and ``dask worker ADDRESS``);
+``workers=1`` runs in this process.
 
 Files in the output folder: ``cases/<id>.json`` (written atomically as each
 case finishes; with ``save_logs`` also ``cases/<id>.npz``, which on a cluster
@@ -37,14 +40,11 @@ needs a folder every worker can write), ``results.parquet`` and
 counts) and ``plots/``.
 """
 
-import csv
+import dataclasses
 import hashlib
-import io
 import itertools
 import json
-import logging
 import math
-import os
 import sys
 import time
 import traceback
@@ -54,41 +54,79 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from coopdrake.diagrams.config_yaml import read_file
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import (
-    Scenario,
-    load_scenario,
-    scenario_to_yaml,
-    with_overrides,
-    yaml_error_message,
+from coopdrake.diagrams.config_yaml import (
+    check_keys,
+    load_typed,
+    mapping_pop,
+    read_file,
+    to_text,
 )
-from coopdrake.experiments.checks import check_sampling
-from coopdrake.experiments.commands import EXPERIMENTS
-from coopdrake.experiments.outputs import (
+from coopdrake.diagrams.scenario import scenario_to_yaml, yaml_error_message
+from coopdrake.experiments.cluster import (
+    check_engine_arguments,
+    dask_map,
+    default_workers,
+)
+from coopdrake.experiments.flags import ENGINE_FLAGS, add_flags
+from coopdrake.experiments.interrupts import (
     INTERRUPTED_EXIT_CODES,
-    atomic_write,
+    NEVER,
+    Interrupted,
+)
+from coopdrake.experiments.outputs import (
     check_writable,
     output_lock,
-    raise_pending_signal,
     report_interruption,
     save_log_npz,
-    signal_name,
     versions,
     write_json,
-    write_text,
 )
+from coopdrake.experiments.pipeline import case_from_yaml, load_base, plan
 from coopdrake.experiments.runner import (
     DEFAULT_OUT,
     EXIT_FAILED,
     EXIT_PASSED,
     simulate_case,
 )
+from coopdrake.experiments.tables import write_tables
 
 #: Commands a sweep can run: those that make one case from a scenario.
 SWEEP_COMMANDS = ("hold", "carry", "carry-beam", "capacity-drop")
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
-SWEEP_KEYS = {"command", "scenario", "overrides", "grid", "samples", "seed", "random"}
+
+
+@dataclass
+class RandomDraw:
+    """One random path's distribution: ``uniform`` (``low``, ``high``) or
+    ``normal`` (``mean``, ``std``), scalars or lists (broadcast together)."""
+
+    distribution: str = ""
+    low: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    high: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mean: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    std: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+@dataclass
+class SweepFile:
+    """A sweep file's typed keys (``overrides`` and ``grid`` beside them map
+    dotted scenario paths to values, ``PATH_KEYS``)."""
+
+    # hold, carry, carry-beam or capacity-drop.
+    command: str = ""
+    # The base scenario file, relative to the sweep file; empty: Sec. V.
+    scenario: str = ""
+    # Random draws per grid point (0: none), and their seed.
+    samples: int = 0
+    seed: int = 0
+    # Dotted path -> its distribution.
+    random: dict[str, RandomDraw] = field(default_factory=dict)
+
+
+#: The keys whose values are dotted scenario paths to values, typed at their
+#: paths by the scenario's schema: applied to every case, and the grid.
+PATH_KEYS = ("overrides", "grid")
+SWEEP_KEYS = (*(f.name for f in dataclasses.fields(SweepFile)), *PATH_KEYS)
 
 
 @dataclass
@@ -130,27 +168,29 @@ def _plain(value):
     return value
 
 
-def draw(distribution: dict, rng: np.random.Generator, path: str):
-    """One draw of ``{distribution: uniform|normal, ...}`` (scalars or lists)."""
-    kind = distribution.get("distribution")
+def draw(distribution: RandomDraw, rng: np.random.Generator, path: str):
+    """One draw of a RandomDraw (scalars or lists, as given)."""
+    kind = distribution.distribution
     if kind not in DISTRIBUTIONS:
         raise ValueError(
-            f"random.{path}: distribution must be one of"
+            f"random.{path}.distribution must be one of"
             f" {', '.join(DISTRIBUTIONS)}, got {kind!r}"
         )
     names = DISTRIBUTIONS[kind]
-    extra = set(distribution) - {"distribution", *names}
-    if extra or any(name not in distribution for name in names):
+    given = [n for n in ("low", "high", "mean", "std") if getattr(distribution, n).size]
+    if sorted(given) != sorted(names):
         raise ValueError(
             f"random.{path}: a {kind} distribution takes exactly {' and '.join(names)}"
         )
+    first, second = (getattr(distribution, name) for name in names)
     try:
-        first, second = (np.asarray(distribution[n], dtype=float) for n in names)
         np.broadcast(first, second)
-    except (TypeError, ValueError) as error:
+    except ValueError as error:
         raise ValueError(
-            f"random.{path}: {' and '.join(names)} must be numbers"
+            f"random.{path}: {' and '.join(names)} must have the same length"
         ) from error
+    if not (np.isfinite(first).all() and np.isfinite(second).all()):
+        raise ValueError(f"random.{path}: {' and '.join(names)} must be finite")
     if kind == "uniform":
         if np.any(second < first):
             raise ValueError(f"random.{path}: high must be >= low")
@@ -191,10 +231,10 @@ def load_sweep(path: Path, *, max_cases: int = DEFAULT_MAX_CASES, progress=None)
     """
     path = Path(path)
     try:
-        text, _ = read_file(path)
-        data = yaml.safe_load(text)
+        text, node = read_file(path)
+        sweep_file, paths = read_sweep_file(node)
         return _expand(
-            _checked_sweep(data), text, path.resolve().parent, max_cases, progress
+            sweep_file, paths, text, path.resolve().parent, max_cases, progress
         )
     except yaml.YAMLError as error:
         message = yaml_error_message(error)
@@ -205,104 +245,102 @@ def load_sweep(path: Path, *, max_cases: int = DEFAULT_MAX_CASES, progress=None)
         ) from error
 
 
-def _checked_sweep(data) -> dict:
-    """The sweep file's keys, checked, with their defaults."""
-    if not isinstance(data, dict):
-        raise ValueError("must be a mapping of command, scenario, grid, ...")
-    unknown = set(data) - SWEEP_KEYS
-    if unknown:
-        raise ValueError(
-            f"unknown keys {sorted(unknown)} (known: {sorted(SWEEP_KEYS)})"
-        )
-    if data.get("command") not in SWEEP_COMMANDS:
+def path_mappings(node, keys, where: str = "") -> dict:
+    """The mappings of dotted paths under each of ``keys``, removed from
+    ``node`` (at ``where``; for ``load_typed`` of the rest), as plain data
+    ({} when absent)."""
+    mappings = {}
+    for key in keys:
+        value = mapping_pop(node, key)
+        plain = {} if value is None else yaml.safe_load(to_text(value))
+        if plain is None:
+            plain = {}
+        if not isinstance(plain, dict):
+            path = f"{where}.{key}" if where else key
+            raise ValueError(f"{path} must map dotted paths to values")
+        mappings[key] = {str(path): item for path, item in plain.items()}
+    return mappings
+
+
+def read_sweep_file(node) -> tuple[SweepFile, dict]:
+    """The typed SweepFile of a composed sweep file and its path mappings
+    (``PATH_KEYS``), checked."""
+    check_keys(node, SWEEP_KEYS)
+    paths = path_mappings(node, PATH_KEYS)
+    sweep_file = load_typed(SweepFile, node)
+    if sweep_file.command not in SWEEP_COMMANDS:
         raise ValueError(
             f"command must be one of {', '.join(SWEEP_COMMANDS)}, got"
-            f" {data.get('command')!r}"
+            f" {sweep_file.command!r}"
         )
-    checked = {"samples": 0, "seed": 0, **data}
-    for name in ("overrides", "grid", "random"):
-        checked[name] = data.get(name) or {}
-        if not isinstance(checked[name], dict):
-            raise ValueError(f"{name} must map dotted paths to values")
     for name in ("samples", "seed"):
-        value = checked[name]
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+        value = getattr(sweep_file, name)
+        if value < 0:
             raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
-    if checked["random"] and checked["samples"] == 0:
+    if sweep_file.random and sweep_file.samples == 0:
         raise ValueError("random draws need samples >= 1")
-    for grid_path, values in checked["grid"].items():
+    for grid_path, values in paths["grid"].items():
         if not (isinstance(values, list) and values):
             raise ValueError(f"grid.{grid_path} must be a non-empty list of values")
-    return checked
+    return sweep_file, paths
 
 
-def case_count(data: dict) -> int:
-    """How many cases a checked sweep file makes: the grid's product times
-    the draws per grid point."""
-    return math.prod(len(values) for values in data["grid"].values()) * max(
-        data["samples"], 1
+def case_count(sweep_file: SweepFile, grid: dict) -> int:
+    """How many cases a sweep file makes: the grid's product times the
+    draws per grid point."""
+    return math.prod(len(values) for values in grid.values()) * max(
+        sweep_file.samples, 1
     )
 
 
-def _expand(data: dict, text: str, folder: Path, max_cases: int, progress) -> Sweep:
-    count = case_count(data)
+def _expand(sweep_file, paths, text, folder, max_cases, progress) -> Sweep:
+    grid, overrides = paths["grid"], paths["overrides"]
+    count = case_count(sweep_file, grid)
     if count > max_cases:
         raise ValueError(
             f"the sweep has {count:,} cases, more than --max-cases {max_cases:,}"
         )
     if progress is not None:
         progress(count)
-    command, grid, random = data["command"], data["grid"], data["random"]
-    base = Scenario()
-    if "scenario" in data:
-        base = load_scenario(folder / str(data["scenario"]))
-    (_, base), *more = EXPERIMENTS[command].cases(base, None)
-    if more:
-        raise ValueError(f"command {command} makes {len(more) + 1} cases")
-    base = with_values(base, data["overrides"], "overrides")
-    sweep = Sweep(command, text, list(grid), list(random))
+    command = sweep_file.command
+    base = load_base(folder / sweep_file.scenario if sweep_file.scenario else None)
+    sweep = Sweep(command, text, list(grid), list(sweep_file.random))
     known = {}
     points = itertools.product(*grid.values()) if grid else [()]
     for point_index, point in enumerate(points):
-        for sample in range(max(data["samples"], 1)):
-            case_seed = derived_seed(data["seed"], point_index, sample)
+        for sample in range(max(sweep_file.samples, 1)):
+            case_seed = derived_seed(sweep_file.seed, point_index, sample)
             values = dict(zip(grid, point, strict=True))
-            values |= _draws(random, np.random.default_rng(case_seed))
+            values |= _draws(sweep_file.random, np.random.default_rng(case_seed))
             where = f"case {len(sweep.cases) + 1} ({_describe(values)})"
-            scenario = with_values(base, values, where)
-            add_case(sweep, scenario, values, case_seed, where, known=known)
+            cases = plan(base, command, every=overrides | values, where=where)
+            if len(cases) != 1:
+                raise ValueError(f"command {command} makes {len(cases)} cases")
+            add_case(sweep, cases[0][1], values, case_seed, where, known=known)
     return sweep
 
 
 def _draws(random: dict, rng: np.random.Generator) -> dict:
-    """One draw of each random path (path -> distribution)."""
-    values = {}
-    for random_path, distribution in random.items():
-        if not isinstance(distribution, dict):
-            raise ValueError(f"random.{random_path} must be a mapping")
-        values[random_path] = draw(distribution, rng, random_path)
-    return values
+    """One draw of each random path (path -> RandomDraw)."""
+    return {
+        path: draw(distribution, rng, path) for path, distribution in random.items()
+    }
 
 
 def add_case(
-    sweep: Sweep, scenario: Scenario, values: dict, seed: int, where: str, *,
+    sweep: Sweep, scenario, values: dict, seed: int, where: str, *,
     known: dict | None = None,
 ) -> None:  # fmt: skip
-    """Resolves ``scenario`` and appends it to the sweep as a SweepCase.
+    """Appends a resolved ``scenario`` to the sweep as a SweepCase.
 
     Args:
         known: case id -> case number of the cases added so far (kept up to
             date here; None: looked up in ``sweep.cases``).
 
     Raises:
-        ValueError: naming ``where`` when the scenario does not resolve or
-            repeats an earlier case.
+        ValueError: naming ``where`` when the scenario repeats an earlier
+            case.
     """
-    try:
-        scenario = resolve_scenario(scenario)
-        check_sampling(scenario)
-    except ValueError as error:
-        raise ValueError(f"{where}: {error}") from error
     scenario_yaml = scenario_to_yaml(scenario)
     case_id = case_id_of(sweep.command, scenario_yaml)
     if known is None:
@@ -317,33 +355,26 @@ def _describe(values: dict) -> str:
     return ", ".join(f"{key} = {json.dumps(value)}" for key, value in values.items())
 
 
-def with_values(base: Scenario, values: dict, where: str) -> Scenario:
-    """The base scenario with ``values`` (dotted path -> value) layered on
-    it (``with_overrides``), type-checked and validated."""
-    try:
-        return with_overrides(base, values)
-    except (RuntimeError, TypeError, ValueError) as error:
-        message = " ".join(str(error).split())
-        raise ValueError(f"{where}: {_describe(values)}: {message}") from error
-
-
 # The task: plain data in, plain JSON out.
 
 
 def run_case_task(
-    scenario_yaml: str, case_id: str, log_path: str | None = None, measure=None
-) -> dict:
-    """Builds and simulates one case from its scenario text; returns JSON
-    (with ``measure``, see ``Sweep``, its metrics in the summary).
+    scenario_yaml: str, case_id: str, log_path: str | None = None, measure=None,
+    stop=NEVER,
+) -> dict:  # fmt: skip
+    """Builds and simulates one resolved case from its scenario text;
+    returns JSON (with ``measure``, see ``Sweep``, its metrics in the
+    summary).
 
-    Runs in a Dask worker or in-process. Never raises for a case that fails:
-    the error is returned as ``error`` (its type and message) with the
-    traceback's last line, so the sweep goes on.
+    Runs in a Dask worker or in-process (``stop``: asked every 0.1 s of
+    simulated time there). Never raises for a case that fails: the error is
+    returned as ``error`` (its type and message) with the traceback's last
+    line, so the sweep goes on.
     """
     start = time.perf_counter()
     try:
-        scenario = load_scenario(data=scenario_yaml)
-        stack, result = simulate_case(scenario, name=case_id)
+        scenario = case_from_yaml(scenario_yaml)
+        stack, result = simulate_case(scenario, name=case_id, stop=stop)
         if measure is not None:
             result.summary["metrics"] = measure(stack, result)
         if log_path is not None:
@@ -383,53 +414,6 @@ def case_record(case: SweepCase, outcome: dict, attempts: int = 1) -> dict:
     }
 
 
-#: Dask settings of every sweep: a worker that dies takes its task along
-#: once, the second death fails the task (recorded), instead of Dask's
-#: default of three; no HTTP routes (Dask always opens an HTTP listener: it
-#: answers 404 to everything, /health and /metrics included).
-DASK_CONFIG = {
-    "distributed.scheduler.allowed-failures": 1,
-    "distributed.scheduler.http.routes": [],
-    "distributed.worker.http.routes": [],
-    "distributed.worker.multiprocessing-method": "forkserver",
-}
-
-
-def _local_cluster(workers: int):
-    """Worker processes forked from a server that has this module (and so
-    drake) imported (DASK_CONFIG's multiprocessing method), one thread each,
-    every listener on 127.0.0.1 (a random port; nothing on Dask's 8787).
-
-    Spawned workers would each import drake and scipy first (about 1.5 s of
-    CPU each); the fork server imports them once per process that starts
-    clusters, and a worker that died is forked again at once.
-    """
-    import multiprocessing
-
-    from dask.distributed import LocalCluster
-    from distributed.utils import get_mp_context
-
-    get_mp_context()  # sets Dask's own preload list once, which this replaces
-    multiprocessing.get_context("forkserver").set_forkserver_preload(
-        ["distributed", __name__]
-    )
-    return LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-        silence_logs=logging.ERROR,
-    )
-
-
-def _task_attempts(dask_scheduler, key: str) -> int:
-    """Runs on the scheduler: 1 + how often a worker died running ``key``."""
-    task = dask_scheduler.tasks.get(key)
-    return 1 + (task.suspicious if task is not None else 0)
-
-
 def _failed_outcome(case, error) -> dict:
     return {
         "case_id": case.case_id,
@@ -439,79 +423,41 @@ def _failed_outcome(case, error) -> dict:
     }
 
 
-def dask_map(function, tasks: dict, *, workers: int, scheduler: str | None, security):
-    """Runs function(*arguments) for each key -> arguments of ``tasks`` on a
-    local cluster of ``workers`` processes (or the ``scheduler``'s cluster);
-    yields (key, result, attempts) as they finish (an exception raised in
-    the task, e.g. KilledWorker, as the result); cancels them on exit."""
-    import dask
-    from dask.distributed import Client, as_completed
-
-    with dask.config.set(DASK_CONFIG):
-        cluster = _local_cluster(workers) if scheduler is None else None
-        client = Client(
-            cluster if cluster is not None else scheduler, security=security
-        )
-    try:
-        futures = {
-            client.submit(function, *arguments, key=key, pure=False): key
-            for key, arguments in tasks.items()
-        }
-        try:
-            for future in as_completed(futures):
-                attempts = client.run_on_scheduler(_task_attempts, key=future.key)
-                try:
-                    result = future.result()
-                except Exception as error:  # noqa: BLE001 - e.g. KilledWorker
-                    result = error
-                yield futures[future], result, attempts
-        finally:
-            client.cancel(list(futures))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-
-
-def _dask_results(cases, tasks, *, workers: int, scheduler: str | None, security):
+def _dask_results(cases, tasks, *, workers, scheduler, security, stop):
     """Yields (case, outcome, attempts) as the cases' tasks finish."""
     by_key = {f"case-{case.case_id}": case for case in cases}
     keyed = dict(zip(by_key, tasks, strict=True))
     for key, result, attempts in dask_map(
-        run_case_task, keyed, workers=workers, scheduler=scheduler, security=security
-    ):
+        run_case_task, keyed, workers=workers, scheduler=scheduler,
+        security=security, stop=stop,
+    ):  # fmt: skip
         case = by_key[key]
         if isinstance(result, Exception):
             result = _failed_outcome(case, result)
         yield case, result, attempts
 
 
-def _serial_results(todo, tasks):
+def _serial_results(todo, tasks, stop):
     """(case, outcome, attempts) of each case, run here one after another."""
     for case, task in zip(todo, tasks, strict=True):
-        yield case, run_case_task(*task), 1
+        yield case, run_case_task(*task, stop=stop), 1
 
 
 def run_sweep(
-    sweep: Sweep,
-    out_dir: Path,
-    *,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    security=None,
-    resume: bool = False,
-    save_logs: bool = False,
-    finish=None,
-) -> dict:
+    sweep: Sweep, out_dir: Path, *, workers: int | None = None,
+    scheduler: str | None = None, security=None, resume: bool = False,
+    save_logs: bool = False, finish=None, stop=NEVER,
+) -> dict:  # fmt: skip
     """Runs the sweep's cases into out_dir; returns the sweep summary.
 
     ``finish(sweep, out_dir, interrupted)`` writes the tables and plots from
     cases/ and returns the summary (default: ``finish_sweep``).
 
     With ``resume``, cases that already have ``cases/<id>.json`` are kept and
-    not run again. Ctrl-C (or SIGTERM) stops scheduling, keeps every
-    finished case and returns with ``interrupted: true``. ``security``: a
-    ``distributed.Security`` for ``scheduler`` (None: Dask's configuration).
+    not run again. A stop request (``stop``: Ctrl-C or SIGTERM) stops
+    scheduling, keeps every finished case and returns with ``interrupted:
+    true``. ``security``: a ``distributed.Security`` for ``scheduler``
+    (None: Dask's configuration).
     """
     from tqdm import tqdm
 
@@ -526,25 +472,26 @@ def run_sweep(
         )
         for case in todo
     ]
-    workers = workers or _default_workers()
+    workers = workers or default_workers()
     interrupted, failed = None, 0
     bar = tqdm(total=len(todo), file=sys.stderr, unit="case", desc="sweep")
     try:
         if workers == 1 and scheduler is None:
-            results = _serial_results(todo, tasks)
+            results = _serial_results(todo, tasks, stop)
         else:
             results = _dask_results(
-                todo, tasks, workers=workers, scheduler=scheduler, security=security
-            )
+                todo, tasks, workers=workers, scheduler=scheduler,
+                security=security, stop=stop,
+            )  # fmt: skip
         for case, outcome, attempts in results:
             record = case_record(case, outcome, attempts)
             write_json(cases_dir / f"{case.case_id}.json", record)
             failed += not record["passed"]
             bar.set_postfix(checks_failed=failed)
             bar.update()
-            raise_pending_signal()
-    except KeyboardInterrupt as interruption:
-        interrupted = signal_name(interruption)
+            stop.check()
+    except Interrupted as interruption:
+        interrupted = interruption.signal
     finally:
         bar.close()
     if finish is None:
@@ -569,10 +516,6 @@ def _cases_to_run(sweep: Sweep, cases_dir: Path, *, resume: bool) -> list:
         for suffix in (".json", ".npz"):
             (cases_dir / f"{case.case_id}{suffix}").unlink(missing_ok=True)
     return list(sweep.cases)
-
-
-def _default_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)))
 
 
 def finished_records(sweep: Sweep, out_dir: Path) -> list[dict]:
@@ -646,37 +589,6 @@ def result_rows(sweep: Sweep, records: list[dict]) -> list[dict]:
     return rows
 
 
-def write_tables(rows: list[dict], out_dir: Path, *, name: str = "results") -> None:
-    """<name>.parquet and <name>.csv (lists as JSON text in the CSV)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    columns = list(rows[0]) if rows else ["case_id", "passed", "wall_seconds", "error"]
-    try:
-        table = (
-            pa.Table.from_pylist(rows) if rows else pa.table({c: [] for c in columns})
-        )
-    except (pa.ArrowInvalid, pa.ArrowTypeError):  # values of mixed types
-        table = pa.Table.from_pylist(
-            [
-                {k: json.dumps(v) if isinstance(v, list) else v for k, v in r.items()}
-                for r in rows
-            ]
-        )
-    atomic_write(out_dir / f"{name}.parquet", lambda path: pq.write_table(table, path))
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=columns)
-    writer.writeheader()
-    for row in rows:
-        writer.writerow(
-            {
-                k: json.dumps(v) if isinstance(v, list | dict) else v
-                for k, v in row.items()
-            }
-        )
-    write_text(out_dir / f"{name}.csv", text.getvalue())
-
-
 def exit_code(summary: dict) -> int:
     """0 every case passed, 1 some failed or raised, 130/143 interrupted."""
     if summary["interrupted"]:
@@ -684,70 +596,7 @@ def exit_code(summary: dict) -> int:
     return EXIT_PASSED if summary["passed"] else EXIT_FAILED
 
 
-# The commands that run on the sweep engine.
-
-
-def add_engine_arguments(command, out: Path) -> None:
-    """--out, --workers, --scheduler and --resume of the commands that sweep."""
-    command.add_argument(
-        "--out", type=Path, default=out, metavar="DIR", help="output folder"
-    )
-    command.add_argument(
-        "--workers",
-        type=int,
-        metavar="N",
-        help="local worker processes (default: one per core; 1: in this"
-        " process, without Dask)",
-    )
-    command.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="an existing Dask scheduler, e.g. tcp://HOST:8786 (default: a"
-        " local cluster)",
-    )
-    command.add_argument(
-        "--resume", action="store_true", help="run only the cases with no result"
-    )
-    command.add_argument(
-        "--no-plots", action="store_true", help="write no plots (.png)"
-    )
-    for flag, what in (
-        ("--tls-ca-file", "the certificate authority that signed the scheduler's"),
-        ("--tls-cert", "this client's certificate"),
-        ("--tls-key", "this client's private key"),
-    ):
-        command.add_argument(
-            flag,
-            type=Path,
-            metavar="FILE",
-            help=f"with --scheduler tls://...: {what} (default: Dask's"
-            " configuration, distributed.comm.tls)",
-        )
-
-
-def dask_security(arguments):
-    """A ``distributed.Security`` from the --tls-* options, or None (Dask's
-    own configuration then applies)."""
-    files = (arguments.tls_ca_file, arguments.tls_cert, arguments.tls_key)
-    if not any(files):
-        return None
-    if not (arguments.scheduler or "").startswith("tls://"):
-        raise ValueError(
-            "--tls-ca-file, --tls-cert and --tls-key need --scheduler tls://"
-        )
-    if not all(files):
-        raise ValueError("--tls-ca-file, --tls-cert and --tls-key go together")
-    for path in files:
-        if not path.is_file():
-            raise ValueError(f"TLS file {path}: no such file")
-    from distributed import Security
-
-    return Security(
-        tls_ca_file=str(arguments.tls_ca_file),
-        tls_client_cert=str(arguments.tls_cert),
-        tls_client_key=str(arguments.tls_key),
-        require_encryption=True,
-    )
+# The command.
 
 
 def add_sweep_arguments(commands, *, formatter_class):
@@ -760,7 +609,7 @@ def add_sweep_arguments(commands, *, formatter_class):
         formatter_class=formatter_class,
     )
     sweep.add_argument("file", type=Path, metavar="SWEEP.yaml", help="sweep file")
-    add_engine_arguments(sweep, DEFAULT_OUT / "sweep")
+    add_flags(sweep, *ENGINE_FLAGS, out=DEFAULT_OUT / "sweep")
     sweep.add_argument(
         "--save-logs", action="store_true", help="also write cases/<id>.npz"
     )
@@ -772,15 +621,6 @@ def add_sweep_arguments(commands, *, formatter_class):
         help="refuse a sweep of more cases",
     )
     return sweep
-
-
-def check_engine_arguments(arguments):
-    """Checks --workers and --scheduler; returns the Dask security to use."""
-    if arguments.workers is not None and arguments.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {arguments.workers}")
-    if arguments.workers is not None and arguments.scheduler is not None:
-        raise ValueError("--workers and --scheduler exclude each other")
-    return dask_security(arguments)
 
 
 def report_sweep(summary: dict, out: Path) -> int:
@@ -809,7 +649,7 @@ def _announce(count: int) -> None:
     print(f"planning {count:,} cases", flush=True)
 
 
-def run_sweep_command(arguments) -> int:
+def run_sweep_command(arguments, stop=NEVER) -> int:
     """The sweep command: load, run, report; the exit code."""
     security = check_engine_arguments(arguments)
     if arguments.max_cases < 1:
@@ -828,5 +668,6 @@ def run_sweep_command(arguments) -> int:
             resume=arguments.resume,
             save_logs=arguments.save_logs,
             finish=finish_without_plots if arguments.no_plots else None,
+            stop=stop,
         )
     return report_sweep(summary, arguments.out)

@@ -9,7 +9,7 @@ of each grid point. Units: N and N·m.
 import json
 from pathlib import Path
 
-from coopdrake.experiments.outputs import atomic_write
+from coopdrake.experiments.figures import pyplot, save_figure
 
 AXES = ((2, "f_z error (N)"), (3, "t_x error (N·m)"))
 
@@ -26,24 +26,6 @@ def _label(value) -> str:
     if isinstance(value, int | float) and not isinstance(value, bool):
         return f"{value:g}"
     return value if isinstance(value, str) else json.dumps(value)
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
-    return plt
-
-
-def _save(plt, figure, path: Path) -> Path:
-    figure.tight_layout()
-    atomic_write(
-        path, lambda temporary: figure.savefig(temporary, dpi=100, format="png")
-    )
-    plt.close(figure)
-    return path
 
 
 def plot_sweep(sweep, records: list[dict], folder: Path) -> list[Path]:
@@ -64,7 +46,7 @@ def plot_sweep(sweep, records: list[dict], folder: Path) -> list[Path]:
 
 def _plot_grid_path(sweep, finished, errors, path: str, folder: Path) -> Path:
     """Every case's errors against the value of grid parameter ``path``."""
-    plt = _pyplot()
+    plt = pyplot()
     arms = list(errors[0])
     labels = list(dict.fromkeys(_label(r["values"][path]) for r in finished))
     figure, axes = plt.subplots(
@@ -82,12 +64,12 @@ def _plot_grid_path(sweep, finished, errors, path: str, folder: Path) -> Path:
             ax.grid(True, alpha=0.3)
             ax.set_xlabel(path)
     figure.suptitle(f"{sweep.command} sweep: measured - desired at rest vs {path}")
-    return _save(plt, figure, folder / f"grid_{path.replace('.', '_')}.png")
+    return save_figure(plt, figure, folder / f"grid_{path.replace('.', '_')}.png")
 
 
 def _plot_random_draws(sweep, finished, errors, folder: Path) -> Path:
     """Box plots of the errors over the random draws of each grid point."""
-    plt = _pyplot()
+    plt = pyplot()
     arms = list(errors[0])
     groups = {}
     for record, error in zip(finished, errors, strict=True):
@@ -109,4 +91,4 @@ def _plot_random_draws(sweep, finished, errors, folder: Path) -> Path:
     figure.suptitle(
         f"{sweep.command} sweep: random draws ({', '.join(sweep.random_paths)})"
     )
-    return _save(plt, figure, folder / "random_draws.png")
+    return save_figure(plt, figure, folder / "random_draws.png")

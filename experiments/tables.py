@@ -1,4 +1,11 @@
-"""Plain-text tables of case summaries, as the commands print them."""
+"""Tables of results: the case summaries as the commands print them, and
+the rows of a sweep or study as Parquet and CSV files."""
+
+import csv
+import io
+import json
+
+from coopdrake.experiments.outputs import atomic_write, write_text
 
 
 def format_welded_table(cases: list[dict]) -> str:
@@ -54,3 +61,36 @@ def format_contact_table(cases: list[dict]) -> str:
                 )
             )
     return "\n".join(lines)
+
+
+def write_tables(rows: list[dict], out_dir, *, name: str = "results") -> None:
+    """<name>.parquet and <name>.csv of ``rows`` (lists and mappings as JSON
+    text in the CSV; in the Parquet file too where the column's values are
+    of mixed types)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    columns = list(rows[0]) if rows else ["case_id", "passed", "wall_seconds", "error"]
+    try:
+        table = (
+            pa.Table.from_pylist(rows) if rows else pa.table({c: [] for c in columns})
+        )
+    except (pa.ArrowInvalid, pa.ArrowTypeError):  # values of mixed types
+        table = pa.Table.from_pylist(
+            [
+                {k: json.dumps(v) if isinstance(v, list) else v for k, v in r.items()}
+                for r in rows
+            ]
+        )
+    atomic_write(out_dir / f"{name}.parquet", lambda path: pq.write_table(table, path))
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=columns)
+    writer.writeheader()
+    for row in rows:
+        writer.writerow(
+            {
+                k: json.dumps(v) if isinstance(v, list | dict) else v
+                for k, v in row.items()
+            }
+        )
+    write_text(out_dir / f"{name}.csv", text.getvalue())

@@ -9,12 +9,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from coopdrake.systems.argument_checks import as_points
 from coopdrake.systems.contact_forces import (
     HoldForceSolver,
     check_contacts,
 )
 from coopdrake.systems.grasp import point_contact_grasp_matrix
-from coopdrake.systems.validation import as_points
 
 #: |W f_m - F_O| (N, N·m) above which the moving part cannot realise F_O.
 WRENCH_RESIDUAL_TOLERANCE = 1e-6
@@ -27,13 +27,13 @@ class ContactForceAllocator(LeafSystem):
 
         name: ContactForceAllocator
         input_ports:
-        - desired_object_wrench
+        - object_wrench
         output_ports:
         - contact_forces
         - hold_forces
         - feasible
 
-    - ``desired_object_wrench`` (6): F_O = (f; t) the contacts must produce
+    - ``object_wrench`` (6): F_O = (f; t) the contacts must produce
       about O, expressed in O, N and N·m.
     - ``contact_forces`` (3N): f_i = f_i^m + S f_i^h, expressed in O, N:
       f^m = W^+ F_O (precomputed pseudo-inverse), f^h the least hold force
@@ -79,10 +79,8 @@ class ContactForceAllocator(LeafSystem):
         self._count = count
         self._W = point_contact_grasp_matrix(self._p_OCs_O)
         self._W_pinv = np.linalg.pinv(self._W)
-        self._desired_object_wrench = self.DeclareVectorInputPort(
-            "desired_object_wrench", 6
-        )
-        reads = {self._desired_object_wrench.ticket()}
+        self._object_wrench = self.DeclareVectorInputPort("object_wrench", 6)
+        reads = {self._object_wrench.ticket()}
         self._solution = self.DeclareCacheEntry(
             "contact_force_solution",
             ValueProducer(
@@ -113,8 +111,8 @@ class ContactForceAllocator(LeafSystem):
             prerequisites_of_calc={self._solution.ticket()},
         )
 
-    def get_input_port_desired_object_wrench(self):
-        return self._desired_object_wrench
+    def get_input_port_object_wrench(self):
+        return self._object_wrench
 
     def get_output_port_contact_forces(self):
         return self._contact_forces
@@ -126,7 +124,7 @@ class ContactForceAllocator(LeafSystem):
         return self._feasible
 
     def _calc_solution(self, context, value):
-        F_O = self._desired_object_wrench.Eval(context)
+        F_O = self._object_wrench.Eval(context)
         # The input is recomputed every step once its source depends on time
         # (a carry), often to the same value: solve only when it changed.
         if np.array_equal(value.get_value()[-6:], F_O):

@@ -10,7 +10,7 @@ Notation:
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from coopdrake.systems.validation import as_float_array, as_points
+from coopdrake.systems.argument_checks import as_float_array, as_points
 
 
 def split_force(f_O, N_O) -> tuple[float, float]:

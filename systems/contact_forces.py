@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
+from coopdrake.systems.argument_checks import as_float_array, as_points, require_finite
 from coopdrake.systems.grasp import grasp_null_space, point_contact_grasp_matrix
-from coopdrake.systems.validation import as_float_array, as_points, require_finite
 
 #: Tolerance on |N_i| = 1.
 UNIT_NORMAL_TOLERANCE = 1e-9

@@ -34,9 +34,9 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
+from coopdrake.systems.argument_checks import as_float_array, as_square_matrix
 from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.static_allocation import allocation_matrix
-from coopdrake.systems.validation import as_float_array, as_square_matrix
 
 #: Floor (N or N·m) for limits, so a zero limit never divides by zero.
 MIN_WRENCH_LIMIT = 1e-6
@@ -48,7 +48,11 @@ def null_space_projector(p_OGs_O, beta, lam=None) -> np.ndarray:
     A = allocation_matrix(p_OGs_O, beta, lam) is the static allocation's right
     inverse (errata item 5), so G G_perp = 0 and G_perp has rank 6N - 6.
     """
-    A = allocation_matrix(p_OGs_O, beta, lam)
+    return projector_of(allocation_matrix(p_OGs_O, beta, lam), p_OGs_O)
+
+
+def projector_of(A, p_OGs_O) -> np.ndarray:
+    """G_perp = I - A G of a right inverse A (6N, 6) of G(p_OGs_O)."""
     return np.eye(A.shape[0]) - A @ grasp_matrix(p_OGs_O)
 
 
@@ -169,16 +173,18 @@ def max_stable_euler_step(K, hbar, epsilon: float, G_perp) -> float:
 
 
 class DynamicAllocator(LeafSystem):
-    """Moves the static allocation in ker G away from the wrench limits (eq. 20).
+    """The ``!DynamicNullSpace`` strategy: the static allocation h = A F_O
+    (eq. 12) moved in ker G away from the wrench limits (eq. 20).
 
     .. pydrake_system::
 
         name: DynamicAllocator
         input_ports:
-        - static_arm_wrenches
+        - object_wrench
         - wrench_limits
         output_ports:
-        - arm_wrenches
+        - grasp_wrenches
+        - reference_wrenches
         - allocation_cost
         - lyapunov_value
         - saturation
@@ -188,21 +194,25 @@ class DynamicAllocator(LeafSystem):
     (eq. 20a), w(0) = 0. Ports (wrench stacks are (f_1, t_1, ..., f_N, t_N)
     at the grasp points, expressed in O, N and N·m):
 
-    - ``static_arm_wrenches`` (6N): h, e.g. from a StaticAllocator.
+    - ``object_wrench`` (6): F_O = (f_o; t_o) at O, in O.
     - ``wrench_limits`` (6N): hbar >= 0 per component, same order; 0 means
       the axis cannot carry load (floored at MIN_WRENCH_LIMIT). NaN, inf or
       negative limits raise ValueError when evaluated.
-    - ``arm_wrenches`` (6N): h_tilde = h + G_perp w (eqs. 16, 20b); G h_tilde
-      = G h exactly. Depends on the state and ``static_arm_wrenches`` only.
+    - ``grasp_wrenches`` (6N): h_tilde = h + G_perp w (eqs. 16, 20b); G
+      h_tilde = G h = F_O exactly. Depends on the state and ``object_wrench``
+      only.
+    - ``reference_wrenches`` (6N): h = A F_O, the static allocation (logged
+      as ``static_arm_wrenches``).
     - ``allocation_cost`` (1): V of eq. (17).
     - ``lyapunov_value`` (1): phi of errata item 5b, non-increasing along (20).
     - ``saturation`` (6N): |h_tilde_k| / hbar_k, 1 at the limit.
     - ``state`` (6N): w, N and N·m.
 
-    Integration: beside a 1 kHz discrete plant, use a fixed-step explicit
-    Euler at the plant period (``ResetIntegratorFromFlags(simulator,
-    "explicit_euler", 1e-3)`` and ``set_fixed_step_mode(True)``): one
-    derivative evaluation per step, stable while the step is below
+    Integration: beside a 1 kHz discrete plant, a fixed-step explicit Euler
+    at the plant period (``SimulatorConfig(integration_scheme=
+    "explicit_euler", max_step_size=1e-3, use_error_control=False)`` with
+    ``ApplySimulatorConfig``, the scenario's default): one derivative
+    evaluation per step, stable while the step is below
     ``max_stable_euler_step`` (e.g. K = 100, epsilon = 0.05 and limits >= 2 N
     or N·m at 1 ms). Small or zero limits make the flow stiff (rates up to
     K / (epsilon hbar)): then use the error-controlled ``"implicit_euler"``;
@@ -213,13 +223,15 @@ class DynamicAllocator(LeafSystem):
         beta: load shares (N,), each in (0, 1), sum 1.
         K: positive scalar or (6N, 6N) symmetric positive definite gain.
         epsilon: margin in (0, 1) of eq. (18).
-        lam: compensation weights of the static allocation whose right inverse
-            builds G_perp (errata item 5); None means lam = beta.
+        lam: compensation weights of the static allocation, whose right
+            inverse A also builds G_perp = I - A G (errata item 5); None
+            means lam = beta.
     """
 
     def __init__(self, p_OGs_O, beta, K, epsilon, lam=None):
         super().__init__()
-        self._G_perp = null_space_projector(p_OGs_O, beta, lam)
+        self._A = allocation_matrix(p_OGs_O, beta, lam)
+        self._G_perp = projector_of(self._A, p_OGs_O)
         size = self._G_perp.shape[0]
         self._epsilon = check_epsilon(epsilon)
         self._K = check_gain(K, size)
@@ -227,11 +239,13 @@ class DynamicAllocator(LeafSystem):
         self.num_grasps = size // 6
 
         self.DeclareContinuousState(size)
-        self._static_arm_wrenches = self.DeclareVectorInputPort(
-            "static_arm_wrenches", size
-        )
+        self._object_wrench = self.DeclareVectorInputPort("object_wrench", 6)
         self._wrench_limits = self.DeclareVectorInputPort("wrench_limits", size)
-        reads_h_tilde = {self.xc_ticket(), self._static_arm_wrenches.ticket()}
+        self._declare_outputs(size)
+
+    def _declare_outputs(self, size: int) -> None:
+        reads_h = {self._object_wrench.ticket()}
+        reads_h_tilde = {self.xc_ticket()} | reads_h
         reads_limits = reads_h_tilde | {self._wrench_limits.ticket()}
         # Checked and floored limits, recomputed only when the input changes.
         self._floored_limits = self.DeclareCacheEntry(
@@ -245,11 +259,19 @@ class DynamicAllocator(LeafSystem):
             {self._wrench_limits.ticket()},
         )
         # Output ports are cached: the other outputs and the derivatives read
-        # h_tilde through this one.
-        self._arm_wrenches = self.DeclareVectorOutputPort(
-            "arm_wrenches",
+        # h and h_tilde through these.
+        self._reference_wrenches = self.DeclareVectorOutputPort(
+            "reference_wrenches",
             size,
-            self._calc_arm_wrenches,
+            lambda context, output: output.set_value(
+                self._A @ self._object_wrench.Eval(context)
+            ),
+            prerequisites_of_calc=reads_h,
+        )
+        self._grasp_wrenches = self.DeclareVectorOutputPort(
+            "grasp_wrenches",
+            size,
+            self._calc_grasp_wrenches,
             prerequisites_of_calc=reads_h_tilde,
         )
         self._allocation_cost = self.DeclareVectorOutputPort(
@@ -286,14 +308,17 @@ class DynamicAllocator(LeafSystem):
     def epsilon(self) -> float:
         return self._epsilon
 
-    def get_input_port_static_arm_wrenches(self):
-        return self._static_arm_wrenches
+    def get_input_port_object_wrench(self):
+        return self._object_wrench
 
     def get_input_port_wrench_limits(self):
         return self._wrench_limits
 
-    def get_output_port_arm_wrenches(self):
-        return self._arm_wrenches
+    def get_output_port_grasp_wrenches(self):
+        return self._grasp_wrenches
+
+    def get_output_port_reference_wrenches(self):
+        return self._reference_wrenches
 
     def get_output_port_allocation_cost(self):
         return self._allocation_cost
@@ -308,11 +333,11 @@ class DynamicAllocator(LeafSystem):
         return self._state
 
     def _h_tilde_and_limits(self, context):
-        return self._arm_wrenches.Eval(context), self._floored_limits.Eval(context)
+        return self._grasp_wrenches.Eval(context), self._floored_limits.Eval(context)
 
-    def _calc_arm_wrenches(self, context, output: BasicVector):
+    def _calc_grasp_wrenches(self, context, output: BasicVector):
         w = context.get_continuous_state_vector().CopyToVector()
-        output.set_value(self._static_arm_wrenches.Eval(context) + self._G_perp @ w)
+        output.set_value(self._reference_wrenches.Eval(context) + self._G_perp @ w)
 
     def _calc_allocation_cost(self, context, output: BasicVector):
         h_tilde, hbar = self._h_tilde_and_limits(context)

@@ -11,7 +11,11 @@ Notation:
 
 import numpy as np
 
-from coopdrake.systems.validation import as_float_array, as_points, as_square_matrix
+from coopdrake.systems.argument_checks import (
+    as_float_array,
+    as_points,
+    as_square_matrix,
+)
 
 #: Relative singular-value threshold below which a direction counts as null.
 NULL_SPACE_RTOL = 1e-10

@@ -17,20 +17,25 @@ null-space projector of the task, q_n the nominal posture; the result is
 clipped to the model's effort limits.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex
 from scipy.linalg.lapack import dposv
 
+from coopdrake.systems.argument_checks import as_float_array, as_vector, require_finite
 from coopdrake.systems.controller_plant import (
     check_controller_plant,
     declare_plant_context_cache,
 )
 from coopdrake.systems.object_inverse_dynamics import rotation_vector
-from coopdrake.systems.validation import as_float_array, as_vector, require_finite
-from coopdrake.systems.wrench_convention import rotated_to_drake_order
+from coopdrake.systems.wrench_convention import (
+    gain_in_drake_order,
+    rotated_to_drake_order,
+)
 
 
 def _gain_matrix(gain, name: str) -> np.ndarray:
@@ -48,17 +53,6 @@ def _gain_matrix(gain, name: str) -> np.ndarray:
     return gain
 
 
-def _in_drake_order(gain: np.ndarray):
-    """A (translation; rotation) gain in Drake's (rotation; translation) order,
-    as a vector when diagonal (an elementwise product is cheaper)."""
-    permuted = np.roll(np.roll(gain, 3, axis=0), 3, axis=1)
-    return (
-        np.diag(permuted).copy()
-        if not np.any(permuted - np.diag(np.diag(permuted)))
-        else permuted
-    )
-
-
 def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A^-1 b for symmetric positive definite A by LAPACK's dposv (no checks:
     several times cheaper than np.linalg.solve at 6x6); least squares when A
@@ -71,24 +65,77 @@ def _apply_gain(gain: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return gain * vector if gain.ndim == 1 else gain @ vector
 
 
+def _diagonal_if_diagonal(gain: np.ndarray):
+    """A 6x6 gain as its diagonal when it is diagonal (an elementwise
+    product is cheaper), else itself."""
+    return gain if np.any(gain - np.diag(np.diag(gain))) else np.diag(gain).copy()
+
+
+@dataclass
+class CartesianGains:
+    """What a user sets: ``stiffness`` K and ``damping`` D, (6,) diagonals
+    or (6, 6), (translation; rotation) in W (N/m, N·m/rad; N·s/m,
+    N·m·s/rad), and the null-space posture gains ``nullspace_stiffness``
+    (N·m/rad) and ``nullspace_damping`` (N·m·s/rad)."""
+
+    stiffness: object
+    damping: object
+    nullspace_stiffness: float = 0.0
+    nullspace_damping: float = 0.0
+
+
+@dataclass(slots=True)
+class ImpedanceGains:
+    """The law's gains, in Drake's order (rotation first): ``K`` and ``D``
+    (6,) diagonals or (6, 6) (N·m/rad, N/m; N·m·s/rad, N·s/m), and the
+    null-space posture gains ``K_null`` (N·m/rad) and ``D_null``
+    (N·m·s/rad)."""
+
+    K: np.ndarray
+    D: np.ndarray
+    K_null: float
+    D_null: float
+
+
+@dataclass(slots=True)
+class ImpedanceTask:
+    """The Cartesian task at one instant, in W and Drake's order: ``J``
+    (6, n) is J_V_WT_W; ``tau_g`` (n,) the gravity generalized forces (N·m);
+    ``error`` = (angle-axis of R_d R^T; p_d - p) (rad, m) and
+    ``error_rate`` = (w_d - w; v_d - v) (rad/s, m/s)."""
+
+    J: np.ndarray
+    tau_g: np.ndarray
+    error: np.ndarray
+    error_rate: np.ndarray
+
+
+@dataclass(slots=True)
+class Posture:
+    """Joint positions ``q`` (rad), velocities ``v`` (rad/s) and the
+    nominal posture ``q_nominal`` (rad), each (n,)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    q_nominal: np.ndarray
+
+
 def impedance_torques(
-    J, tau_g, F_W, error, error_rate, *, q, v, q_nominal, K, D, K_null, D_null
+    task: ImpedanceTask, F_W, posture: Posture, gains: ImpedanceGains
 ) -> np.ndarray:
     """The unsaturated control law of this module (see its docstring).
 
-    The task (J, tau_g, F_W, error, error_rate) comes first; the posture
-    (q, v, q_nominal) and the gains (K, D, K_null, D_null) are named.
-    Everything 6-D is in Drake's order, rotational first: J (6, n) is
-    J_V_WT_W; F_W = (t; f), error = (angle-axis; position) and error_rate =
-    (w; v) errors, all in W; K and D are (6,) diagonals or (6, 6) in that
-    order. tau_g (n,) are the gravity generalized forces; q, v, q_nominal
-    (n,). The null-space term uses J^T (task - (J J^T)^-1 J posture) +
-    posture = J^T task + N^T posture, one linear solve.
+    F_W = (t; f) is the desired wrench at T in W, Drake's order (zeros: the
+    torque at zero grasp wrench). The null-space term uses J^T (task -
+    (J J^T)^-1 J posture) + posture = J^T task + N^T posture, one linear
+    solve.
     """
-    task = F_W + _apply_gain(K, error) + _apply_gain(D, error_rate)
-    posture = K_null * (q_nominal - q) - D_null * v
-    task -= _solve_spd(J @ J.T, J @ posture)
-    return J.T @ task + posture - tau_g
+    J = task.J
+    wrench = F_W + _apply_gain(gains.K, task.error)
+    wrench += _apply_gain(gains.D, task.error_rate)
+    torque = gains.K_null * (posture.q_nominal - posture.q) - gains.D_null * posture.v
+    wrench -= _solve_spd(J @ J.T, J @ torque)
+    return J.T @ wrench + torque - task.tau_g
 
 
 class CartesianImpedanceController(LeafSystem):
@@ -105,6 +152,7 @@ class CartesianImpedanceController(LeafSystem):
         output_ports:
         - joint_torques
         - torque_saturated
+        - feedforward_torques
 
     - ``arm_state`` (2n): (q; v) in the controller plant's order.
     - ``desired_tool_pose``: RigidTransform X_WT_desired (abstract).
@@ -113,53 +161,45 @@ class CartesianImpedanceController(LeafSystem):
       expressed in O (the allocator's output for this arm).
     - ``joint_torques`` (n): tau, clipped to +-effort limits, N·m.
     - ``torque_saturated`` (n): 1.0 where a joint was clipped, else 0.0.
+    - ``feedforward_torques`` (n): the law at zero desired wrench, before
+      clipping, N·m: tau = feedforward + J^T F_W. It does not depend on
+      ``desired_wrench``, so an allocation strategy may read it.
+
+    The nominal posture q_n is a numeric parameter (``set_posture``): a
+    process that learns the arm's configuration only from its driver's
+    status sets it there.
 
     Args:
         controller_plant: finalized plant of this arm alone (world frame = the
             simulation's); never the simulation plant.
         tool_frame: the tool frame T of that plant.
-        stiffness, damping: K and D, (6,) diagonals or (6, 6), (translation;
-            rotation) in W: N/m, N·m/rad; N·s/m, N·m·s/rad.
-        nullspace_stiffness, nullspace_damping: K_n (N·m/rad), D_n (N·m·s/rad).
-        q_nominal: posture q_n (n,), rad.
+        gains: ``CartesianGains`` (or any object with its four fields, as
+            the scenario's ``ImpedanceConfig``).
+        q_nominal: posture q_n (n,), rad (the parameter's default).
         R_OT: tool orientation in O while grasped (None: identity).
     """
 
-    def __init__(
-        self,
-        controller_plant,
-        tool_frame,
-        *,
-        stiffness,
-        damping,
-        nullspace_stiffness: float,
-        nullspace_damping: float,
-        q_nominal,
-        R_OT: RotationMatrix | None = None,
-    ):
+    def __init__(self, controller_plant, tool_frame, gains, *, q_nominal, R_OT=None):
         super().__init__()
-        effort_limits = check_controller_plant(controller_plant)
+        self._effort_limit = check_controller_plant(controller_plant)
+        self._lower_effort_limit = -self._effort_limit
         self._plant = controller_plant
         self._tool_frame = tool_frame
-        joints = controller_plant.num_velocities()
-        self._K = _gain_matrix(stiffness, "stiffness")
-        self._D = _gain_matrix(damping, "damping")
-        self._K_null = float(nullspace_stiffness)
-        self._D_null = float(nullspace_damping)
-        if not (self._K_null >= 0.0 and self._D_null >= 0.0):
-            raise ValueError("nullspace_stiffness and nullspace_damping must be >= 0")
-        self._q_nominal = as_vector(q_nominal, joints, "q_nominal")
+        self._joints = controller_plant.num_velocities()
+        self._gains = _checked_gains(gains)
         # None when T is aligned with O (skips a product per step).
         R_TO = (R_OT or RotationMatrix()).inverse().matrix()
         self._R_TO = None if np.array_equal(R_TO, np.eye(3)) else R_TO
-        self._effort_limit = effort_limits
-        self._lower_effort_limit = -effort_limits
-        self._K_drake = _in_drake_order(self._K)
-        self._D_drake = _in_drake_order(self._D)
-        self._joints = joints
         self._world = controller_plant.world_frame()
         self._zeros = np.zeros(3)
+        self._no_wrench = np.zeros(6)
+        self._posture = self.DeclareNumericParameter(
+            BasicVector(as_vector(q_nominal, self._joints, "q_nominal"))
+        )
+        self._declare_ports()
 
+    def _declare_ports(self) -> None:
+        joints = self._joints
         self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * joints)
         self._desired_pose = self.DeclareAbstractInputPort(
             "desired_tool_pose", AbstractValue.Make(RigidTransform())
@@ -169,25 +209,33 @@ class CartesianImpedanceController(LeafSystem):
         )
         self._desired_wrench = self.DeclareVectorInputPort("desired_wrench", 6)
         self._plant_context = declare_plant_context_cache(
-            self, controller_plant, self._arm_state
+            self, self._plant, self._arm_state
         )
-        reads = {
+        task = {
             self._plant_context.ticket(),
             self._desired_pose.ticket(),
             self._desired_velocity.ticket(),
-            self._desired_wrench.ticket(),
+            self.numeric_parameter_ticket(NumericParameterIndex(self._posture)),
         }
         self._joint_torques = self.DeclareVectorOutputPort(
             "joint_torques",
             joints,
-            self._calc_joint_torques,
-            prerequisites_of_calc=reads,
+            self.calc_joint_torques,
+            prerequisites_of_calc=task | {self._desired_wrench.ticket()},
         )
         self._torque_saturated = self.DeclareVectorOutputPort(
             "torque_saturated",
             joints,
             self._calc_torque_saturated,
             prerequisites_of_calc={self._joint_torques.cache_entry().ticket()},
+        )
+        self._feedforward_torques = self.DeclareVectorOutputPort(
+            "feedforward_torques",
+            joints,
+            lambda context, output: output.set_value(
+                self._torques(context, self._no_wrench)
+            ),
+            prerequisites_of_calc=task,
         )
 
     def get_input_port_arm_state(self):
@@ -208,7 +256,18 @@ class CartesianImpedanceController(LeafSystem):
     def get_output_port_torque_saturated(self):
         return self._torque_saturated
 
-    def _calc_joint_torques(self, context, output: BasicVector):
+    def get_output_port_feedforward_torques(self):
+        return self._feedforward_torques
+
+    def set_posture(self, context, q_nominal) -> None:
+        """Sets the nominal posture q_n (n,), rad, in this system's
+        ``context``."""
+        context.get_mutable_numeric_parameter(self._posture).SetFromVector(
+            as_vector(q_nominal, self._joints, "q_nominal")
+        )
+
+    def _torques(self, context, desired_wrench_O) -> np.ndarray:
+        """The unclipped law for ``desired_wrench_O`` ((f; t) at T, in O)."""
         plant = self._plant
         plant_context = self._plant_context.Eval(context)
         x = self._arm_state.Eval(context)
@@ -231,21 +290,19 @@ class CartesianImpedanceController(LeafSystem):
         error_rate = self._desired_velocity.Eval(context) - J @ v
         # The desired wrench from O into W, in Drake's (t; f) order.
         R_WO = R_WT if self._R_TO is None else R_WT @ self._R_TO
-        F_W = rotated_to_drake_order(R_WO, self._desired_wrench.Eval(context))
-        tau = impedance_torques(
-            J,
-            plant.CalcGravityGeneralizedForces(plant_context),
+        F_W = rotated_to_drake_order(R_WO, desired_wrench_O)
+        posture = context.get_numeric_parameter(self._posture).value()
+        return impedance_torques(
+            ImpedanceTask(
+                J, plant.CalcGravityGeneralizedForces(plant_context), error, error_rate
+            ),
             F_W,
-            error,
-            error_rate,
-            q=q,
-            v=v,
-            q_nominal=self._q_nominal,
-            K=self._K_drake,
-            D=self._D_drake,
-            K_null=self._K_null,
-            D_null=self._D_null,
+            Posture(q, v, posture),
+            self._gains,
         )
+
+    def calc_joint_torques(self, context, output: BasicVector):
+        tau = self._torques(context, self._desired_wrench.Eval(context))
         np.maximum(tau, self._lower_effort_limit, out=tau)
         output.set_value(np.minimum(tau, self._effort_limit, out=tau))
 
@@ -253,3 +310,24 @@ class CartesianImpedanceController(LeafSystem):
         # A clipped torque sits exactly at its limit.
         torques = self._joint_torques.Eval(context)
         output.set_value((np.abs(torques) >= self._effort_limit) * 1.0)
+
+
+def _checked_gains(gains) -> ImpedanceGains:
+    """The law's ImpedanceGains (Drake's order) of ``gains`` (stiffness,
+    damping, nullspace_stiffness, nullspace_damping; module docstring).
+
+    Raises:
+        ValueError: naming the gain that is not symmetric positive
+            semidefinite, of the wrong shape, or negative.
+    """
+    K = _gain_matrix(gains.stiffness, "stiffness")
+    D = _gain_matrix(gains.damping, "damping")
+    K_null, D_null = float(gains.nullspace_stiffness), float(gains.nullspace_damping)
+    if not (K_null >= 0.0 and D_null >= 0.0):
+        raise ValueError("nullspace_stiffness and nullspace_damping must be >= 0")
+    return ImpedanceGains(
+        _diagonal_if_diagonal(gain_in_drake_order(K)),
+        _diagonal_if_diagonal(gain_in_drake_order(D)),
+        K_null,
+        D_null,
+    )

@@ -37,9 +37,9 @@ import itertools
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from coopdrake.systems.argument_checks import as_points, as_vector
 from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.static_allocation import allocation_matrix, zero_offset_weights
-from coopdrake.systems.validation import as_points, as_vector
 
 
 def grasp_pairs(count: int) -> list[tuple[int, int]]:

@@ -15,8 +15,8 @@ Notation:
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from coopdrake.systems.argument_checks import as_points
 from coopdrake.systems.grasp import grasp_matrix
-from coopdrake.systems.validation import as_points
 
 
 def moore_penrose_matrix(p_OGs_O, length_m: float) -> np.ndarray:

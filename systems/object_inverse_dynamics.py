@@ -17,8 +17,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from coopdrake.systems.argument_checks import (
+    as_float_array,
+    as_square_matrix,
+    as_vector,
+)
 from coopdrake.systems.grasp import cross
-from coopdrake.systems.validation import as_float_array, as_square_matrix, as_vector
+from coopdrake.systems.wrench_convention import in_wrench_order
 
 #: The paper's gravity (m/s^2), along -z of W.
 STANDARD_GRAVITY_W = np.array([0.0, 0.0, -9.81])
@@ -184,9 +189,7 @@ class ObjectInverseDynamics(LeafSystem):
             X_WO = self._measured_pose.Eval(context)
             V_measured = self._measured_velocity.Eval(context)
             error = pose_error(X_WO_desired, X_WO)
-            error_rate = np.concatenate(
-                (V[3:] - V_measured[3:], V[:3] - V_measured[:3])
-            )
+            error_rate = in_wrench_order(V) - in_wrench_order(V_measured)
             F_W = self._K * error + self._D * error_rate
             R_OW = X_WO.rotation().matrix().T
             # Re-express the feedforward in the measured O too.

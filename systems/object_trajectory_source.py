@@ -17,7 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from coopdrake.systems.validation import as_vector
+from coopdrake.systems.argument_checks import as_vector
 
 
 def minimum_jerk(time: float, start: float, duration: float) -> tuple:
@@ -87,6 +87,10 @@ class ObjectTrajectorySource(LeafSystem):
         # A hold never changes: compute it once per context, not every step.
         moving = bool(np.any(self._displacement))
         depends = {self.time_ticket()} if moving else {self.nothing_ticket()}
+        self._declare_object_ports(depends)
+        self._declare_grasp_ports(depends)
+
+    def _declare_object_ports(self, depends) -> None:
         self._object_pose = self.DeclareAbstractOutputPort(
             "object_pose",
             lambda: AbstractValue.Make(RigidTransform()),
@@ -111,6 +115,8 @@ class ObjectTrajectorySource(LeafSystem):
             self._calc_object_spatial_acceleration,
             prerequisites_of_calc=depends,
         )
+
+    def _declare_grasp_ports(self, depends) -> None:
         self._grasp_poses, self._grasp_velocities = [], []
         for index, X_OG in enumerate(self._X_OGs, start=1):
             # The orientation is held: X_WG(t) is X_WG(0) translated with O.

@@ -27,11 +27,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from coopdrake.systems.argument_checks import as_float_array, require_finite
 from coopdrake.systems.controller_plant import (
     check_controller_plant,
     declare_plant_context_cache,
 )
-from coopdrake.systems.validation import as_float_array, require_finite
+from coopdrake.systems.wrench_convention import rotated_in_wrench_order
 
 
 def _checked(J, tau_max) -> tuple[np.ndarray, np.ndarray]:
@@ -152,9 +153,9 @@ class PayloadLimits(LeafSystem):
             self._R_OT
             @ self._tool_frame.CalcRotationMatrixInWorld(plant_context).matrix().T
         )
-        # (translational; rotational) rows, expressed in O.
-        J_O = np.concatenate((R_OW @ J_V_WT_W[3:], R_OW @ J_V_WT_W[:3]))
-        capacity = _per_axis_capacity(J_O, self._tau_max)
+        capacity = _per_axis_capacity(
+            rotated_in_wrench_order(R_OW, J_V_WT_W), self._tau_max
+        )
         output.set_value(np.minimum(capacity, self._max_limit, out=capacity))
 
 

@@ -1,7 +1,8 @@
 """Static load allocation of an object wrench to N rigid grasps (pure numpy).
 
 Implements Sec. III of Zambelli Bais et al., "Dynamic load distribution in
-cooperative manipulation tasks" (IROS 2015), with the corrections of
+cooperative manipulation tasks" (IROS 2015), and its LeafSystem
+``StaticAllocator`` (the ``!WeightedInverse`` strategy), with the corrections of
 errata items 1, 2, 3 and 3b (``docs/errata.md``): the weighted generalized inverse of
 the grasp matrix (eq. 6), its split into a nominal part and a compensation
 part with separate weights (eqs. 10-13), and the weights that put the
@@ -24,10 +25,10 @@ N, and no SVD or least squares of the 6x6N grasp matrix is ever formed.
 import math
 
 import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
 from scipy.optimize import linprog
 
-from coopdrake.systems.grasp import skew
-from coopdrake.systems.validation import (
+from coopdrake.systems.argument_checks import (
     as_compensation_weights,
     as_float_array,
     as_load_shares,
@@ -35,6 +36,7 @@ from coopdrake.systems.validation import (
     as_vector,
     as_wrenches,
 )
+from coopdrake.systems.grasp import skew
 
 #: Smallest share Proposition 1 accepts as strictly positive.
 ZERO_OFFSET_MIN_SHARE = 1e-9
@@ -414,3 +416,70 @@ def _analytic_center(A_eq: np.ndarray, beta_feasible: np.ndarray) -> np.ndarray:
             scale *= 0.5
         beta = beta + scale * step
     return beta
+
+
+class StaticAllocator(LeafSystem):
+    """The static allocation of eq. (12) as a strategy: h = A F_O.
+
+    .. pydrake_system::
+
+        name: StaticAllocator
+        input_ports:
+        - object_wrench
+        output_ports:
+        - grasp_wrenches
+        - reference_wrenches
+
+    - ``object_wrench`` (6): F_O = (f_o; t_o) at O, expressed in O, N and N·m.
+    - ``grasp_wrenches`` (6N): h = A F_O, (f_i; t_i) each arm applies at its
+      grasp G_i, in O, with A = ``allocation_matrix(p_OGs_O, beta, lam)``
+      computed once here, so G h = F_O holds exactly (eq. 1) and a step
+      costs one matrix-vector product.
+    - ``reference_wrenches`` (6N): the same h (this strategy is the
+      weighted inverse the others start from), logged as
+      ``static_arm_wrenches``.
+
+    Args:
+        p_OGs_O: grasp points from O, expressed in O, shape (N, 3), m.
+        beta: load shares, shape (N,), each in (0, 1), sum 1 (eq. 4).
+        lam: compensation weights, shape (N,), each in [0, 1], sum 1; None
+            means lam = beta (the optimum of problem (5), eq. 6).
+    """
+
+    def __init__(self, p_OGs_O, beta, lam=None):
+        super().__init__()
+        self._allocation = allocation_matrix(p_OGs_O, beta, lam)
+        self.p_OGs_O = np.array(p_OGs_O, dtype=float)
+        self.num_grasps = self.p_OGs_O.shape[0]
+        self._object_wrench = self.DeclareVectorInputPort("object_wrench", 6)
+        self._grasp_wrenches = self.DeclareVectorOutputPort(
+            "grasp_wrenches",
+            6 * self.num_grasps,
+            self._calc_grasp_wrenches,
+            prerequisites_of_calc={self._object_wrench.ticket()},
+        )
+        self._reference_wrenches = self.DeclareVectorOutputPort(
+            "reference_wrenches",
+            6 * self.num_grasps,
+            lambda context, output: output.set_value(
+                self._grasp_wrenches.Eval(context)
+            ),
+            prerequisites_of_calc={self._grasp_wrenches.cache_entry().ticket()},
+        )
+
+    @property
+    def allocation(self) -> np.ndarray:
+        """The (6N, 6) matrix A of eq. (12); a copy."""
+        return self._allocation.copy()
+
+    def get_input_port_object_wrench(self):
+        return self._object_wrench
+
+    def get_output_port_grasp_wrenches(self):
+        return self._grasp_wrenches
+
+    def get_output_port_reference_wrenches(self):
+        return self._reference_wrenches
+
+    def _calc_grasp_wrenches(self, context, output: BasicVector):
+        output.set_value(self._allocation @ self._object_wrench.Eval(context))

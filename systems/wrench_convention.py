@@ -28,6 +28,28 @@ def acting_on_drake_order(matrix) -> np.ndarray:
     return np.roll(np.asarray(matrix, dtype=float), 3, axis=-1)
 
 
+def in_wrench_order(drake_ordered) -> np.ndarray:
+    """(translational; rotational): a 6-vector in Drake's order (V_WA_W =
+    (w; v), a SpatialForce's (t; f) coefficients), or the rows of a (6, n)
+    spatial-velocity Jacobian, in coopdrake's order."""
+    rows = np.asarray(drake_ordered, dtype=float)
+    return np.concatenate((rows[3:], rows[:3]))
+
+
+def rotated_in_wrench_order(R_AW, J_V_W) -> np.ndarray:
+    """(R_AW J[3:]; R_AW J[:3]): a (6, n) spatial-velocity Jacobian in W
+    (rows (angular; translational)) re-expressed in A, rows in coopdrake's
+    (translational; rotational) order."""
+    R_AW = np.asarray(R_AW)
+    return np.concatenate((R_AW @ J_V_W[3:], R_AW @ J_V_W[:3]))
+
+
+def gain_in_drake_order(gain) -> np.ndarray:
+    """A (translation; rotation) 6x6 gain acting on Drake's (rotation;
+    translation) errors: its blocks swapped, P K P^T."""
+    return np.roll(np.roll(np.asarray(gain, dtype=float), 3, axis=0), 3, axis=1)
+
+
 def wrench_from_spatial_force(F: SpatialForce) -> np.ndarray:
     """A Drake SpatialForce as a (force; torque) 6-vector."""
     return np.concatenate((F.translational(), F.rotational()))

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from coopdrake.systems.validation import as_square_matrix, as_vector
+from coopdrake.systems.argument_checks import as_square_matrix, as_vector
 
 
 def low_pass_gain(cutoff_hz: float, period: float) -> float:

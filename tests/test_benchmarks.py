@@ -19,8 +19,8 @@ from benchmarks.run import (
     paired_step_walls,
     pid_hold_simulator,
     run,
+    sec_v_case,
 )
-from coopdrake.diagrams.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
@@ -106,7 +106,7 @@ def test_paired_steps_advance_both_simulators_one_step_at_a_time():
 
 def test_the_baseline_law_stack_moves_the_plant_as_the_cpp_baseline():
     # Its ports-only cost is a fair floor only if the plant does the same work.
-    hold = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=0.3)
+    hold = sec_v_case(duration=0.3)
     stack, baseline = baseline_law_simulator(hold), pid_hold_simulator(hold)
     for simulator in (stack, baseline):
         simulator.AdvanceTo(0.3)

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from coopdrake.diagrams.config_yaml import _field_types, _options
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.config_yaml import field_types, union_options
 from coopdrake.experiments.cli import make_parser
-from coopdrake.experiments.compare import STUDY_KEYS
+from coopdrake.experiments.compare import SCENARIO_KEYS, STUDY_KEYS
+from coopdrake.experiments.settings import CaseScenario
 from coopdrake.experiments.sweep import SWEEP_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -19,7 +19,7 @@ README = (ROOT / "README.md").read_text()
 SCENARIO_PAGE = (ROOT / "docs" / "scenario.md").read_text()
 
 
-def schema_classes(root=Scenario) -> list:
+def schema_classes(root=CaseScenario) -> list:
     """Every dataclass reachable from ``root`` through field types and
     tagged unions (Drake's own structs left out: Drake documents them)."""
     found, stack = [], [root]
@@ -28,40 +28,51 @@ def schema_classes(root=Scenario) -> list:
         if kind in found or not dataclasses.is_dataclass(kind):
             continue
         found.append(kind)
-        for field_type in _field_types(kind).values():
-            for option in _options(field_type):
+        stack.extend(kind.__mro__[1:])  # the cell under the settings
+        for field_type in field_types(kind).values():
+            for option in union_options(field_type):
                 stack.extend(typing.get_args(option) or (option,))
     return found
 
 
-def undocumented_fields(page: str, root=Scenario) -> list[str]:
-    """``Class.field`` of every field that has no row in its class's section
-    of ``page`` (sections start at ``## `Class```)."""
+def own_fields(kind) -> list[str]:
+    """The fields a dataclass declares itself (not those of a base)."""
+    return [
+        field.name
+        for field in dataclasses.fields(kind)
+        if field.name in kind.__dict__.get("__annotations__", {})
+    ]
+
+
+def undocumented_fields(page: str, root=CaseScenario) -> list[str]:
+    """``Class.field`` of every field that has no row in the section of the
+    class that declares it (sections start at ``## `Class```)."""
     sections = dict(re.findall(r"(?ms)^## `(\w+)`\n(.*?)(?=^## |\Z)", page))
     return [
-        f"{kind.__name__}.{field.name}"
+        f"{kind.__name__}.{name}"
         for kind in schema_classes(root)
-        for field in dataclasses.fields(kind)
-        if f"| `{field.name}` |" not in sections.get(kind.__name__, "")
+        for name in own_fields(kind)
+        if f"| `{name}` |" not in sections.get(kind.__name__, "")
     ]
 
 
 def test_every_scenario_field_is_on_the_reference_page():
     assert undocumented_fields(SCENARIO_PAGE) == []
-    for key in (*SWEEP_KEYS, *STUDY_KEYS):
+    for key in (*SWEEP_KEYS, *STUDY_KEYS, *SCENARIO_KEYS):
         assert f"| `{key}` |" in SCENARIO_PAGE, key
 
 
 def test_a_field_added_without_documentation_is_reported():
     @dataclasses.dataclass
-    class Extended(Scenario):
+    class Extended(CaseScenario):
         # A new field nobody documented.
         new_gain: float = 1.0
 
-    missing = undocumented_fields(
-        SCENARIO_PAGE.replace("## `Scenario`", "## `Extended`"), Extended
-    )
+    section = "\n## `Extended`\n\n| field | type | default | meaning |\n"
+    missing = undocumented_fields(SCENARIO_PAGE + section, Extended)
     assert missing == ["Extended.new_gain"]
+    documented = section + "| `new_gain` | `float` | `1.0` | A gain. |\n"
+    assert undocumented_fields(SCENARIO_PAGE + documented, Extended) == []
 
 
 def test_the_readme_is_short():
@@ -86,13 +97,15 @@ def test_the_readme_scenario_example_loads_and_plans(tmp_path):
     ]
     path = tmp_path / "my_beam.yaml"
     path.write_text(example)
+    from coopdrake.diagrams.scenario import DynamicNullSpace
     from coopdrake.experiments.cli import make_parser as parser
-    from coopdrake.experiments.commands import plan_cases
+    from coopdrake.experiments.pipeline import plan_command
 
     arguments = parser().parse_args(["capacity-drop", "--scenario", str(path)])
-    ((name, scenario),) = plan_cases(arguments)
+    ((name, scenario),) = plan_command(arguments)
     assert name == "capacity-drop" and scenario.duration == 3.0
-    assert scenario.dynamic_allocation.K == 100.0
+    assert isinstance(scenario.allocation, DynamicNullSpace)
+    assert scenario.allocation.K == 100.0
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,6 @@
 """The layers, visible in the folders: systems/ <- diagrams/ <- experiments/
-and analysis/ (arrows point down only), and builders kept short."""
+and analysis/ (arrows point down only), functions kept short everywhere,
+and no module reaching into another's private helpers."""
 
 import ast
 from pathlib import Path
@@ -76,11 +77,103 @@ def long_functions(folders) -> list[str]:
     return found
 
 
-def test_no_function_in_the_builders_or_the_application_is_over_60_lines():
-    assert long_functions(["diagrams", "experiments", "analysis"]) == []
+#: Every folder with Python code: the shipped packages, the benchmarks, the
+#: tests and the examples.
+EVERY_PACKAGE = [*FORBIDDEN, "benchmarks", "tests", "examples"]
+
+
+def test_no_function_in_any_package_is_over_60_lines():
+    assert long_functions(EVERY_PACKAGE) == []
+
+
+def test_the_length_check_sees_a_long_function(tmp_path, monkeypatch):
+    probe = ROOT / "systems" / "_length_probe.py"
+    probe.write_text("def f():\n" + "    x = 1\n" * MAX_FUNCTION_LINES)
+    try:
+        assert long_functions(["systems"]) == [
+            f"systems/_length_probe.py:1 f ({MAX_FUNCTION_LINES + 1} lines)"
+        ]
+    finally:
+        probe.unlink()
+
+
+def private_imports(folders) -> list[str]:
+    """Every ``from coopdrake... import _name`` (or tests., benchmarks.) and
+    every ``module._name`` attribute of an imported coopdrake module."""
+    found = []
+    for folder in folders:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            tree = ast.parse(path.read_text())
+            modules = set()
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and node.module:
+                    ours = node.module.split(".")[0] in (
+                        "coopdrake",
+                        "tests",
+                        "benchmarks",
+                    )
+                    for alias in node.names if ours else []:
+                        if alias.name.startswith("_"):
+                            found.append(
+                                f"{path.relative_to(ROOT)} imports {alias.name}"
+                            )
+                        modules.add(alias.asname or alias.name)
+            for node in ast.walk(tree):
+                if (
+                    isinstance(node, ast.Attribute)
+                    and isinstance(node.value, ast.Name)
+                    and node.value.id in modules
+                    and node.attr.startswith("_")
+                    and not node.attr.startswith("__")
+                ):
+                    found.append(
+                        f"{path.relative_to(ROOT)} uses {node.value.id}.{node.attr}"
+                    )
+    return found
+
+
+def test_no_module_uses_another_s_private_helper():
+    assert private_imports(EVERY_PACKAGE) == []
 
 
 def test_the_runner_does_not_know_which_stack_it_runs():
     text = (ROOT / "experiments" / "runner.py").read_text()
     for name in ("CooperativeStack", "SqueezeStack", "contact", "isinstance(stack"):
         assert name not in text, name
+
+
+def spelled_signal_names(folders) -> list[str]:
+    """Every string literal, outside ``diagrams/signals.py``, that is the
+    name of a logged signal (``signals``' constants)."""
+    from coopdrake.diagrams import signals
+
+    names = {
+        value
+        for key, value in vars(signals).items()
+        if key.isupper() and isinstance(value, str)
+    }
+    found = []
+    for folder in folders:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Constant) and node.value in names:
+                    where = f"{path.relative_to(ROOT)}:{node.lineno}"
+                    found.append(f"{where} {node.value!r}")
+    return found
+
+
+def test_the_readers_of_the_logs_name_signals_by_their_constants():
+    # Not systems/ and diagrams/: a system's port may share a signal's name.
+    readers = ["experiments", "analysis", "benchmarks", "examples"]
+    assert spelled_signal_names(readers) == []
+
+
+def test_the_signal_check_sees_a_spelled_name():
+    probe = ROOT / "analysis" / "_signal_probe.py"
+    probe.write_text('def f(log):\n    return log["arm_wrenches"]\n')
+    try:
+        assert spelled_signal_names(["analysis"]) == [
+            "analysis/_signal_probe.py:2 'arm_wrenches'"
+        ]
+    finally:
+        probe.unlink()

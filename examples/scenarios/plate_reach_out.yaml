@@ -7,6 +7,7 @@
 # while arm1 (arm7, elbow-bound near 450-480 N) and arm2 (arm7_light,
 # wrist-bound at 136 N) keep theirs within a few per cent.
 #   coopdrake carry --scenario examples/scenarios/plate_reach_out.yaml
+#   coopdrake stability --carry examples/scenarios/plate_reach_out.yaml
 arms:
 - name: arm1
   model: package://coopdrake_models/arm7.sdf
@@ -33,8 +34,9 @@ object_model: package://coopdrake_models/plate.sdf
 X_WO:
   translation: [0.0, 0.0, 0.4]
   rotation: {}
-beta: []
-dynamic_allocation:
+# The dynamic allocator on the zero-offset shares (empty beta: 1/3 each).
+allocation: !DynamicNullSpace
+  beta: []
   K: 1000.0
   epsilon: 0.05
   limits: !ConfigurationLimits {}

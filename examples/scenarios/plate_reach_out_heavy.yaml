@@ -38,9 +38,10 @@ object_model: package://coopdrake_models/plate.sdf
 X_WO:
   translation: [0.0, 0.0, 0.4]
   rotation: {}
-beta: []
 object_mass: 75.0
-dynamic_allocation:
+# The dynamic allocator on the zero-offset shares (empty beta: 1/3 each).
+allocation: !DynamicNullSpace
+  beta: []
   K: 10.0
   epsilon: 0.05
   limits: !ConfigurationLimits {}

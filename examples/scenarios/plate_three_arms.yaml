@@ -2,7 +2,8 @@
 # 7-DoF arms of the arm7 model (LBR iiwa 14 figures) and one arm7_light
 # (Panda figures). Each base is 0.85 m from the plate's center, its x axis
 # toward it, 0.4 m below the plate: every arm sees the geometry of the
-# Sec. V beam. Empty beta: the zero-offset shares (1/3 each).
+# Sec. V beam. The weighted inverse with empty beta: the zero-offset shares
+# (1/3 each).
 #   coopdrake hold --scenario examples/scenarios/plate_three_arms.yaml
 #   coopdrake carry --scenario examples/scenarios/plate_three_arms.yaml
 arms:
@@ -31,4 +32,4 @@ object_model: package://coopdrake_models/plate.sdf
 X_WO:
   translation: [0.0, 0.0, 0.4]
   rotation: {}
-beta: []
+allocation: !WeightedInverse {beta: []}

@@ -1,6 +1,7 @@
 # Sec. V of Zambelli Bais et al. (IROS 2015): two 7-DoF arms hold the 1 m,
 # 3.405 kg beam at (0, -+0.4, 0) m from its center of mass. Units: m, rad, s,
-# N, N·m. This file equals diagrams.scenario.Scenario() (tests check it).
+# N, N·m. This file equals diagrams.scenario.Scenario() with its default strategy
+# (tests check it).
 arms:
 - name: arm1
   model: package://coopdrake_models/arm7.sdf
@@ -20,8 +21,10 @@ object_model: package://coopdrake_models/beam.sdf
 X_WO:
   translation: [0.45, 0.0, 0.4]
   rotation: {}
-# beta is not set: hold-beam runs the three distributions of Sec. V, hold
-# the zero-offset weights of Proposition 1 (here 0.5, 0.5).
+# The weighted inverse of eq. (12) (the default strategy) with beta not set:
+# hold-beam runs the three distributions of Sec. V, hold the zero-offset
+# weights of Proposition 1 (here 0.5, 0.5).
+allocation: !WeightedInverse {}
 impedance:
   stiffness: [1500.0, 1500.0, 1500.0, 60.0, 60.0, 60.0]
   damping: [80.0, 80.0, 80.0, 4.0, 4.0, 4.0]

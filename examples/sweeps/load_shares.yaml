@@ -5,5 +5,6 @@ command: hold
 scenario: ../scenarios/sec_v_beam.yaml
 overrides: {duration: 2.0}
 grid:
-  beta: [[0.3, 0.7], [0.4, 0.6], [0.5, 0.5], [0.6, 0.4], [0.7, 0.3], [0.8, 0.2]]
-  lam: [[], [1.0, 0.0], [0.0, 1.0]]
+  allocation.beta: [[0.3, 0.7], [0.4, 0.6], [0.5, 0.5], [0.6, 0.4], [0.7, 0.3],
+                    [0.8, 0.2]]
+  allocation.lam: [[], [1.0, 0.0], [0.0, 1.0]]

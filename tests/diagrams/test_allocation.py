@@ -1,5 +1,6 @@
-"""The allocation seam: every strategy in the loop, the paper's two under
-their tags and under the keys of earlier files, and your own."""
+"""The allocation seam: every strategy on one port contract and in the
+loop, the paper's two under their tags and under the keys of earlier files,
+and your own."""
 
 import json
 import sys
@@ -7,16 +8,28 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
+from coopdrake.diagrams.allocation import strategy_system
+from coopdrake.diagrams.cooperative_plant import (
+    build_cooperative_plant,
+    make_controller_arms,
+    parse_object_model,
+)
+from coopdrake.diagrams.errors import believed_model
+from coopdrake.diagrams.graphviz import export_graph
 from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import load_scenario
-from coopdrake.experiments.commands import capacity_drop_scenario
+from coopdrake.experiments.pipeline import plan
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.settings import load_case_scenario
+from coopdrake.systems.dynamic_allocator import DynamicAllocator
 from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator, effort
 from coopdrake.systems.moore_penrose_allocator import moore_penrose_matrix
+from coopdrake.systems.payload_limits import scripted_wrench_limits
 from coopdrake.systems.static_allocation import allocate_wrench, zero_offset_weights
 from tests.commands import coopdrake
 
@@ -25,7 +38,8 @@ F_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
 
 
 def hold(text: str, duration: float = 0.6):
-    scenario = load_scenario(data=f"duration: {duration}\n{text}")
+    base = load_case_scenario(data=f"duration: {duration}\n{text}")
+    ((_, scenario),) = plan(base, "hold")
     return simulate_case(scenario, name="hold")
 
 
@@ -154,10 +168,11 @@ def test_an_allocation_block_and_the_keys_of_earlier_files_exclude_each_other():
 def drop(block: str, duration: float = 1.6, log_period: float = 0.01):
     """The capacity drop (arm 2's f_z limit 40 -> 12 N at 1 s) run by
     ``block``; (summary, log)."""
-    base = load_scenario(
+    base = load_case_scenario(
         data=f"duration: {duration}\nlog_period: {log_period}\nallocation: {block}\n"
     )
-    _, result = simulate_case(capacity_drop_scenario(base), name="drop")
+    ((_, scenario),) = plan(base, "capacity-drop")
+    _, result = simulate_case(scenario, name="drop")
     return result.summary, result.log
 
 
@@ -220,3 +235,154 @@ def test_minimum_effort_spends_the_least_effort_at_rest(scenario_file):
     }
     for name, h in others.items():
         assert least <= effort(*terms, h) * (1 + 1e-6), name
+
+
+BEAM_P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
+EPSILON = 0.05
+
+#: Every strategy, its blocks resolved as the pipeline would (beta filled).
+STRATEGY_BLOCKS = (
+    "!WeightedInverse {beta: [0.7, 0.3], lam: [1.0, 0.0]}",
+    "!DynamicNullSpace {beta: [0.6, 0.4]}",
+    "!MoorePenrose {length_m: 0.3}",
+    "!LimitQP {beta: [0.5, 0.5]}",
+    "!MinimumEffort {}",
+    "!Custom {factory: 'my_allocation:make'}",
+)
+
+
+@pytest.mark.parametrize("block", STRATEGY_BLOCKS)
+def test_every_strategy_is_a_leaf_system_on_one_port_contract(
+    tmp_path, monkeypatch, block
+):
+    (tmp_path / "my_allocation.py").write_text(FACTORY)
+    monkeypatch.syspath_prepend(tmp_path)
+    monkeypatch.delitem(sys.modules, "my_allocation", raising=False)
+    scenario = resolve_scenario(load_scenario(data=f"allocation: {block}\n"))
+    arms = make_controller_arms(scenario)
+    believed = believed_model(scenario, arms, parse_object_model(scenario))
+    system = strategy_system(scenario.allocation, believed, 1e-3)
+    assert isinstance(system, LeafSystem)
+    assert system.GetInputPort("object_wrench").size() == 6
+    assert system.GetOutputPort("grasp_wrenches").size() == 12
+    # Every name on the system is the contract's (no old port names left).
+    contract = {"object_wrench", "wrench_limits", "arm_states", "feedforward_torques"}
+    inputs = {
+        system.get_input_port(i).get_name() for i in range(system.num_input_ports())
+    }
+    assert inputs <= contract
+    assert not {"desired_object_wrench", "static_arm_wrenches"} & inputs
+
+
+def test_the_strategy_s_graph_exports_as_dot_and_svg(tmp_path, monkeypatch):
+    allocator = DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], 100.0, EPSILON)
+    allocator.set_name("allocator")
+    written = export_graph(allocator, tmp_path / "allocator")
+    dot = written["dot"].read_text()
+    assert "object_wrench" in dot and "grasp_wrenches" in dot
+    assert written["svg"].read_text().lstrip().startswith(("<?xml", "<svg"))
+    # Without Graphviz the .dot is still written, with a note.
+    monkeypatch.setenv("PATH", str(tmp_path))
+    fallback = export_graph(allocator, tmp_path / "no_graphviz")
+    assert fallback["svg"] is None and fallback["dot"].exists()
+    assert "dot -Tsvg" in fallback["note"]
+
+
+def test_the_dynamic_allocator_moves_the_load_to_arm_1_on_a_capacity_drop():
+    """Sec. V beam, arm 2's f_z limit 40 -> 12 N at t = 1 s (errata item 5b)."""
+    initial = np.tile([50.0, 50.0, 50.0, 10.0, 10.0, 10.0], 2)
+    initial[8] = 40.0
+    builder = DiagramBuilder()
+    allocator = builder.AddSystem(
+        DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], 100.0, EPSILON)
+    )
+    wrench = builder.AddSystem(ConstantVectorSource(F_O))
+    limits = builder.AddSystem(scripted_wrench_limits(initial, [(1.0, 0.0, 8, 12.0)]))
+    builder.Connect(wrench.get_output_port(), allocator.get_input_port_object_wrench())
+    builder.Connect(limits.get_output_port(), allocator.get_input_port_wrench_limits())
+    arm_log = LogVectorOutput(allocator.get_output_port_grasp_wrenches(), builder, 1e-3)
+    limit_log = LogVectorOutput(limits.get_output_port(), builder, 1e-3)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(3.0)
+    context = simulator.get_context()
+    times = arm_log.FindLog(context).sample_times()
+    h_tilde = arm_log.FindLog(context).data()
+    hbar = limit_log.FindLog(context).data()
+    final = h_tilde[:, -1].reshape(2, 6)
+    assert final[1, 2] == pytest.approx(7.40, abs=0.005)
+    assert final[0, 2] == pytest.approx(26.01, abs=0.005)
+    np.testing.assert_allclose(final[:, 3], 3.72, atol=0.005)
+    settled = times >= 1.5
+    assert np.all(np.abs(h_tilde[:, settled]) <= (1 + EPSILON) * hbar[:, settled])
+    residual = grasp_matrix(BEAM_P_OGS_O) @ h_tilde - F_O[:, None]
+    assert np.abs(residual).max() < 1e-9
+
+
+READER = """
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from coopdrake.systems.static_allocation import allocate_wrench
+
+
+class Reader(LeafSystem):
+    \"\"\"The weighted inverse, with every optional input of the contract;
+    it keeps what it was fed in ``seen``.\"\"\"
+
+    def __init__(self, p_OGs_O, states, torques):
+        super().__init__()
+        self.p_OGs_O, self.seen = p_OGs_O, {}
+        self.DeclareVectorInputPort("object_wrench", 6)
+        self.DeclareVectorInputPort("arm_states", int(states))
+        self.DeclareVectorInputPort("feedforward_torques", int(torques))
+        self.DeclareVectorOutputPort(
+            "grasp_wrenches", 6 * len(p_OGs_O), self.calc,
+            prerequisites_of_calc={self.all_input_ports_ticket()},
+        )
+
+    def calc(self, context, output):
+        for name in ("arm_states", "feedforward_torques"):
+            self.seen[name] = self.GetInputPort(name).Eval(context).copy()
+        F_O = self.GetInputPort("object_wrench").Eval(context)
+        output.set_value(allocate_wrench(F_O, self.p_OGs_O, [0.5, 0.5]))
+
+
+def make(p_OGs_O, states=28, torques=14):
+    return Reader(p_OGs_O, states, torques)
+"""
+
+
+def test_the_seam_feeds_a_strategy_each_arm_s_state_and_feedforward_in_arm_order(
+    tmp_path, monkeypatch
+):
+    # The default arms differ (arm7 and arm7_light, other postures), so a
+    # repeated or swapped arm index changes what the strategy is fed.
+    (tmp_path / "my_reader.py").write_text(READER)
+    monkeypatch.syspath_prepend(tmp_path)
+    monkeypatch.delitem(sys.modules, "my_reader", raising=False)
+    base = load_case_scenario(
+        data="duration: 0.05\nlog_period: 0.001\n"
+        "allocation: !Custom {factory: 'my_reader:make'}\n"
+    )
+    ((_, scenario),) = plan(base, "hold")
+    from coopdrake.experiments.case_kinds import build_welded_case
+
+    stack = build_welded_case(scenario)
+    simulator = Simulator(stack.diagram, stack.create_context())
+    simulator.AdvanceTo(0.03)
+    context = simulator.get_context()
+    seen = stack.allocator.seen
+    states, feedforwards = [], []
+    for index, controller in enumerate(stack.control.controllers):
+        own = controller.GetMyContextFromRoot(context)
+        states.append(controller.get_input_port_arm_state().Eval(own))
+        feedforwards.append(controller.get_output_port_feedforward_torques().Eval(own))
+        plant_state = stack.cooperative.get_output_port_arm_state(index).Eval(
+            stack.cooperative.plant.GetMyContextFromRoot(context)
+        )
+        np.testing.assert_array_equal(states[-1], plant_state)
+    np.testing.assert_array_equal(seen["arm_states"], np.concatenate(states))
+    np.testing.assert_array_equal(
+        seen["feedforward_torques"], np.concatenate(feedforwards)
+    )
+    assert np.abs(feedforwards[0] - feedforwards[1]).max() > 0.1  # the arms differ

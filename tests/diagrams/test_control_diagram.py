@@ -7,7 +7,10 @@ import numpy as np
 
 from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
 from coopdrake.diagrams.errors import rotation_from_vector
-from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig, load_scenario
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig
+from coopdrake.experiments.settings import load_case_scenario
+from tests.cases import planned
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Three arms whose grasp frames are turned about z (60, 210, 330 deg).
@@ -20,10 +23,10 @@ def blocks(R) -> np.ndarray:
 
 
 def reach_out_stack(errors: ErrorsConfig | None = None):
-    scenario = load_scenario(REACH_OUT)
+    scenario = load_case_scenario(REACH_OUT)
     if errors is not None:
         scenario.errors = errors
-    return build_cooperative_stack(scenario)
+    return build_cooperative_stack(resolve_scenario(scenario))
 
 
 def test_the_control_diagram_has_per_arm_state_and_wrist_inputs_and_torque_outputs():
@@ -61,13 +64,13 @@ def test_the_wrist_reading_goes_to_T_with_the_true_grasp_and_back_with_the_belie
 def test_without_errors_the_control_reads_the_wrench_the_plant_measures():
     from coopdrake.experiments.runner import simulate_case
 
-    scenario = load_scenario(REACH_OUT)
+    scenario = load_case_scenario(REACH_OUT)
     scenario.duration = 0.05
-    scenario.log_period = 0.01
+    scenario.log_period = 0.005
     scenario.errors = ErrorsConfig(
         arms=[ArmErrorsConfig(sensor_bias=[0.0] * 6, sensor_cutoff_hz=1e6)] * 3
     )
-    stack, result = simulate_case(scenario, name="io")
+    stack, result = simulate_case(planned(scenario, "carry"), name="io")
     for arm in stack.cooperative.arms:
         measured, true = (
             result.log[f"{arm.name}.measured_wrench"],

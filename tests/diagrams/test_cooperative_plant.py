@@ -17,7 +17,8 @@ from coopdrake.diagrams.cooperative_plant import (
     make_controller_plant,
 )
 from coopdrake.diagrams.joint_hold import build_joint_hold_diagram
-from coopdrake.diagrams.scenario import Scenario, load_scenario
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import Scenario, WeightedInverse, load_scenario
 from coopdrake.models import configure_parser, model_url
 from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.object_inverse_dynamics import STANDARD_GRAVITY_W
@@ -29,7 +30,7 @@ GRAVITY = -STANDARD_GRAVITY_W[2]  # m/s^2
 
 @pytest.fixture(scope="module")
 def hold_after_one_second():
-    hold = build_joint_hold_diagram(Scenario())
+    hold = build_joint_hold_diagram(resolve_scenario(Scenario()))
     simulator = Simulator(hold.diagram)
     drift = 0.0
     plant = hold.cooperative.plant
@@ -109,7 +110,7 @@ def test_arm7_derated_is_arm7_with_a_140_Nm_shoulder():
 
 def test_beam_model_mass_and_grasps():
     builder = DiagramBuilder()
-    cooperative = build_cooperative_plant(builder, Scenario())
+    cooperative = build_cooperative_plant(builder, resolve_scenario(Scenario()))
     assert cooperative.object_mass == pytest.approx(3.405)
     np.testing.assert_allclose(cooperative.p_OGs_O, [[0, -0.4, 0], [0, 0.4, 0]])
     assert cooperative.I_OO_O[1, 1] < cooperative.I_OO_O[0, 0]  # long axis y
@@ -117,7 +118,7 @@ def test_beam_model_mass_and_grasps():
 
 def test_initial_configuration_meets_both_grasps_within_joint_limits():
     builder = DiagramBuilder()
-    cooperative = build_cooperative_plant(builder, Scenario())
+    cooperative = build_cooperative_plant(builder, resolve_scenario(Scenario()))
     plant = cooperative.plant
     context = plant.CreateDefaultContext()
     X_WO = plant.EvalBodyPoseInWorld(context, cooperative.object_body)
@@ -150,7 +151,7 @@ def test_hold_measures_half_the_weight_per_arm(hold_after_one_second):
 
 
 def test_an_external_wrench_on_the_beam_reads_back_at_the_sensors():
-    hold = build_joint_hold_diagram(Scenario())
+    hold = build_joint_hold_diagram(resolve_scenario(Scenario()))
     cooperative = hold.cooperative
     context = hold.diagram.CreateDefaultContext()
     F_ext_W = np.array([1.0, -2.0, 3.0, 0.4, -0.3, 0.2])  # (f; t) at O, N and N·m
@@ -182,7 +183,7 @@ def test_an_external_wrench_on_the_beam_reads_back_at_the_sensors():
 
 
 def test_two_contexts_of_one_diagram_evaluate_independently():
-    hold = build_joint_hold_diagram(Scenario())
+    hold = build_joint_hold_diagram(resolve_scenario(Scenario()))
     first = hold.diagram.CreateDefaultContext()
     second = hold.diagram.CreateDefaultContext()
     Simulator(hold.diagram, second).AdvanceTo(0.05)
@@ -234,7 +235,7 @@ def test_an_unreachable_grasp_names_the_arm_the_miss_and_the_pinned_joint():
     scenario = Scenario()
     scenario.arms[1].X_WA.translation = [0.0, 0.4, 0.9]  # grasp 0.5 m below base
     with pytest.raises(ValueError) as raised:
-        build_cooperative_plant(DiagramBuilder(), scenario)
+        build_cooperative_plant(DiagramBuilder(), resolve_scenario(scenario))
     message = str(raised.value)
     assert message.startswith("arm2 cannot reach its grasp within its joint limits")
     assert "(SNOPT: SolutionResult.kInfeasibleConstraints)" in message
@@ -247,7 +248,7 @@ def test_a_grasp_met_only_by_the_polish_stays_within_joint_limits():
     # meet the grasp exactly without leaving the joint limits.
     scenario = Scenario()
     scenario.arms[1].X_WA.translation = [0.3, 0.2, 0.0]
-    cooperative = build_cooperative_plant(DiagramBuilder(), scenario)
+    cooperative = build_cooperative_plant(DiagramBuilder(), resolve_scenario(scenario))
     arm = cooperative.arms[1]
     plant = arm.controller_plant
     assert np.all(arm.q0 >= plant.GetPositionLowerLimits())
@@ -259,7 +260,7 @@ def test_a_model_that_does_not_resolve_is_named():
     scenario = Scenario()
     scenario.arms[0].model = "package://coopdrake_models/no_such_arm.sdf"
     with pytest.raises(ValueError, match="arm1.model: package://coopdrake_models/no"):
-        build_cooperative_plant(DiagramBuilder(), scenario)
+        build_cooperative_plant(DiagramBuilder(), resolve_scenario(scenario))
 
 
 def test_scenario_yaml_errors_name_the_file(tmp_path):
@@ -277,14 +278,14 @@ def test_scenario_yaml_errors_name_the_file(tmp_path):
 
 def test_a_yaml_scenario_changes_only_what_it_names():
     scenario = load_scenario(data="beta: [0.7, 0.3]\nlam: [1.0, 0.0]\n")
-    assert scenario.beta == [0.7, 0.3] and scenario.compensation_weights == [1.0, 0.0]
+    assert scenario.allocation == WeightedInverse(beta=[0.7, 0.3], lam=[1.0, 0.0])
     assert scenario.duration == Scenario().duration
 
 
 def test_grasps_follow_the_object_pose():
     scenario = Scenario()
     scenario.X_WO.translation = [0.5, 0.05, 0.45]
-    cooperative = build_cooperative_plant(DiagramBuilder(), scenario)
+    cooperative = build_cooperative_plant(DiagramBuilder(), resolve_scenario(scenario))
     context = cooperative.plant.CreateDefaultContext()
     X_WG = cooperative.plant.GetFrameByName("grasp1").CalcPoseInWorld(context)
     X_WT = cooperative.arms[0].tool_frame.CalcPoseInWorld(context)
@@ -298,4 +299,5 @@ def test_the_shipped_sec_v_scenario_is_the_default():
     from pydrake.common.yaml import yaml_dump_typed
 
     path = Path(__file__).resolve().parents[2] / "examples/scenarios/sec_v_beam.yaml"
-    assert yaml_dump_typed(load_scenario(path)) == yaml_dump_typed(Scenario())
+    default = Scenario(allocation=WeightedInverse())
+    assert yaml_dump_typed(load_scenario(path)) == yaml_dump_typed(default)

@@ -1,17 +1,17 @@
-import dataclasses
-
 import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
-from coopdrake.diagrams.scenario import CarryConfig, Scenario
-from coopdrake.experiments.commands import capacity_drop_scenario, carry_scenario
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import CarryConfig, Scenario, WeightedInverse
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.settings import CaseScenario
 from coopdrake.systems.internal_wrench_monitor import (
     force_torque_norms,
     internal_wrench,
 )
+from tests.cases import planned
 
 SEC_V_DESIRED = {  # (beta, lam): f_z and t_x of arm 1 / arm 2, N and N·m
     ((0.5, 0.5), (0.5, 0.5)): ((16.702, 16.702), (0.0, 0.0)),
@@ -23,7 +23,8 @@ SEC_V_DESIRED = {  # (beta, lam): f_z and t_x of arm 1 / arm 2, N and N·m
 @pytest.mark.parametrize("weights", sorted(SEC_V_DESIRED))
 def test_hold_beam_sec_v_cases(weights):
     (beta, lam), (f_z, t_x) = weights, SEC_V_DESIRED[weights]
-    scenario = Scenario(beta=list(beta), lam=list(lam), duration=1.5)
+    shares = WeightedInverse(beta=list(beta), lam=list(lam))
+    scenario = planned(CaseScenario(allocation=shares, duration=1.5))
     _, result = simulate_case(scenario, name="hold")
     summary = result.summary
     desired = np.array([arm["desired"] for arm in summary["arms"]])
@@ -51,7 +52,8 @@ def test_hold_beam_sec_v_cases(weights):
 
 
 def test_the_stack_exports_namespaced_ports_and_named_subsystems():
-    stack, _ = simulate_case(Scenario(duration=0.02, log_period=0.001), name="ports")
+    scenario = planned(every={"duration": 0.02, "log_period": 0.001})
+    stack, _ = simulate_case(scenario, name="ports")
     names = {
         stack.diagram.get_output_port(i).get_name()
         for i in range(stack.diagram.num_output_ports())
@@ -64,9 +66,7 @@ def test_the_stack_exports_namespaced_ports_and_named_subsystems():
 
 def test_carry_beam_tracks_within_a_centimeter():
     carry = CarryConfig(displacement=[0.0, 0.2, 0.2], start=0.2, duration=1.5)
-    scenario = dataclasses.replace(
-        carry_scenario(Scenario()), carry=carry, duration=3.0
-    )
+    scenario = planned(CaseScenario(carry=carry, duration=3.0), "carry")
     _, result = simulate_case(scenario, name="carry")
     summary, log = result.summary, result.log
     assert summary["object_position_error_m"] < 0.01
@@ -84,7 +84,7 @@ def test_carry_beam_tracks_within_a_centimeter():
 
 
 def test_capacity_drop_shifts_load_to_arm_1_within_the_limits():
-    scenario = dataclasses.replace(capacity_drop_scenario(Scenario()), duration=2.5)
+    scenario = planned(command="capacity-drop", every={"duration": 2.5})
     _, result = simulate_case(scenario, name="drop")
     summary = result.summary
     checks = summary["checks"]
@@ -101,14 +101,16 @@ def test_capacity_drop_shifts_load_to_arm_1_within_the_limits():
 
 
 def test_explicit_euler_with_limits_it_cannot_resolve_is_refused():
-    scenario = capacity_drop_scenario(Scenario())
-    scenario.dynamic_allocation.limits.limit_changes[0].value = 0.01  # N
+    scenario = planned(
+        command="capacity-drop",
+        every={"allocation.limits.limit_changes.0.value": 0.01},  # N
+    )
     with pytest.raises(ValueError, match="explicit_euler at 0.001 s is unstable"):
         simulate_case(scenario, name="stiff")
 
 
 def test_object_mass_changes_the_plant_and_the_model_alike():
-    scenario = Scenario(object_mass=4.0, duration=0.6)
+    scenario = planned(CaseScenario(object_mass=4.0, duration=0.6))
     stack, result = simulate_case(scenario, name="heavier")
     assert stack.cooperative.object_mass == pytest.approx(4.0)
     assert stack.cooperative.I_OO_O[0, 0] == pytest.approx(
@@ -122,4 +124,5 @@ def test_object_mass_changes_the_plant_and_the_model_alike():
 
 def beam_model_inertia_xx() -> float:
 
-    return build_cooperative_plant(DiagramBuilder(), Scenario()).I_OO_O[0, 0]
+    scenario = resolve_scenario(Scenario())
+    return build_cooperative_plant(DiagramBuilder(), scenario).I_OO_O[0, 0]

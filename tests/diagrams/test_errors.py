@@ -12,17 +12,23 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 
-from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
+from coopdrake.diagrams.cooperative_plant import (
+    build_cooperative_plant,
+    make_controller_arms,
+)
 from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
 from coopdrake.diagrams.errors import believed_model, rotation_from_vector
+from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     ArmErrorsConfig,
     ErrorsConfig,
-    Scenario,
+    WeightedInverse,
     load_scenario,
 )
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.settings import CaseScenario
 from coopdrake.systems.static_allocation import allocate_wrench
+from tests.cases import planned
 from tests.commands import coopdrake
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,11 +37,15 @@ K_ROTATION = 60.0  # N·m/rad
 GRASP_HALF_SPAN = 0.4  # m
 
 
-def hold(errors: ErrorsConfig | None = None, **changes):
-    scenario = Scenario(**{"duration": 1.5, **changes})
+def hold(errors: ErrorsConfig | None = None, beta=None, **changes):
+    """A Sec. V hold (1.5 s unless ``changes`` say otherwise) under
+    ``errors``, with the weighted inverse's ``beta`` (None: zero offset)."""
+    scenario = CaseScenario(
+        **{"duration": 1.5, "allocation": WeightedInverse(beta=beta), **changes}
+    )
     if errors is not None:
         scenario.errors = errors
-    return simulate_case(scenario, name="hold")
+    return simulate_case(planned(scenario), name="hold")
 
 
 def arm1(**errors) -> ErrorsConfig:
@@ -206,7 +216,7 @@ PLATE = ROOT / "examples/scenarios/plate_three_arms.yaml"
 @pytest.fixture(scope="module")
 def plate_plant():
     """The three-arm plate: grasp frames and bases turned about z (R != I)."""
-    scenario = load_scenario(PLATE)
+    scenario = resolve_scenario(load_scenario(PLATE))
     return scenario, build_cooperative_plant(DiagramBuilder(), scenario)
 
 
@@ -216,7 +226,9 @@ def test_rotation_errors_turn_the_frames_in_their_parent_frame(plate_plant):
     errors = [ArmErrorsConfig(), ArmErrorsConfig(), ArmErrorsConfig()]
     errors[2] = ArmErrorsConfig(grasp_rotation=r_grasp, base_rotation=r_base)
     scenario = dataclasses.replace(scenario, errors=ErrorsConfig(arms=errors))
-    believed = believed_model(scenario, cooperative)
+    believed = believed_model(
+        scenario, make_controller_arms(scenario), cooperative.object_model()
+    )
     R_OG = cooperative.X_OGs[2].rotation().matrix()
     exp_r = rotation_from_vector(r_grasp).matrix()
     assert not np.allclose(exp_r @ R_OG, R_OG @ exp_r, atol=1e-4)  # R != I
@@ -238,7 +250,9 @@ def test_rotation_errors_turn_the_frames_in_their_parent_frame(plate_plant):
 def test_a_mass_error_scales_the_believed_mass_and_inertia_alike(plate_plant):
     scenario, cooperative = plate_plant
     scenario = dataclasses.replace(scenario, errors=ErrorsConfig(object_mass=0.1))
-    believed = believed_model(scenario, cooperative)
+    believed = believed_model(
+        scenario, make_controller_arms(scenario), cooperative.object_model()
+    )
     assert believed.object_mass == pytest.approx(1.1 * cooperative.object_mass)
     np.testing.assert_allclose(believed.I_OO_O, 1.1 * cooperative.I_OO_O, rtol=1e-15)
 
@@ -250,7 +264,7 @@ def test_a_tool_frame_bias_reaches_the_object_frame_through_r_ot():
     bias_T = [1.0, 0.0, 0.0, 0.0, 0.2, 0.0]
     errors = [ArmErrorsConfig(), ArmErrorsConfig(), ArmErrorsConfig(sensor_bias=bias_T)]
     scenario = dataclasses.replace(scenario, errors=ErrorsConfig(arms=errors))
-    stack = build_cooperative_stack(scenario)
+    stack = build_cooperative_stack(resolve_scenario(scenario))
     context = stack.create_context()
     measured = stack.diagram.GetOutputPort("arm3.measured_wrench").Eval(context)
     true = stack.diagram.GetOutputPort("arm3.true_wrench").Eval(context)

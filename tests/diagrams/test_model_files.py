@@ -8,10 +8,9 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from coopdrake.diagrams import model_files
 from coopdrake.diagrams.model_files import add_model, caching
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import Scenario, with_overrides
 from coopdrake.experiments.runner import simulate_case
 from coopdrake.models import configure_parser, model_url
+from tests.cases import planned
 
 SDF = """<?xml version="1.0"?>
 <sdf version="1.9"><model name="block"><link name="body">
@@ -38,7 +37,7 @@ def test_a_cached_model_is_the_same_plant():
 
 
 def test_results_are_the_same_to_the_bit_with_and_without_the_cache():
-    scenario = resolve_scenario(with_overrides(Scenario(), {"duration": 0.3}))
+    scenario = planned(every={"duration": 0.3})
     summaries = []
     for cached in (False, True):
         with caching(cached):
@@ -72,9 +71,9 @@ def test_a_file_naming_files_by_relative_paths_is_parsed_from_the_file(tmp_path)
     path.write_text(SDF.format(mass=1.0, visual=visual))
     (tmp_path / "block.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     stat = path.stat()
-    assert model_files._sdf_text(str(path), stat.st_size, stat.st_mtime_ns) is None
+    assert model_files.sdf_text(str(path), stat.st_size, stat.st_mtime_ns) is None
     assert plant_with(path.as_uri()).HasBodyNamed("body")  # the mesh resolves
     packaged = visual.replace("block.obj", "package://coopdrake_models/block.obj")
     path.write_text(SDF.format(mass=1.0, visual=packaged))
     stat = path.stat()
-    assert model_files._sdf_text(str(path), stat.st_size, stat.st_mtime_ns)
+    assert model_files.sdf_text(str(path), stat.st_size, stat.st_mtime_ns)

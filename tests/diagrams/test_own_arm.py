@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from coopdrake.diagrams.cooperative_stack import build_cooperative_stack
-from coopdrake.diagrams.scenario import load_scenario, with_overrides
-from coopdrake.experiments.commands import capacity_drop_scenario
+from coopdrake.diagrams.resolve import resolve_scenario
+from coopdrake.diagrams.scenario import with_overrides
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.settings import load_case_scenario
 from coopdrake.models import PACKAGE_XML
 from coopdrake.systems.static_allocation import allocate_wrench
 from coopdrake.systems.wrench_convention import rotated_to_drake_order
+from tests.cases import planned
 from tests.commands import coopdrake
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -59,7 +60,7 @@ def test_an_arm_with_every_name_changed_gives_the_same_numbers(tmp_path):
     assert "link0" not in Path(model.removeprefix("file://")).read_text().replace(
         "my_link0", ""
     )
-    base = load_scenario(BEAM)
+    base = load_case_scenario(BEAM)
     overrides = {"duration": 0.5, "beta": [0.7, 0.3], "lam": [1.0, 0.0]}
     for field, name in (
         ("model", model),
@@ -72,8 +73,8 @@ def test_an_arm_with_every_name_changed_gives_the_same_numbers(tmp_path):
     original = with_overrides(
         base, {k: overrides[k] for k in ("duration", "beta", "lam")}
     )
-    _, first = simulate_case(original, name="case")
-    _, second = simulate_case(renamed, name="case")
+    _, first = simulate_case(planned(original), name="case")
+    _, second = simulate_case(planned(renamed), name="case")
     a, b = numbers(first.summary), numbers(second.summary)
     assert a.keys() == b.keys()
     for key in a:
@@ -117,10 +118,14 @@ def test_two_pandas_carry_the_beam(tmp_path):
 
 def test_a_panda_s_limits_follow_the_per_axis_rule_on_its_own_jacobian():
     scenario = with_overrides(
-        load_scenario(PANDAS),
-        {"duration": 0.05, "dynamic_allocation": {"limits": "configuration"}},
+        load_case_scenario(PANDAS),
+        {
+            "duration": 0.05,
+            "log_period": 0.005,
+            "dynamic_allocation": {"limits": "configuration"},
+        },
     )
-    stack, result = simulate_case(scenario, name="limits")
+    stack, result = simulate_case(planned(scenario), name="limits")
     arm = stack.cooperative.arms[1]
     plant, tool = arm.controller_plant, arm.controller_tool_frame
     context = plant.CreateDefaultContext()
@@ -144,9 +149,7 @@ def test_a_panda_s_limits_follow_the_per_axis_rule_on_its_own_jacobian():
 
 
 def test_the_capacity_drop_runs_on_the_pandas(tmp_path):
-    scenario = with_overrides(
-        capacity_drop_scenario(load_scenario(PANDAS)), {"duration": 2.0}
-    )
+    scenario = planned(load_case_scenario(PANDAS), "capacity-drop", {"duration": 2.0})
     _, result = simulate_case(scenario, name="drop")
     assert result.summary["passed"], result.summary["checks"]
     # The arm7 stack's 2 s capacity drop (tests/data): the same allocation.
@@ -178,9 +181,9 @@ def test_the_capacity_drop_runs_on_the_pandas(tmp_path):
     ],
 )
 def test_a_name_the_model_lacks_exits_2_in_one_line(tmp_path, change, message):
-    scenario = with_overrides(load_scenario(PANDAS), change)
+    scenario = with_overrides(load_case_scenario(PANDAS), change)
     with pytest.raises(ValueError, match=re.escape(message)) as raised:
-        build_cooperative_stack(scenario)
+        resolve_scenario(scenario)
     assert "\n" not in str(raised.value)
     path = tmp_path / "bad.yaml"
     from coopdrake.diagrams.scenario import scenario_to_yaml
@@ -227,15 +230,15 @@ def test_actuators_and_contact_bodies_are_checked(tmp_path, changes, message):
     overrides |= changes
     if "arms.0.object_contact_bodies" in changes:
         overrides.pop("arms.0.model")
-    scenario = with_overrides(load_scenario(BEAM), overrides)
+    scenario = with_overrides(load_case_scenario(BEAM), overrides)
     with pytest.raises(ValueError, match=re.escape(message)):
-        build_cooperative_stack(scenario)
+        resolve_scenario(scenario)
 
 
 def test_effort_limits_given_in_the_scenario_actuate_a_bare_model(tmp_path):
     limits = [320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0]
     scenario = with_overrides(
-        load_scenario(BEAM),
+        load_case_scenario(BEAM),
         {
             "arms.0.model": arm7_without_actuators(tmp_path).as_uri(),
             "arms.0.add_actuators": True,
@@ -244,7 +247,7 @@ def test_effort_limits_given_in_the_scenario_actuate_a_bare_model(tmp_path):
             "duration": 0.3,
         },
     )
-    stack, result = simulate_case(scenario, name="bare")
+    stack, result = simulate_case(planned(scenario), name="bare")
     plant = stack.cooperative.arms[0].controller_plant
     np.testing.assert_array_equal(plant.GetEffortUpperLimits(), limits)
     assert result.summary["passed"], result.summary["checks"]

@@ -2,21 +2,33 @@
 
 import dataclasses
 import re
+from pathlib import Path
 
 import pytest
+from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from coopdrake.diagrams.resolve import resolve_scenario
 from coopdrake.diagrams.scenario import (
     ArmConfig,
     ConfigurationLimits,
+    ContactConfig,
+    DynamicNullSpace,
+    LimitQP,
+    MoorePenrose,
     Scenario,
     ScriptedLimits,
+    WeightedInverse,
     load_scenario,
+    require_resolved,
     scenario_to_yaml,
     with_overrides,
 )
-from coopdrake.experiments.commands import capacity_drop_scenario, carry_scenario
+from coopdrake.experiments.commands import (
+    capacity_drop_limits,
+    capacity_drop_scenario,
+    carry_scenario,
+)
 from coopdrake.systems.static_allocation import zero_offset_weights
 
 
@@ -42,16 +54,41 @@ from coopdrake.systems.static_allocation import zero_offset_weights
         ("integrator: radau3\n", "integrator: removed; use Drake's simulator_config"),
         (
             "dynamic_allocation: {limits: !NoSuchLimits {}}\n",
-            "dynamic_allocation.limits: unknown tag !NoSuchLimits (one of"
+            "allocation.limits: unknown tag !NoSuchLimits (one of"
             " !ConfigurationLimits, !ScriptedLimits)",
         ),
         (
-            "dynamic_allocation: {limits: !ScriptedLimits {initial: [1]}}\n",
-            "dynamic_allocation.limits.initial: unknown key",
+            "allocation: !DynamicNullSpace {limits: !ScriptedLimits {initial: [1]}}\n",
+            "allocation.limits.initial: unknown key",
         ),
         (
             "dynamic_allocation: {limits: sometimes}\n",
-            "dynamic_allocation.limits must be one of configuration, scripted",
+            "allocation.limits must be one of configuration, scripted",
+        ),
+        ("allocation: !DynamicNullSpace {K: 0}\n", "allocation.K must be finite"),
+        (
+            "allocation: !DynamicNullSpace {epsilon: 1.0}\n",
+            "allocation.epsilon must lie in (0, 1), got 1.0",
+        ),
+        (
+            "allocation: !WeightedInverse {}\nbeta: [0.5, 0.5]\n",
+            "allocation: set either an allocation block or the top-level beta",
+        ),
+        (
+            "allocation: !MoorePenrose {}\ncontact: {}\n",
+            "allocation: point contacts (contact:) take their forces",
+        ),
+        (
+            "time_step: 0.002\nplant_config: {time_step: 0.001}\n",
+            "plant_config.time_step (0.001 s) must be left out or equal time_step",
+        ),
+        (
+            "plant_config: {discrete_contact_approximation: tamsi}\n",
+            "welded grasps are SAP weld constraints; tamsi has none",
+        ),
+        (
+            "plant_config: {contact_model: soft}\n",
+            "plant_config.contact_model must be one of",
         ),
         (
             "dynamic_allocation: {limits: configuration, initial_limits: [1]}\n",
@@ -60,10 +97,13 @@ from coopdrake.systems.static_allocation import zero_offset_weights
         ("carry: {distance: 1}\n", "carry.distance: unknown key"),
         ("arms: [{name: a, reach: 1}]\n", "arms[0].reach: unknown key"),
         ("log_period: 0\n", "log_period must be finite and > 0 s"),
-        ("beta: [0.2, 0.3, 0.5]\n", "beta must have one entry per arm (2) or none"),
-        ("lam: [1.0]\n", "lam must have one entry per arm (2) or none"),
+        (
+            "beta: [0.2, 0.3, 0.5]\n",
+            "allocation.beta must have one entry per arm (2) or none, got 3",
+        ),
+        ("lam: [1.0]\n", "allocation.lam must have one entry per arm (2) or none"),
         ("object_mass: -2.0\n", "object_mass must be finite and > 0 kg"),
-        ("checks: {position_error_m: 0}\n", "checks.position_error_m must be"),
+        ("checks: {position_error_m: 0}\n", "checks: unknown key"),
         ("speed: 3\n", "speed"),
     ],
 )
@@ -82,15 +122,105 @@ def test_a_syntax_error_names_the_file_and_line(tmp_path):
 
 
 def test_scenarios_round_trip_through_their_yaml_text():
+    shares = DynamicNullSpace(beta=[0.7, 0.3], lam=[1.0, 0.0])
     for scenario in (
         Scenario(),
-        capacity_drop_scenario(Scenario(beta=[0.7, 0.3], lam=[1.0, 0.0])),
+        Scenario(allocation=LimitQP(limits=capacity_drop_limits(2))),
         carry_scenario(Scenario(object_mass=4.0, duration=2.0)),
+        resolve_scenario(Scenario(allocation=shares)),
     ):
         text = scenario_to_yaml(scenario)
         assert load_scenario(data=text) == scenario
     assert Scenario(duration=2.0) != Scenario()
-    assert Scenario(beta=[0.6, 0.4]) != Scenario()
+    assert Scenario(allocation=WeightedInverse(beta=[0.6, 0.4])) != Scenario()
+
+
+def test_the_allocation_block_is_the_only_representation():
+    fields = {field.name for field in dataclasses.fields(Scenario)}
+    assert {"beta", "lam", "dynamic_allocation"}.isdisjoint(fields)
+    assert "allocation" in fields
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("beta: [0.6, 0.4]\n", WeightedInverse(beta=[0.6, 0.4])),
+        ("beta: []\nlam: [1.0, 0.0]\n", WeightedInverse(beta=[], lam=[1.0, 0.0])),
+        (
+            "beta: [0.6, 0.4]\ndynamic_allocation: {K: 50.0, limits: configuration}\n",
+            DynamicNullSpace(beta=[0.6, 0.4], K=50.0, limits=ConfigurationLimits()),
+        ),
+        ("dynamic_allocation: {epsilon: 0.1}\n", DynamicNullSpace(epsilon=0.1)),
+        (
+            "lam: [0.3, 0.7]\ndynamic_allocation: null\n",
+            WeightedInverse(lam=[0.3, 0.7]),
+        ),
+    ],
+)
+def test_the_keys_of_earlier_files_are_read_into_the_allocation_block(text, expected):
+    assert load_scenario(data=text).allocation == expected
+
+
+def test_an_empty_beta_resolves_to_the_zero_offset_weights():
+    resolved = resolve_scenario(Scenario(allocation=WeightedInverse(beta=[])))
+    assert resolved.allocation.beta == pytest.approx([0.5, 0.5], abs=1e-12)
+    shifted = Scenario(allocation=WeightedInverse(beta=[]))
+    shifted.arms[1].grasp_frame = "grasp1"
+    with pytest.raises(ValueError, match="grasp frames 'grasp1' and 'grasp1' are 0 cm"):
+        resolve_scenario(shifted)
+    zero_offset = zero_offset_weights([[0, -0.4, 0], [0, 0.4, 0]]).tolist()
+    assert zero_offset == resolved.allocation.beta
+
+
+def test_resolving_fills_in_the_command_s_strategy_and_its_shares():
+    # The plate's three grasps: zero-offset shares 1/3 each, not 1/2.
+    plate = load_scenario(
+        Path(__file__).parents[2] / "examples/scenarios/plate_three_arms.yaml"
+    )
+    plate.allocation = None
+    default = resolve_scenario(plate)
+    assert isinstance(default.allocation, WeightedInverse)
+    assert default.allocation.beta == pytest.approx([1 / 3] * 3, abs=1e-12)
+    dynamic = resolve_scenario(plate, default_allocation=DynamicNullSpace(K=7.0))
+    assert (type(dynamic.allocation), dynamic.allocation.K) == (DynamicNullSpace, 7.0)
+    assert dynamic.allocation.beta == default.allocation.beta
+    # A strategy without shares is left as it is.
+    moore_penrose = resolve_scenario(Scenario(allocation=MoorePenrose(length_m=0.3)))
+    assert moore_penrose.allocation == MoorePenrose(length_m=0.3)
+
+
+def test_the_plant_config_is_drake_s_with_the_stack_s_choices_where_unset():
+    welded = resolve_scenario(Scenario(time_step=2e-3, duration=1.0))
+    config = welded.plant_config
+    assert (config.time_step, config.discrete_contact_approximation) == (
+        2e-3,
+        "lagged",
+    )
+    assert config.contact_model == MultibodyPlantConfig().contact_model
+    contact = resolve_scenario(
+        load_scenario(
+            data="contact: {}\nplant_config: {penetration_allowance: 0.002}\n"
+        )
+    )
+    config = contact.plant_config
+    assert (config.discrete_contact_approximation, config.contact_model) == (
+        "sap",
+        "point",
+    )
+    assert config.penetration_allowance == 0.002  # what the file set stays
+    chosen = resolve_scenario(
+        load_scenario(data="plant_config: {discrete_contact_approximation: similar}\n")
+    )
+    assert chosen.plant_config.discrete_contact_approximation == "similar"
+
+
+def test_builders_refuse_a_scenario_that_was_not_resolved():
+    with pytest.raises(ValueError, match="build_x needs a resolved scenario"):
+        require_resolved(Scenario(), "build_x")
+    with pytest.raises(ValueError, match="build_x needs a resolved scenario"):
+        require_resolved(Scenario(allocation=WeightedInverse()), "build_x")
+    require_resolved(resolve_scenario(Scenario()), "build_x")
+    require_resolved(resolve_scenario(Scenario(contact=ContactConfig())), "build_x")
 
 
 def test_model_paths_resolve_relative_to_the_file(tmp_path):
@@ -106,32 +236,26 @@ def test_model_paths_resolve_relative_to_the_file(tmp_path):
     resolve_scenario(scenario)  # the model parses from there
 
 
-def test_an_empty_beta_resolves_to_the_zero_offset_weights():
-    resolved = resolve_scenario(Scenario(beta=[]))
-    assert resolved.beta == pytest.approx([0.5, 0.5], abs=1e-12)
-    shifted = Scenario(beta=[])
-    shifted.arms[1].grasp_frame = "grasp1"
-    with pytest.raises(ValueError, match="grasp frames 'grasp1' and 'grasp1' are 0 cm"):
-        resolve_scenario(shifted)
-    assert zero_offset_weights([[0, -0.4, 0], [0, 0.4, 0]]).tolist() == resolved.beta
-
-
 @pytest.mark.parametrize(
     "change, message",
     [
         (lambda s: setattr(s.arms[1], "grasp_frame", "grasp1"), "are 0 cm apart"),
         (
-            lambda s: (
-                s.arms.append(ArmConfig(name="arm3", grasp_frame="grasp3")),
-                setattr(s, "beta", []),
-            ),
+            lambda s: s.arms.append(ArmConfig(name="arm3", grasp_frame="grasp3")),
             "arm3.grasp_frame: the object has no frame 'grasp3'",
         ),
         (
             lambda s: setattr(s, "object_model", "package://coopdrake_models/no.sdf"),
             "object_model: package://coopdrake_models/no.sdf does not resolve",
         ),
-        (lambda s: setattr(s, "beta", [0.7, 0.5]), "beta must sum to 1, got 1.2"),
+        (
+            lambda s: setattr(s, "allocation", WeightedInverse(beta=[0.7, 0.5])),
+            "allocation.beta must sum to 1, got 1.2",
+        ),
+        (
+            lambda s: setattr(s, "allocation", LimitQP(beta=[0.5, 0.5], lam=[2, -1])),
+            r"every entry of allocation.lam must lie in \[0, 1\]",
+        ),
     ],
 )
 def test_resolving_checks_the_object_model_and_weights(change, message):
@@ -142,8 +266,12 @@ def test_resolving_checks_the_object_model_and_weights(change, message):
 
 
 def test_resolving_keeps_everything_else():
-    scenario = dataclasses.replace(Scenario(beta=[0.6, 0.4]), duration=1.0)
-    assert resolve_scenario(scenario) == scenario
+    scenario = Scenario(allocation=WeightedInverse(beta=[0.6, 0.4]), duration=1.0)
+    resolved = resolve_scenario(scenario)
+    assert resolved.plant_config.time_step == scenario.time_step
+    resolved.plant_config = scenario.plant_config
+    assert resolved == scenario
+    assert resolve_scenario(resolve_scenario(scenario)) == resolve_scenario(scenario)
 
 
 def test_files_of_the_earlier_schema_load_with_their_shorthands():
@@ -154,12 +282,12 @@ def test_files_of_the_earlier_schema_load_with_their_shorthands():
         "  limit_changes: [{start: 1.0, arm: 2, axis: f_z, value: 12.0}]\n"
     )
     assert legacy == capacity_drop_scenario(Scenario())
-    limits = legacy.dynamic_allocation.limits
+    limits = legacy.allocation.limits
     assert isinstance(limits, ScriptedLimits) and limits.changes_end == 1.0
     assert isinstance(
         load_scenario(
             data="dynamic_allocation: {limits: configuration}\n"
-        ).dynamic_allocation.limits,
+        ).allocation.limits,
         ConfigurationLimits,
     )
 
@@ -190,23 +318,55 @@ def test_the_default_simulator_config_is_fixed_step_explicit_euler():
 )
 def test_a_missing_or_bad_tagged_field_is_named(limits, message):
     with pytest.raises(ValueError, match=re.escape(message)):
-        load_scenario(data=f"dynamic_allocation: {{limits: {limits}}}\n")
+        load_scenario(data=f"allocation: !LimitQP {{limits: {limits}}}\n")
 
 
 def test_overrides_layer_onto_the_scenario():
-    base = load_scenario(data="checks: {position_error_m: 0.01}\ncarry: {start: 2.0}\n")
-    layered = with_overrides(base, {"checks.force_error_N": 0.3, "carry.duration": 1.0})
-    assert layered.checks.position_error_m == 0.01  # kept from the base
-    assert layered.checks.force_error_N == 0.3
+    base = load_scenario(
+        data="impedance: {nullspace_stiffness: 4.0}\ncarry: {start: 2.0}\n"
+    )
+    layered = with_overrides(
+        base, {"impedance.nullspace_damping": 0.3, "carry.duration": 1.0}
+    )
+    assert layered.impedance.nullspace_stiffness == 4.0  # kept from the base
+    assert layered.impedance.nullspace_damping == 0.3
     assert (layered.carry.start, layered.carry.duration) == (2.0, 1.0)
     assert base.carry.duration == 3.0  # the base is not changed
     dynamic = with_overrides(
         capacity_drop_scenario(Scenario()),
-        {"dynamic_allocation.limits.limit_changes.0.value": 20.0},
+        {"allocation.limits.limit_changes.0.value": 20.0},
     )
-    assert dynamic.dynamic_allocation.limits.limit_changes[0].value == 20.0
-    assert dynamic.dynamic_allocation.limits.initial_limits[8] == 40.0
+    assert dynamic.allocation.limits.limit_changes[0].value == 20.0
+    assert dynamic.allocation.limits.initial_limits[8] == 40.0
     with pytest.raises(ValueError, match="arms.5.q_nominal: no list entry 5"):
         with_overrides(base, {"arms.5.q_nominal": [0.0] * 7})
+    bad = with_overrides(base, {"duration": -1.0})  # checked when resolved
     with pytest.raises(ValueError, match="duration must be finite and > 0 s"):
-        with_overrides(base, {"duration": -1.0})
+        resolve_scenario(bad)
+
+
+def test_an_override_of_beta_or_k_keeps_the_rest_of_the_allocation_block():
+    block = DynamicNullSpace(
+        beta=[0.55, 0.45], K=50.0, epsilon=0.05, limits=capacity_drop_limits(2)
+    )
+    base = Scenario(allocation=block)
+    for path in ("beta", "allocation.beta"):
+        shares = with_overrides(base, {path: [0.6, 0.4]}).allocation
+        assert shares == dataclasses.replace(block, beta=[0.6, 0.4]), path
+    gain = with_overrides(base, {"allocation.K": 80.0}).allocation
+    assert gain == dataclasses.replace(block, K=80.0)
+    lam = with_overrides(base, {"lam": [1.0, 0.0]}).allocation
+    assert lam == dataclasses.replace(block, lam=[1.0, 0.0])
+    # The paths of earlier files: dynamic_allocation[.x] on the weighted
+    # inverse makes it dynamic with its shares; null makes it static again.
+    static = Scenario(allocation=WeightedInverse(beta=[0.7, 0.3], lam=[1.0, 0.0]))
+    made_dynamic = with_overrides(static, {"dynamic_allocation.K": 30.0}).allocation
+    assert made_dynamic == DynamicNullSpace(beta=[0.7, 0.3], lam=[1.0, 0.0], K=30.0)
+    whole = with_overrides(static, {"dynamic_allocation": {"epsilon": 0.1}})
+    assert whole.allocation == DynamicNullSpace(
+        beta=[0.7, 0.3], lam=[1.0, 0.0], epsilon=0.1
+    )
+    made_static = with_overrides(base, {"dynamic_allocation": None}).allocation
+    assert made_static == WeightedInverse(beta=[0.55, 0.45])
+    with pytest.raises(ValueError, match="allocation.beta: unknown key"):
+        with_overrides(Scenario(allocation=MoorePenrose()), {"beta": [0.5, 0.5]})

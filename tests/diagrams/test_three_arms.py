@@ -9,13 +9,11 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from coopdrake.diagrams.scenario import (
-    ConfigurationLimits,
-    DynamicAllocationConfig,
-    load_scenario,
-)
+from coopdrake.diagrams.scenario import ConfigurationLimits, DynamicNullSpace
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.settings import load_case_scenario
 from coopdrake.systems.payload_limits import payload_capacity
+from tests.cases import planned
 from tests.commands import coopdrake
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "examples/scenarios"
@@ -40,7 +38,7 @@ def test_the_plate_hold_meets_its_acceptance(tmp_path):
     assert case["internal_wrench"]["force_norm_N"] <= 0.05
     assert len(case["internal_wrench"]["grasp_line_tensions_N"]) == 3
     # The grasp frames face three ways: R_OT is not the identity.
-    scenario = load_scenario(data=case["scenario"])
+    scenario = load_case_scenario(data=case["scenario"])
     assert {arm.model.rsplit("/", 1)[1] for arm in scenario.arms} == {
         "arm7.sdf",
         "arm7_light.sdf",
@@ -48,15 +46,14 @@ def test_the_plate_hold_meets_its_acceptance(tmp_path):
 
 
 def with_configuration_limits(scenario, duration=1.5):
-    config = DynamicAllocationConfig(
-        K=100.0, epsilon=0.05, limits=ConfigurationLimits()
-    )
-    return dataclasses.replace(scenario, duration=duration, dynamic_allocation=config)
+    config = DynamicNullSpace(K=100.0, epsilon=0.05, limits=ConfigurationLimits())
+    return planned(dataclasses.replace(scenario, duration=duration, allocation=config))
 
 
 @pytest.fixture(scope="module")
 def configuration_limited():
-    return simulate_case(with_configuration_limits(load_scenario(PLATE)), name="c")
+    plate = load_case_scenario(PLATE)
+    return simulate_case(with_configuration_limits(plate), name="c")
 
 
 def test_the_logged_limits_are_each_arm_s_capacity_in_the_object_frame(
@@ -97,7 +94,7 @@ def test_the_allocator_moves_load_off_the_weaker_arm(configuration_limited):
 
 def test_swapping_two_arms_models_changes_the_allocation(configuration_limited):
     _, result = configuration_limited
-    scenario = load_scenario(PLATE)
+    scenario = load_case_scenario(PLATE)
     first, last = scenario.arms[0], scenario.arms[2]
     first.model, last.model = last.model, first.model
     first.q_nominal, last.q_nominal = last.q_nominal, first.q_nominal
@@ -161,7 +158,7 @@ def test_the_plate_carry_runs_with_one_plot_column_per_arm(tmp_path):
     (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
     assert case["object_position_error_m"] <= 5e-3
     assert case["max_grasp_residual"] <= 1e-9
-    scenario = load_scenario(data=case["scenario"])
+    scenario = load_case_scenario(data=case["scenario"])
     assert scenario.carry is not None and np.any(scenario.carry.displacement)
     # plot_case draws 5 inches per arm column at 110 dpi.
     width, _ = png_size(tmp_path / "carry.png")

@@ -6,9 +6,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.scenario import Scenario
+from coopdrake.diagrams.scenario import DynamicNullSpace, WeightedInverse
 from coopdrake.experiments.checks import Check, case_checks, sample_windows
 from coopdrake.experiments.commands import capacity_drop_scenario
+from coopdrake.experiments.settings import CaseScenario
 from coopdrake.systems.static_allocation import allocate_wrench
 
 P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
@@ -44,7 +45,7 @@ def clean_log(dynamic: bool = False, samples: int = 201) -> dict:
 
 
 def evaluate(log, scenario=None):
-    scenario = scenario or Scenario(beta=[0.7, 0.3], duration=2.0)
+    scenario = scenario or static_scenario(2.0)
     windows = sample_windows(
         log["time"],
         time_step=scenario.time_step,
@@ -60,8 +61,14 @@ def failed(log, scenario=None) -> set[str]:
     return {name for name, check in checks.items() if not check.passed}
 
 
+def static_scenario(duration: float):
+    shares = WeightedInverse(beta=[0.7, 0.3])
+    return CaseScenario(allocation=shares, duration=duration)
+
+
 def dynamic_scenario():
-    return dataclasses.replace(capacity_drop_scenario(Scenario()), duration=2.0)
+    base = CaseScenario(allocation=DynamicNullSpace(), duration=2.0)
+    return capacity_drop_scenario(base)
 
 
 def test_a_clean_log_passes_every_check():
@@ -122,7 +129,7 @@ def test_a_wrench_offset_at_rest_fails_its_arm_check(column, offset, check):
 
 def test_a_short_run_averages_what_it_has_after_the_first_step():
     log = {key: value[:51] for key, value in clean_log().items()}  # 0.5 s
-    _, arms = evaluate(log, Scenario(beta=[0.7, 0.3], duration=0.5))
+    _, arms = evaluate(log, static_scenario(0.5))
     assert arms[1]["measured"][2] == pytest.approx(arms[1]["desired"][2] + 1e-3)
 
 

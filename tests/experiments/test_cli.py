@@ -13,8 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.scenario import load_scenario
+from coopdrake.diagrams.scenario import (
+    ConfigurationLimits,
+    DynamicNullSpace,
+    ScriptedLimits,
+    WeightedInverse,
+    scenario_to_yaml,
+)
 from coopdrake.experiments.cli import make_parser
+from coopdrake.experiments.pipeline import plan_command
+from coopdrake.experiments.settings import load_case_scenario
 from coopdrake.systems.static_allocation import allocate_wrench
 from tests.commands import COOPDRAKE, coopdrake, default_sigint, lose_a_ctrl_c
 
@@ -25,6 +33,8 @@ def beam_with(tmp_path, name: str, text: str) -> Path:
     """The Sec. V beam scenario with ``text`` appended (YAML, later keys win)."""
     lines = [line for line in BEAM.read_text().splitlines() if not line.startswith("#")]
     keys = {line.split(":")[0] for line in text.splitlines() if ":" in line}
+    if keys & {"beta", "lam", "dynamic_allocation"}:  # the earlier keys
+        keys.add("allocation")
     kept, skipping = [], False
     for line in lines:
         top = line.split(":")[0] if line and not line.startswith((" ", "-")) else None
@@ -75,18 +85,29 @@ THREE_ARMS = """arms:
         (
             ["hold"],
             "dynamic_allocation: {limits: !NoSuchLimits {}}\n",
-            "dynamic_allocation.limits: unknown tag !NoSuchLimits",
+            "allocation.limits: unknown tag !NoSuchLimits",
         ),
         (
             ["capacity-drop"],
             "dynamic_allocation: {limits: !ScriptedLimits {}}\n",
-            "dynamic_allocation.limits.initial_limits must have 12 entries",
+            "allocation.limits.initial_limits must have 12 entries",
         ),
         (["hold"], "unknown_key: 1\n", "unknown_key"),
         (["hold", "--beta", "0.2", "0.3", "0.5"], None, "--beta must have shape (2,)"),
         (["hold-beam", "--beta", "0.7", "0.5"], None, "--beta must sum to 1, got 1.2"),
         (["hold", "--beta", "0.5", "0.5", "--lam", "2", "-1"], None, "--lam must lie"),
         (["hold-beam", "--lam", "1", "0"], None, "--lam needs --beta"),
+        (
+            ["hold", "--beta", "0.6", "0.4"],
+            "allocation: !MoorePenrose {}\n",
+            "--beta: allocation !MoorePenrose takes no load shares",
+        ),
+        (
+            ["hold-beam"],
+            "allocation: !MinimumEffort {}\n",
+            "hold-beam: the Sec. V cases set beta and lambda, and allocation"
+            " !MinimumEffort takes none; use hold",
+        ),
         (["hold-beam", "--speed", "3"], None, "unrecognized arguments: --speed"),
         (["dance"], None, "invalid choice: 'dance'"),
         (["carry-beam", "--scenario", "missing.yaml"], None, "no such file"),
@@ -201,8 +222,9 @@ def test_outputs_record_the_scenario_and_versions(hold_run):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["versions"]) == {"coopdrake", "drake", "numpy", "python"}
     (case,) = summary["cases"]
-    scenario = load_scenario(data=case["scenario"])
-    assert scenario.beta == [0.7, 0.3] and scenario.duration == 0.5
+    scenario = load_case_scenario(data=case["scenario"])
+    assert scenario.allocation == WeightedInverse(beta=[0.7, 0.3], lam=[])
+    assert scenario.duration == 0.5
     name = case["name"]
     for suffix in (".png", ".npz", ".html"):
         assert (out / f"{name}{suffix}").stat().st_size > 1000
@@ -404,3 +426,79 @@ def test_the_module_runs_as_a_program(tmp_path):
         text=True,
     )
     assert result.returncode == 0 and result.stdout.startswith("coopdrake ")
+
+
+def test_a_beta_flag_keeps_the_file_s_dynamic_null_space_block(tmp_path):
+    block = "allocation: !DynamicNullSpace {K: 50.0, epsilon: 0.05}\n"
+    path = beam_with(tmp_path, "dynamic.yaml", block)
+    result = coopdrake(  # the limits are checked 0.5 s on: a 0.8 s hold
+        "hold", "--scenario", path, "--beta", 0.6, 0.4, "--duration", 0.8, "--out",
+        tmp_path / "out", "--no-html", "--no-plots",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((tmp_path / "out/summary.json").read_text())["cases"]
+    allocation = load_case_scenario(data=case["scenario"]).allocation
+    assert allocation == DynamicNullSpace(beta=[0.6, 0.4], K=50.0, epsilon=0.05)
+    assert case["allocation"] == "DynamicNullSpace" and case["beta"] == [0.6, 0.4]
+    assert "lyapunov_rise" in case["checks"]  # the dynamic allocator ran
+    with np.load(tmp_path / "out/hold.npz") as log:
+        assert "allocator__state" in log.files
+
+
+@pytest.mark.parametrize(
+    "command", ["hold", "carry", "hold-beam", "carry-beam", "capacity-drop", "control"]
+)
+def test_every_welded_command_s_beta_keeps_the_rest_of_the_block(tmp_path, command):
+    path = beam_with(
+        tmp_path, "block.yaml", "allocation: !LimitQP {max_rate: [9, 9, 9, 1, 1, 1]}\n"
+    )
+    flags = ["--lcm-url", "memq://"] if command == "control" else []
+    arguments = make_parser().parse_args(
+        [command, "--scenario", str(path), "--beta", "0.6", "0.4", "--lam", "1", "0",
+         *flags]
+    )  # fmt: skip
+    planned = plan_command(arguments, "hold" if command == "control" else None)
+    for _, scenario in planned:
+        allocation = scenario.allocation
+        assert (allocation.beta, allocation.lam) == ([0.6, 0.4], [1.0, 0.0])
+        assert allocation.max_rate == [9.0, 9.0, 9.0, 1.0, 1.0, 1.0]
+        expected = ScriptedLimits if command == "capacity-drop" else ConfigurationLimits
+        assert type(allocation.limits) is expected
+
+
+@pytest.mark.parametrize(
+    "command, strategy, limits",
+    [
+        ("hold", WeightedInverse, None),
+        ("carry-beam", WeightedInverse, None),
+        ("capacity-drop", DynamicNullSpace, ScriptedLimits),
+    ],
+)
+def test_an_unset_allocation_is_the_command_s_default_and_recorded(
+    command, strategy, limits
+):
+    ((_, scenario),) = plan_command(make_parser().parse_args([command]))
+    assert type(scenario.allocation) is strategy
+    assert scenario.allocation.beta == [0.5, 0.5]  # Proposition 1, filled in
+    if limits is not None:
+        assert type(scenario.allocation.limits) is limits
+        changes = scenario.allocation.limits.limit_changes
+        assert (changes[0].arm, changes[0].axis, changes[0].value) == (2, "f_z", 12.0)
+    text = load_case_scenario(data=scenario_to_yaml(scenario))
+    assert text.allocation == scenario.allocation  # what summary.json records
+
+
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["robots", "--lcm-url", "memq://", "--beta", "0.5", "0.5"], "--beta"),
+        (["robots", "--lcm-url", "memq://", "--no-plots"], "--no-plots"),
+        (["control", "--lcm-url", "memq://", "--no-html"], "--no-html"),
+        (["stability", "--resume"], "--resume"),
+        (["squeeze-box", "--beta", "0.5", "0.5"], "--beta"),
+        (["robustness", "--log-period", "0.01"], "--log-period"),
+    ],
+)
+def test_a_command_refuses_a_flag_it_does_not_honour(arguments, message):
+    code, _, stderr = coopdrake(*arguments)
+    assert code == 2 and f"unrecognized arguments: {message}" in stderr

@@ -8,11 +8,11 @@ import math
 import pyarrow.parquet as pq
 import pytest
 
-from coopdrake.diagrams.scenario import load_scenario
 from coopdrake.experiments.checks import limits_config
 from coopdrake.experiments.cli import main
 from coopdrake.experiments.compare import load_study, problems
 from coopdrake.experiments.metrics import METRICS
+from coopdrake.experiments.settings import load_case_scenario
 from tests.commands import coopdrake, interrupt_after_first_case
 
 STRATEGIES = """strategies:
@@ -127,7 +127,7 @@ def test_every_strategy_of_a_trial_meets_the_same_errors(tmp_path):
     loaded = load_study(study)
     errors = {}
     for case in loaded.sweep.cases:
-        scenario = load_scenario(data=case.scenario_yaml)
+        scenario = load_case_scenario(data=case.scenario_yaml)
         # Every case reports limit ratios: monitored when not taken.
         assert limits_config(scenario) is not None
         key = (case.values["scenario"], case.values["trial"])
@@ -161,11 +161,19 @@ def test_every_strategy_of_a_trial_meets_the_same_errors(tmp_path):
             "strategies.plain: needs",
         ),
         ("strategies:\n  x: !Fancy {}\n" + DROP, "unknown tag !Fancy"),
-        (STRATEGIES + DROP + "trails: 2\n", "unknown keys ['trails']"),
-        (STRATEGIES + "scenarios:\n  x: [hold]\n", "scenarios.x must be a mapping"),
+        (
+            STRATEGIES + DROP + "trails: 2\n",
+            "trails: unknown key (the keys of the file are strategies, scenarios,"
+            " trials, seed)",
+        ),
+        (
+            STRATEGIES + "scenarios:\n  x: [hold]\n",
+            "scenarios.x must be a mapping of keys to values",
+        ),
         (
             STRATEGIES + "scenarios:\n  x: {command: hold, file: a.yaml}\n",
-            "scenarios.x: unknown keys ['file']",
+            "scenarios.x.file: unknown key (the keys of scenarios.x are command,"
+            " scenario, overrides)",
         ),
         (
             STRATEGIES + "scenarios:\n  x: {command: hold, overrides: [1]}\n",
@@ -174,7 +182,7 @@ def test_every_strategy_of_a_trial_meets_the_same_errors(tmp_path):
         ("strategies: {a: !WeightedInverse {}\n", "malformed YAML"),
         (
             "strategies:\n  w: !WeightedInverse {beta: [0.2, 0.3, 0.5]}\n" + DROP,
-            "strategy w, scenario drop, trial 0",
+            "strategy w, scenario drop: allocation.beta must have one entry per arm",
         ),
         (
             STRATEGIES + "scenarios:\n  x: {command: hold, scenario: grip.yaml}\n",
@@ -247,3 +255,21 @@ def test_a_case_that_raised_is_named_with_its_error():
         {"strategy": "qp", "scenario": "beam", "trial": 2, "error": "ValueError: x"}
     ]
     assert problems(rows) == ["qp on beam, trial 2: raised ValueError: x"]
+
+
+def test_a_study_override_of_beta_or_k_keeps_the_rest_of_the_block(tmp_path):
+    text = """strategies:
+  dynamic: !DynamicNullSpace {K: 50.0, epsilon: 0.08}
+  qp: !LimitQP {max_rate: [9, 9, 9, 1, 1, 1]}
+scenarios:
+  beam:
+    command: hold
+    overrides: {beta: [0.6, 0.4], allocation.lam: [1.0, 0.0], duration: 0.6}
+trials: 0
+"""
+    cases = load_study(write_study(tmp_path, text)).sweep.cases
+    dynamic, qp = (load_case_scenario(data=c.scenario_yaml).allocation for c in cases)
+    assert (dynamic.K, dynamic.epsilon) == (50.0, 0.08)
+    assert qp.max_rate == [9.0] * 3 + [1.0] * 3
+    for allocation in (dynamic, qp):
+        assert (allocation.beta, allocation.lam) == ([0.6, 0.4], [1.0, 0.0])

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
 
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import ArmConfig, DriverConfig, Scenario
+from coopdrake.diagrams.scenario import ArmConfig, WeightedInverse
 from coopdrake.experiments.lcm_commands import run_lockstep
 from coopdrake.experiments.lcm_control import (
     ControlLoop,
@@ -32,10 +31,19 @@ from coopdrake.experiments.lcm_messages import (
 )
 from coopdrake.experiments.lcm_robots import RobotsLoop
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.settings import CaseScenario, DriverConfig
+from tests.cases import planned
 from tests.commands import coopdrake
 
 #: hold-beam's case 2 (beta = lambda = (0.7, 0.3)).
-CASE_2 = Scenario(beta=[0.7, 0.3], lam=[0.7, 0.3], duration=2.0)
+CASE_2 = CaseScenario(
+    allocation=WeightedInverse(beta=[0.7, 0.3], lam=[0.7, 0.3]), duration=2.0
+)
+
+
+def hold(duration: float) -> CaseScenario:
+    """The Sec. V hold of ``duration`` s, planned (resolved)."""
+    return planned(every={"duration": duration})
 
 
 @pytest.mark.parametrize("messages", ["iiwa", "panda"])
@@ -68,12 +76,12 @@ def test_the_commands_are_torque_mode_commands():
 
 
 def test_every_arm_gets_its_default_channels_or_its_driver_entry():
-    arms = [
-        ArmConfig(name="left"),
-        ArmConfig(name="right", driver=DriverConfig(messages="panda")),
-        ArmConfig(name="third", driver=DriverConfig(command_channel="CMD_3")),
-    ]
-    channels = arm_channels(Scenario(arms=arms))
+    arms = [ArmConfig(name="left"), ArmConfig(name="right"), ArmConfig(name="third")]
+    drivers = {
+        "right": DriverConfig(messages="panda"),
+        "third": DriverConfig(command_channel="CMD_3"),
+    }
+    channels = arm_channels(CaseScenario(arms=arms, drivers=drivers))
     assert [(c.status, c.command, c.wrench) for c in channels] == [
         ("IIWA_STATUS_left", "IIWA_COMMAND_left", "FT_left"),
         ("PANDA_STATUS_right", "PANDA_COMMAND_right", "FT_right"),
@@ -88,7 +96,7 @@ def test_lcm_urls_that_name_a_bus_are_taken(url):
 
 @pytest.fixture(scope="module")
 def lockstep():
-    scenario = resolve_scenario(CASE_2)
+    scenario = planned(CASE_2)
     control, robots = run_lockstep(scenario)
     _, wired = simulate_case(scenario, name="wired")
     return control, robots, wired.log
@@ -131,8 +139,7 @@ def test_the_control_process_summary_passes_the_hold_checks(tmp_path, lockstep):
 
 
 def test_a_dry_run_sends_nothing_and_the_robots_hold_the_object():
-    scenario = resolve_scenario(Scenario(duration=0.5))
-    control, robots = run_lockstep(scenario, dry_run=True)
+    control, robots = run_lockstep(hold(0.5), dry_run=True)
     assert control.commands_sent == 0 and len(control.cycle_times.seconds) == 500
     assert robots.summary_fields()["commanded_fraction"] == {"arm1": 0.0, "arm2": 0.0}
     p_WO = robots.log()["object.state"][:, 4:7]
@@ -140,8 +147,7 @@ def test_a_dry_run_sends_nothing_and_the_robots_hold_the_object():
 
 
 def test_when_commands_stop_the_robots_hold_where_they_were():
-    scenario = resolve_scenario(Scenario(duration=0.3))
-    control, robots = run_lockstep(scenario)
+    control, robots = run_lockstep(hold(0.3))
     p_stop = robots.log()["object.state"][-1, 4:7]
     for _ in range(300):  # 0.3 s without commands
         robots.step()
@@ -152,7 +158,7 @@ def test_when_commands_stop_the_robots_hold_where_they_were():
 
 def after_one_cycle():
     """(bus, robots, control) on memq:// after the controller's first cycle."""
-    scenario = resolve_scenario(Scenario(duration=1.0))
+    scenario = hold(1.0)
     lcm = DrakeLcm("memq://")
     robots = RobotsLoop(scenario, lcm)
     control = ControlLoop(scenario, lcm)
@@ -174,7 +180,7 @@ def test_a_status_older_than_the_limit_stops_commanding():
 
 
 def test_the_first_command_waits_for_the_start_guard():
-    scenario = resolve_scenario(Scenario(duration=1.0))
+    scenario = hold(1.0)
     lcm = DrakeLcm("memq://")
     now = [0.0]
 
@@ -207,7 +213,7 @@ def test_control_without_robots_exits_2_naming_the_silent_arms(capsys, tmp_path)
         (
             "arms:\n- {name: a, driver: {messages: ur5}}\n- {name: b}\n",
             [],
-            "arms[0].driver.messages must be one of iiwa, panda, got 'ur5'",
+            "drivers.a.messages must be one of iiwa, panda, got 'ur5'",
         ),
         (
             "",
@@ -262,7 +268,7 @@ def test_robots_alone_write_the_simulated_format(capsys, tmp_path):
 
 
 def test_the_robots_refuse_a_command_that_is_not_finite_and_hold():
-    scenario = resolve_scenario(Scenario(duration=0.2))
+    scenario = hold(0.2)
     lcm = DrakeLcm("memq://")
     robots = RobotsLoop(scenario, lcm)
     robots.publish_status()
@@ -322,3 +328,31 @@ def test_a_command_that_comes_out_not_finite_is_not_sent(monkeypatch):
 class _NanPort:
     def Eval(self, context):
         return np.full(7, np.nan)
+
+
+def test_the_control_side_builds_no_plant_and_solves_no_ik(monkeypatch):
+    from coopdrake.diagrams import cooperative_plant
+
+    def refuse(*arguments, **keywords):
+        raise AssertionError("the control process built a plant or solved an IK")
+
+    scenario = hold(1.0)
+    lcm = DrakeLcm("memq://")
+    robots = RobotsLoop(scenario, lcm)  # the simulated arms: a plant, IK
+    for name in ("build_cooperative_plant", "solve_grasp_configuration"):
+        monkeypatch.setattr(cooperative_plant, name, refuse)
+    control = ControlLoop(scenario, lcm)
+    assert control.stack.cooperative is None
+    robots.publish_status()
+    handle_messages(lcm)
+    assert control.cycle()
+    # The postures the controllers hold are the first statuses' q (the
+    # robots' q0, the arms' grasp configurations), not the placeholders.
+    context = control._simulator.get_context()
+    for channel, controller in zip(
+        control.channels, control.stack.control.controllers, strict=True
+    ):
+        _, q, _ = decode_status("iiwa", control.inbox.data[channel.status])
+        own = controller.GetMyContextFromRoot(context)
+        np.testing.assert_array_equal(own.get_numeric_parameter(0).value(), q)
+        assert np.abs(q).max() > 0.1

@@ -102,7 +102,7 @@ def robots_and_control(hub, out: Path, robots_duration: float, *control_argument
     control = None
     try:
         control = start(
-            "control", "--lcm-url", hub, "--no-html", "--out", out / "control",
+            "control", "--lcm-url", hub, "--out", out / "control",
             *control_arguments,
         )  # fmt: skip
         yield robots, control

@@ -1,19 +1,10 @@
-"""Writing files whole or not at all, and holding Ctrl-C until they are."""
+"""Writing files whole or not at all, in a folder one run holds."""
 
 import os
-import signal
 
 import pytest
 
-from coopdrake.experiments.outputs import (
-    Terminated,
-    atomic_write,
-    handle_signals,
-    interrupts_deferred,
-    raise_pending_signal,
-    signal_name,
-)
-from tests.commands import lose_a_ctrl_c
+from coopdrake.experiments.outputs import atomic_write
 
 
 def test_a_file_appears_whole_or_not_at_all(tmp_path):
@@ -31,48 +22,6 @@ def test_a_file_appears_whole_or_not_at_all(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
     atomic_write(path, lambda temporary: temporary.write_text("new"))
     assert path.read_text() == "new"
-
-
-@pytest.mark.parametrize(
-    "signum, raised", [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, Terminated)]
-)
-def test_a_signal_while_files_are_written_is_held_then_raised(signum, raised):
-    finished = []
-    # Both at their defaults (SIGINT may start ignored: a background job).
-    defaults = {
-        signal.SIGTERM: signal.SIG_DFL,
-        signal.SIGINT: signal.default_int_handler,
-    }
-    previous = {signum: signal.signal(signum, h) for signum, h in defaults.items()}
-    try:
-        with pytest.raises(raised):
-            with interrupts_deferred():
-                os.kill(os.getpid(), signum)
-                finished.append(True)  # the block runs to its end
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
-    assert finished == [True]
-
-
-def test_a_ctrl_c_lost_in_a_destructor_stays_pending_until_handled():
-    previous = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        handle_signals()
-        raise_pending_signal()  # nothing pending
-        lose_a_ctrl_c()  # no exception reaches here
-        with pytest.raises(KeyboardInterrupt) as interruption:
-            raise_pending_signal()
-        assert signal_name(interruption.value) == "SIGINT"
-        raise_pending_signal()  # handled: no longer pending
-        with pytest.raises(Terminated):
-            os.kill(os.getpid(), signal.SIGTERM)
-        handle_signals()  # a new command starts with none pending
-        raise_pending_signal()
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
 
 
 def test_an_unreadable_lock_is_taken_over_and_a_live_one_named(tmp_path, capsys):
@@ -106,7 +55,7 @@ def test_a_graph_dot_cannot_render_is_kept_as_dot_with_a_note(tmp_path, monkeypa
     from coopdrake.diagrams import graphviz
 
     monkeypatch.setattr(graphviz.shutil, "which", lambda name: "/bin/false")
-    written = graphviz._write_graph("digraph { a -> b }", tmp_path / "g")
+    written = graphviz.write_graph("digraph { a -> b }", tmp_path / "g")
     assert written["svg"] is None and "render it with: dot -Tsvg" in written["note"]
     assert (tmp_path / "g.dot").exists() and not (tmp_path / "g.svg").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["g.dot"]

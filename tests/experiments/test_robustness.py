@@ -5,17 +5,22 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.scenario import RobustnessConfig, Scenario
 from coopdrake.experiments.robustness import (
     draw_errors,
     format_table,
+    robustness_sweep,
     robustness_table,
     spread,
+)
+from coopdrake.experiments.settings import (
+    CaseScenario,
+    RobustnessConfig,
+    load_case_scenario,
 )
 
 
 def many_draws(sigma: RobustnessConfig, count: int = 400):
-    scenario = dataclasses.replace(Scenario(), robustness=sigma)
+    scenario = dataclasses.replace(CaseScenario(), robustness=sigma)
     rng = np.random.default_rng(3)
     return [draw_errors(scenario, rng, seed) for seed in range(count)]
 
@@ -82,3 +87,23 @@ def test_the_table_reports_each_case_s_median_and_range_in_that_order():
         line for line in format_table(table).splitlines() if "f_z error" in line
     )
     assert line == "| a | arm1 f_z error (N) | 1.000 | -0.800 | 2.800 |"
+
+
+def test_the_sec_v_cases_are_planned_once_whatever_beta_the_base_sets():
+    # The base's own beta (and its strategy's K) do not choose the cases;
+    # each of the three is resolved once, the trials only draw errors.
+    base = load_case_scenario(
+        data="allocation: !DynamicNullSpace {beta: [0.6, 0.4], K: 40.0}\n"
+    )
+    sweep = robustness_sweep(base, trials=2, seed=5, every={"duration": 0.7})
+    assert [case.values["case"] for case in sweep.cases] == [
+        name for name in ("beta_0.5-0.5_lam_0.5-0.5", "beta_0.7-0.3_lam_0.7-0.3",
+                          "beta_0.7-0.3_lam_1-0") for _ in range(2)
+    ]  # fmt: skip
+    scenarios = [load_case_scenario(data=c.scenario_yaml) for c in sweep.cases]
+    assert {s.allocation.K for s in scenarios} == {40.0} and scenarios[
+        0
+    ].duration == 0.7
+    assert scenarios[2].allocation.lam == [0.7, 0.3]
+    assert scenarios[4].allocation.lam == [1.0, 0.0]
+    assert scenarios[0].errors != scenarios[1].errors  # two draws per case

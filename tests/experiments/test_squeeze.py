@@ -6,11 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from coopdrake.diagrams.scenario import Scenario, load_scenario, with_overrides
 from coopdrake.experiments.cli import main
 from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.settings import CaseScenario, load_case_scenario
 from coopdrake.experiments.squeeze_results import friction_usage, slips
+from tests.cases import planned
 from tests.commands import coopdrake
 
 
@@ -39,7 +40,7 @@ def test_the_default_squeeze_holds_through_the_lift(tmp_path, shape):
     assert least["socp"] <= least["paper"] + 1e-6
     assert case["squeeze_N"] == pytest.approx(1.5 * least["socp"], rel=1e-6)
     assert case["real_time_factor"] > 0
-    scenario = load_scenario(data=case["scenario"])
+    scenario = load_case_scenario(data=case["scenario"])
     assert scenario.contact is not None and scenario.carry.displacement == [0, 0, 0.1]
     with np.load(tmp_path / f"{case['name']}.npz") as data:
         columns = json.loads(data["columns"].item())
@@ -53,9 +54,7 @@ def test_the_default_squeeze_holds_through_the_lift(tmp_path, shape):
 
 
 def test_the_least_box_squeeze_is_m_g_over_2_mu():
-    scenario = with_overrides(
-        squeeze_box_scenario(Scenario(), ContactOptions()), {"duration": 0.4}
-    )
+    scenario = planned(command="squeeze-box", every={"duration": 0.4})
     _, result = simulate_case(scenario, name="box")
     least = result.summary["least_squeeze_by_method_N"]["socp"]
     assert least == pytest.approx(1.5 * 9.81 / 0.6, rel=1e-6)  # two contacts
@@ -142,7 +141,7 @@ def test_friction_usage_is_the_tangential_force_over_mu_times_the_normal():
 
 
 def test_a_scenario_with_contacts_keeps_its_own_arms_and_object():
-    base = squeeze_box_scenario(Scenario(), ContactOptions(object="wedge"))
+    base = squeeze_box_scenario(CaseScenario(), ContactOptions(object="wedge"))
     again = squeeze_box_scenario(base, ContactOptions(mu=0.8))
     assert again.object_model == base.object_model and again.contact.mu == 0.8
     three = dataclasses.replace(base, arms=[*base.arms, base.arms[0]])

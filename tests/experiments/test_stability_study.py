@@ -5,10 +5,11 @@ from pathlib import Path
 
 import pytest
 
-from coopdrake.diagrams.resolve import resolve_scenario
-from coopdrake.diagrams.scenario import Scenario, load_scenario, scenario_to_yaml
+from coopdrake.diagrams.scenario import DynamicNullSpace, scenario_to_yaml
 from coopdrake.experiments import stability_study
 from coopdrake.experiments.cli import main
+from coopdrake.experiments.pipeline import resolve_case
+from coopdrake.experiments.settings import CaseScenario, load_case_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -93,14 +94,12 @@ HEAVY_CARRY = ROOT / "examples" / "scenarios" / "plate_reach_out_heavy.yaml"
 
 
 def test_the_carry_the_bound_allows_is_the_shortest_within_25_per_cent():
-    base = load_scenario(HEAVY_CARRY)
+    base = load_case_scenario(HEAVY_CARRY)
     text = scenario_to_yaml(base)
     reference = stability_study.carry_task(text, base.carry.duration)
     assert reference["index"] == 2 * 6 + 2  # arm3's f_z limit falls
     assert reference["peak_ratio"] <= 1.05
-    predicted = stability_study.predicted_shortest_carry(
-        resolve_scenario(base), reference
-    )
+    predicted = stability_study.predicted_shortest_carry(resolve_case(base), reference)
     assert 0.5 < predicted < base.carry.duration
     # The measured shortest carry lies within 25 % of the prediction: a
     # quarter faster lags, a quarter slower tracks.
@@ -110,7 +109,7 @@ def test_the_carry_the_bound_allows_is_the_shortest_within_25_per_cent():
 
 
 def test_the_carry_bisection_brackets_the_shortest_tracking_duration():
-    scenario = load_scenario(HEAVY_CARRY)
+    scenario = load_case_scenario(HEAVY_CARRY)
 
     def run_carry(duration):  # tracks from 1.6 s on
         return {"duration": duration, "peak_ratio": 1.05 * 1.6 / duration}
@@ -121,7 +120,7 @@ def test_the_carry_bisection_brackets_the_shortest_tracking_duration():
     assert all(set(run) == {"duration", "peak_ratio"} for run in found["runs"])
 
 
-def fake_carry_task(text, duration):
+def fake_carry_task(text, duration, stop=None):
     """A carry whose limit 14 falls linearly 400 -> 187 N over ``duration``,
     with the heavy carry's 245 N share; it tracks from 1.6 s on."""
     times = [1.0 + duration * i / 50 for i in range(51)]
@@ -149,13 +148,41 @@ def test_the_carry_study_reports_predicted_and_measured(tmp_path, monkeypatch):
     assert "shortest carry within (1 + eps)" in (out / "stability.md").read_text()
 
 
+REACH_OUT = ROOT / "examples" / "scenarios" / "plate_reach_out.yaml"
+
+
+@pytest.mark.usefixtures("quick_extras")
+@pytest.mark.parametrize("fast_peak, exit_code", [(1.049, 0), (1.051, 1)])
+def test_a_carry_no_speed_overloads_is_checked_by_one_faster_carry(
+    tmp_path, monkeypatch, fast_peak, exit_code
+):
+    # The reach-out plate: arm3's 15.6 N share against a limit falling from
+    # 400 to 187 N; even an instant fall keeps 15.6 / 187 far below 1.05.
+    def light_carry_task(text, duration, stop=None):
+        run = fake_carry_task(text, duration, stop)
+        run["h_tilde_start"][14] = 15.6
+        run["peak_ratio"] = 0.056 if duration == 4.0 else fast_peak
+        return run
+
+    monkeypatch.setattr(stability_study, "carry_task", light_carry_task)
+    out = tmp_path / "out"
+    arguments = ["stability", "--gains", "100", "--rates", "500", "--carry"]
+    code = main([*arguments, str(REACH_OUT), "--workers", "1", "--out", str(out)])
+    carry = json.loads((out / "stability.json").read_text())["carry"]
+    assert carry["predicted_shortest_s"] == 0.0
+    assert carry["measured_shortest_s"] is None
+    assert carry["runs"] == [{"duration": 1.0, "peak_ratio": fast_peak}]  # 4 s / 4
+    assert carry["agrees"] == (exit_code == 0) and code == exit_code
+    assert "no carry speed overloads the arm" in (out / "stability.md").read_text()
+
+
 def test_gains_run_as_tasks_in_their_order(monkeypatch):
     def fake_map(function, tasks, **_):
         for key in reversed(list(tasks)):  # finishing out of order
             yield key, {"K": tasks[key][1]}, 1
 
     monkeypatch.setattr(stability_study, "dask_map", fake_map)
-    case, _ = stability_study.ramp_case(Scenario())
+    case, _ = stability_study.ramp_case(CaseScenario())
     results = stability_study.run_gains(
         case, [25.0, 100.0], None, workers=2, scheduler=None, security=None
     )
@@ -175,8 +202,9 @@ def test_gains_run_as_tasks_in_their_order(monkeypatch):
     "scenario, message",
     [
         (
-            "dynamic_allocation: {limits: !ConfigurationLimits {}}\n",
-            "stability needs scripted limits",
+            "allocation: !DynamicNullSpace\n  limits: !ScriptedLimits\n"
+            "    initial_limits: [50, 50, 50, 10, 10, 10, 50, 50, 40, 10, 10, 10]\n",
+            "stability needs scripted limits with a limit change",
         ),
         (
             "dynamic_allocation:\n  limits: !ScriptedLimits\n"
@@ -202,4 +230,27 @@ def test_a_carry_scenario_without_a_carry_exits_2(tmp_path, capsys):
     path.write_text("duration: 1.0\n")
     arguments = ["stability", "--carry", str(path), "--out", str(tmp_path / "o")]
     assert main(arguments) == 2
-    assert "needs carry: and dynamic_allocation: blocks" in capsys.readouterr().err
+    assert "needs a carry: block and allocation: !DynamicNullSpace" in (
+        capsys.readouterr().err
+    )
+
+
+@pytest.mark.parametrize("name", ["plate_reach_out.yaml", "plate_reach_out_heavy.yaml"])
+def test_a_shipped_carry_with_a_dynamic_null_space_block_is_taken(name):
+    base = load_case_scenario(ROOT / "examples/scenarios" / name)
+    assert isinstance(base.allocation, DynamicNullSpace)
+    stability_study.check_carry_base(base, "--carry")
+    # The same carry in the keys of earlier files is taken too.
+    text = (ROOT / "examples/scenarios" / name).read_text()
+    earlier = text.replace("allocation: !DynamicNullSpace", "dynamic_allocation:")
+    earlier = earlier.replace("  beta: []\n", "").replace(
+        "dynamic_allocation:", "beta: []\ndynamic_allocation:"
+    )
+    assert load_case_scenario(data=earlier).allocation == base.allocation
+
+
+def test_the_ramp_case_of_any_strategy_is_the_dynamic_allocator_s_with_its_shares():
+    base = load_case_scenario(data="allocation: !LimitQP {beta: [0.6, 0.4]}\n")
+    case, K = stability_study.ramp_case(base)
+    assert case.beta == (0.6, 0.4) and K == 100.0
+    assert (case.index, case.final_limit) == (8, 12.0)  # arm 2's f_z: 40 -> 12 N

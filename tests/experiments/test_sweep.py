@@ -11,18 +11,19 @@ import pyarrow.parquet as pq
 import pytest
 
 from coopdrake.diagrams.scenario import (
+    DynamicNullSpace,
     Scenario,
-    load_scenario,
     scenario_to_yaml,
     with_overrides,
 )
+from coopdrake.experiments.settings import CaseScenario, load_case_scenario
 from coopdrake.experiments.sweep import (
     SweepCase,
     case_id_of,
     case_record,
     load_sweep,
-    write_tables,
 )
+from coopdrake.experiments.tables import write_tables
 from tests.commands import (
     Completed,
     coopdrake,
@@ -79,9 +80,9 @@ def test_the_grid_times_the_draws_with_stable_ids_and_seeds(tmp_path):
     assert len({c.case_id for c in first.cases}) == 8
     assert len({c.seed for c in first.cases}) == 8
     for case in first.cases:
-        scenario = load_scenario(data=case.scenario_yaml)
+        scenario = load_case_scenario(data=case.scenario_yaml)
         assert scenario.duration == 0.3
-        assert scenario.beta == case.values["beta"]
+        assert scenario.allocation.beta == case.values["beta"]
         stiffness = case.values["impedance.nullspace_stiffness"]
         assert 5.0 <= stiffness <= 20.0
         assert scenario.impedance.nullspace_stiffness == stiffness
@@ -93,7 +94,7 @@ def test_the_grid_times_the_draws_with_stable_ids_and_seeds(tmp_path):
 
 def test_paths_reach_list_entries_and_absent_blocks():
     scenario = with_overrides(
-        Scenario(),
+        CaseScenario(),
         {
             "arms.1.q_nominal": [0.0] * 7,
             "carry.duration": 1.0,
@@ -111,7 +112,15 @@ def test_paths_reach_list_entries_and_absent_blocks():
     "text, message",
     [
         ("command: dance\n", "command must be one of hold, carry"),
-        ("command: hold\nspeed: 3\n", "unknown keys ['speed']"),
+        (
+            "command: hold\nspeed: 3\n",
+            "speed: unknown key (the keys of the file are command, scenario,"
+            " samples, seed, random, overrides, grid)",
+        ),
+        (
+            "command: hold\nsamples: true\n",
+            "Expected a <class 'int'> value for 'samples'",
+        ),
         ("command: hold\ngrid: {bet: [[0.5, 0.5]]}\n", "bet: unknown key"),
         ("command: hold\ngrid: {arms.7.name: [a]}\n", "arms.7.name: no list entry 7"),
         ("command: hold\ngrid: {beta: [0.5]}\n", "beta = 0.5"),
@@ -127,7 +136,16 @@ def test_paths_reach_list_entries_and_absent_blocks():
         ("[1, 2]\n", "must be a mapping of keys to values"),
         ("command: hold\ngrid: [1]\n", "grid must map dotted paths to values"),
         ("command: hold\nscenario: nowhere.yaml\n", "no such file"),
-        ("command: hold\nsamples: 2\nrandom: {duration: 1}\n", "must be a mapping"),
+        (
+            "command: hold\nsamples: 2\nrandom: {duration: 1}\n",
+            "random.duration must be a mapping of keys to values, got 1",
+        ),
+        ("command: hold\nrandom: 3\n", "random must map names to entries"),
+        (
+            "command: hold\nsamples: 2\nrandom:"
+            " {duration: {distribution: uniform, low: .nan, high: 2}}\n",
+            "low and high must be finite",
+        ),
         (
             "command: hold\nsamples: 2\nrandom: {duration: {distribution: beta}}\n",
             "distribution must be one of uniform, normal, got 'beta'",
@@ -140,7 +158,7 @@ def test_paths_reach_list_entries_and_absent_blocks():
         (
             "command: hold\nsamples: 2\nrandom:"
             " {duration: {distribution: uniform, low: a, high: 2}}\n",
-            "low and high must be numbers",
+            "random.duration.low must be numbers, got 'a'",
         ),
         (
             "command: hold\nsamples: 2\nrandom:"
@@ -307,8 +325,8 @@ def test_ctrl_c_keeps_finished_cases_and_resume_runs_only_the_rest(tmp_path):
 def test_a_ctrl_c_lost_during_a_case_stops_the_sweep_after_it(tmp_path, monkeypatch):
     from coopdrake.experiments import sweep as sweep_module
 
-    def run_then_lose_a_ctrl_c(*task):
-        outcome = run_case_task(*task)
+    def run_then_lose_a_ctrl_c(*task, **options):
+        outcome = run_case_task(*task, **options)
         lose_a_ctrl_c()
         return outcome
 
@@ -350,3 +368,21 @@ def test_a_results_table_of_mixed_types_is_written(tmp_path):
     assert [row["beta"] for row in table] == ["[0.5, 0.5]", "zero-offset"]
     lines = (tmp_path / "results.csv").read_text().splitlines()
     assert lines[1] == 'a,"[0.5, 0.5]",True,'
+
+
+def test_a_sweep_path_of_beta_or_k_keeps_the_rest_of_the_allocation_block(tmp_path):
+    (tmp_path / "dynamic.yaml").write_text(
+        "allocation: !DynamicNullSpace {K: 50.0, epsilon: 0.08, beta: [0.6, 0.4]}\n"
+    )
+    text = (
+        "command: hold\nscenario: dynamic.yaml\n"
+        "overrides: {duration: 0.3}\n"
+        "grid:\n  beta: [[0.7, 0.3]]\n  allocation.K: [20.0, 80.0]\n"
+    )
+    sweep_cases = load_sweep(write(tmp_path, text)).cases
+    allocations = [
+        load_case_scenario(data=case.scenario_yaml).allocation for case in sweep_cases
+    ]
+    assert allocations == [
+        DynamicNullSpace(beta=[0.7, 0.3], K=K, epsilon=0.08) for K in (20.0, 80.0)
+    ]

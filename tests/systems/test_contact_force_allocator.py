@@ -13,7 +13,7 @@ NORMALS = np.array(
 
 def evaluate(dut, F_O):
     context = dut.CreateDefaultContext()
-    dut.get_input_port_desired_object_wrench().FixValue(context, F_O)
+    dut.get_input_port_object_wrench().FixValue(context, F_O)
     forces = dut.get_output_port_contact_forces().Eval(context)
     return forces.reshape(-1, 3), dut.get_output_port_feasible().Eval(context)[0]
 
@@ -64,7 +64,7 @@ def test_methods_and_margin_on_the_box():
             points, normals, eta_from_mu(0.6), method=method, hold_margin=1.5
         )
         context = dut.CreateDefaultContext()
-        dut.get_input_port_desired_object_wrench().FixValue(
+        dut.get_input_port_object_wrench().FixValue(
             context, [0.0, 0.0, weight, 0.0, 0.0, 0.0]
         )
         hold = dut.get_output_port_hold_forces().Eval(context).reshape(2, 3)
@@ -83,7 +83,7 @@ def test_a_margin_below_one_is_commanded_but_still_feasible():
     normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
     dut = ContactForceAllocator(points, normals, eta_from_mu(0.6), hold_margin=0.5)
     context = dut.CreateDefaultContext()
-    dut.get_input_port_desired_object_wrench().FixValue(context, [0, 0, 14.7, 0, 0, 0])
+    dut.get_input_port_object_wrench().FixValue(context, [0, 0, 14.7, 0, 0, 0])
     hold = dut.get_output_port_hold_forces().Eval(context).reshape(2, 3)
     assert hold[0, 1] == pytest.approx(0.5 * 14.7 / 1.2, rel=1e-6)
     assert dut.get_output_port_feasible().Eval(context)[0] == 1.0
@@ -100,7 +100,7 @@ def test_a_new_wrench_is_solved_anew_and_an_equal_one_is_not():
     normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
     dut = ContactForceAllocator(points, normals, eta_from_mu(0.6))
     context = dut.CreateDefaultContext()
-    port = dut.get_input_port_desired_object_wrench()
+    port = dut.get_input_port_object_wrench()
     forces = dut.get_output_port_contact_forces()
     port.FixValue(context, [0.0, 0.0, 14.7, 0.0, 0.0, 0.0])
     first = forces.Eval(context).copy()

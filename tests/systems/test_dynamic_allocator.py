@@ -43,7 +43,7 @@ def make_beam_allocator(limits=BEAM_LIMITS, beta=(0.5, 0.5)):
     dut = DynamicAllocator(BEAM_P_OGS_O, beta, K=100.0, epsilon=0.05)
     context = dut.CreateDefaultContext()
     h = allocate_wrench(BEAM_H_O, BEAM_P_OGS_O, beta)
-    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_object_wrench().FixValue(context, BEAM_H_O)
     dut.get_input_port_wrench_limits().FixValue(context, limits)
     return dut, context, h
 
@@ -97,15 +97,19 @@ def test_derivatives_are_eq_20a_in_the_range_of_g_perp_transpose(data):
     p_OGs_O = data.draw(grasps(max_count=4))
     count = len(p_OGs_O)
     beta = data.draw(shares(count))
-    h = allocate_wrench(data.draw(wrenches()), p_OGs_O, beta)
+    F_O = data.draw(wrenches())
+    h = allocate_wrench(F_O, p_OGs_O, beta)
     rng = np.random.default_rng(data.draw(st.integers(0, 1000)))
     hbar = rng.uniform(1.0, 30.0, 6 * count)
     w = rng.normal(scale=5.0, size=6 * count)
     dut = DynamicAllocator(p_OGs_O, beta, K=50.0, epsilon=0.1)
     context = dut.CreateDefaultContext()
     context.SetContinuousState(w)
-    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_object_wrench().FixValue(context, F_O)
     dut.get_input_port_wrench_limits().FixValue(context, hbar)
+    np.testing.assert_array_equal(
+        dut.get_output_port_reference_wrenches().Eval(context), h
+    )
     w_dot = dut.EvalTimeDerivatives(context).CopyToVector()
     G_perp = null_space_projector(p_OGs_O, beta)
     np.testing.assert_allclose(
@@ -115,9 +119,9 @@ def test_derivatives_are_eq_20a_in_the_range_of_g_perp_transpose(data):
     z = np.linalg.lstsq(G_perp.T, w_dot, rcond=None)[0]
     np.testing.assert_allclose(G_perp.T @ z, w_dot, atol=1e-9 * np.abs(w_dot).max())
     G = grasp_matrix(p_OGs_O)
-    # G h_tilde = G h for any state (eq. 16).
-    h_tilde = dut.get_output_port_arm_wrenches().Eval(context)
-    np.testing.assert_allclose(G @ h_tilde, G @ h, atol=1e-9 * max(1, np.abs(h).max()))
+    # G h_tilde = G h = F_O for any state (eq. 16).
+    h_tilde = dut.get_output_port_grasp_wrenches().Eval(context)
+    np.testing.assert_allclose(G @ h_tilde, F_O, atol=1e-9 * max(1, np.abs(h).max()))
 
 
 def test_outputs_match_the_functions():
@@ -128,7 +132,7 @@ def test_outputs_match_the_functions():
     context.SetContinuousState(w)
     h_tilde = h + dut.G_perp @ w
     np.testing.assert_allclose(
-        dut.get_output_port_arm_wrenches().Eval(context), h_tilde
+        dut.get_output_port_grasp_wrenches().Eval(context), h_tilde
     )
     assert dut.get_output_port_allocation_cost().Eval(context)[0] == pytest.approx(
         allocation_cost(h_tilde, limits, 0.05)
@@ -141,13 +145,15 @@ def test_outputs_match_the_functions():
     )
 
 
-def test_arm_wrenches_do_not_depend_on_the_limits():
+def test_grasp_wrenches_do_not_depend_on_the_limits():
     dut, _, _ = make_beam_allocator()
     limits = dut.get_input_port_wrench_limits().get_index()
-    static = dut.get_input_port_static_arm_wrenches().get_index()
-    arm_wrenches = dut.get_output_port_arm_wrenches().get_index()
-    assert not dut.HasDirectFeedthrough(limits, arm_wrenches)
-    assert dut.HasDirectFeedthrough(static, arm_wrenches)
+    object_wrench = dut.get_input_port_object_wrench().get_index()
+    grasp_wrenches = dut.get_output_port_grasp_wrenches().get_index()
+    assert dut.get_input_port(object_wrench).get_name() == "object_wrench"
+    assert dut.get_output_port(grasp_wrenches).get_name() == "grasp_wrenches"
+    assert not dut.HasDirectFeedthrough(limits, grasp_wrenches)
+    assert dut.HasDirectFeedthrough(object_wrench, grasp_wrenches)
 
 
 def test_beam_flow_settles_at_the_errata_5b_point():
@@ -155,7 +161,7 @@ def test_beam_flow_settles_at_the_errata_5b_point():
     limits[8] = 12.0
     dut, context, _ = make_beam_allocator(limits)
     Simulator(dut, context).AdvanceTo(0.5)
-    h_tilde = dut.get_output_port_arm_wrenches().Eval(context).reshape(2, 6)
+    h_tilde = dut.get_output_port_grasp_wrenches().Eval(context).reshape(2, 6)
     np.testing.assert_allclose(h_tilde[:, 2], [26.01, 7.40], atol=0.005)
     np.testing.assert_allclose(h_tilde[:, 3], [3.72, 3.72], atol=0.005)
 
@@ -174,8 +180,7 @@ def simulate_cost_and_phi(dut, context, duration, period=1e-3):
 def test_phi_never_rises_while_the_cost_17_can():
     dut = DynamicAllocator(FOUR_ARM_P_OGS_O, np.full(4, 0.25), K=100.0, epsilon=0.05)
     context = dut.CreateDefaultContext()
-    h = allocate_wrench(FOUR_ARM_F_O, FOUR_ARM_P_OGS_O, np.full(4, 0.25))
-    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_object_wrench().FixValue(context, FOUR_ARM_F_O)
     dut.get_input_port_wrench_limits().FixValue(context, FOUR_ARM_LIMITS)
     costs, phis = simulate_cost_and_phi(dut, context, 0.2, period=1e-4)
     assert np.diff(phis).max() <= 1e-9 * phis[0]
@@ -191,7 +196,7 @@ def test_a_zero_limit_drives_its_axis_to_zero_without_nan():
     # The zero limit makes the flow stiff: the documented implicit integrator.
     ResetIntegratorFromFlags(simulator, "implicit_euler", 0.01)
     simulator.AdvanceTo(0.5)
-    h_tilde = dut.get_output_port_arm_wrenches().Eval(context)
+    h_tilde = dut.get_output_port_grasp_wrenches().Eval(context)
     assert np.isfinite(h_tilde).all()
     assert abs(h_tilde[8]) < 1e-3
     assert h_tilde[2] == pytest.approx(BEAM_H_O[2], abs=1e-3)
@@ -239,9 +244,10 @@ def test_a_full_matrix_gain_drives_the_flow_as_a_matrix():
     context = dut.CreateDefaultContext()
     w = rng.normal(scale=2.0, size=12)
     context.SetContinuousState(w)
-    h = allocate_wrench([0.0, 0.0, 33.4, 0.0, 0.0, 0.0], BEAM_P_OGS_O, [0.7, 0.3])
+    F_O = [0.0, 0.0, 33.4, 0.0, 0.0, 0.0]
+    h = allocate_wrench(F_O, BEAM_P_OGS_O, [0.7, 0.3])
     hbar = rng.uniform(20.0, 60.0, 12)
-    dut.get_input_port_static_arm_wrenches().FixValue(context, h)
+    dut.get_input_port_object_wrench().FixValue(context, F_O)
     dut.get_input_port_wrench_limits().FixValue(context, hbar)
     w_dot = dut.EvalTimeDerivatives(context).CopyToVector()
     G_perp = null_space_projector(BEAM_P_OGS_O, [0.7, 0.3])

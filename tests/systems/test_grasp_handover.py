@@ -8,11 +8,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from coopdrake.diagrams.cooperative_plant import build_cooperative_plant
-from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.squeeze_stack import add_contact_sensor
-from coopdrake.experiments.commands import ContactOptions, squeeze_box_scenario
 from coopdrake.systems.contact_force_sensor import forces_on_object_O, split_force
 from coopdrake.systems.grasp_handover import GraspHandover, handover_ramp
+from tests.cases import planned
 
 
 def test_the_ramp_hands_the_weight_over_smoothly():
@@ -47,7 +46,7 @@ def test_split_force_at_the_face_normal():
 
 
 def test_the_contact_sensor_reads_the_fingertips_in_the_object_frame():
-    scenario = squeeze_box_scenario(Scenario(), ContactOptions())
+    scenario = planned(command="squeeze-box")
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
     plant = cooperative.plant

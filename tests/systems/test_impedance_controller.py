@@ -5,7 +5,10 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from coopdrake.diagrams.cooperative_plant import make_controller_plant
 from coopdrake.diagrams.scenario import Scenario
-from coopdrake.systems.impedance_controller import CartesianImpedanceController
+from coopdrake.systems.impedance_controller import (
+    CartesianGains,
+    CartesianImpedanceController,
+)
 
 STIFFNESS = [1500.0, 1500.0, 1500.0, 60.0, 60.0, 60.0]
 DAMPING = [80.0, 80.0, 80.0, 4.0, 4.0, 4.0]
@@ -36,16 +39,16 @@ def arm():
     )
 
 
-def make(plant, q, nullspace=(0.0, 0.0), **kwargs):
+def make(
+    plant, q, nullspace=(0.0, 0.0), *, stiffness=STIFFNESS, damping=DAMPING, **kwargs
+):
     """The controller of this file's arm: STIFFNESS, DAMPING and posture q
-    unless ``kwargs`` (stiffness, damping, q_nominal, R_OT) say otherwise."""
-    options = {"stiffness": STIFFNESS, "damping": DAMPING, "q_nominal": q}
+    unless the arguments (and ``kwargs``: q_nominal, R_OT) say otherwise."""
     return CartesianImpedanceController(
         plant,
         plant.GetFrameByName("tool"),
-        nullspace_stiffness=nullspace[0],
-        nullspace_damping=nullspace[1],
-        **(options | kwargs),
+        CartesianGains(stiffness, damping, *nullspace),
+        **({"q_nominal": q} | kwargs),
     )
 
 
@@ -224,3 +227,62 @@ def test_velocities_enter_through_the_damping_and_the_null_space(arm):
     N_T = np.eye(7) - J.T @ np.linalg.solve(J @ J.T, J)
     expected = J.T @ task + N_T @ (-D_null * v) - tau_g
     np.testing.assert_allclose(tau, expected, atol=1e-9)
+
+
+def test_the_feedforward_is_the_law_at_zero_grasp_wrench(arm):
+    # tau = feedforward + J^T F_W, with the target displaced, the joints
+    # moving and the posture term on, so that every part of the law is in
+    # the feedforward; a tool turned in O (not a half-turn) so that F_W is
+    # the wrench rotated through R_WO = R_WT R_OT^T.
+    from pydrake.math import RotationMatrix
+
+    plant, q, X_WT, J, tau_g = arm
+    R_OT = rotation_about([0.3, -0.5, 0.8], 0.7)
+    dut = make(plant, q, (10.0, 2.0), R_OT=RotationMatrix(R_OT))
+    offset = RigidTransform(RollPitchYaw(0.01, -0.02, 0.015), [0.003, -0.002, 0.001])
+    X_desired = RigidTransform(
+        offset.rotation() @ X_WT.rotation(), X_WT.translation() + offset.translation()
+    )
+    v = np.array([0.02, -0.05, 0.04, 0.06, -0.02, 0.1, -0.07])
+    h_O = np.array([1.5, -0.7, 9.0, 0.3, -0.25, 0.1])
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_arm_state().FixValue(context, np.r_[q, v])
+    dut.get_input_port_desired_tool_pose().FixValue(context, X_desired)
+    dut.get_input_port_desired_tool_spatial_velocity().FixValue(context, np.zeros(6))
+    dut.get_input_port_desired_wrench().FixValue(context, h_O)
+    tau = dut.get_output_port_joint_torques().Eval(context)
+    feedforward = dut.get_output_port_feedforward_torques().Eval(context)
+    R_WO = X_WT.rotation().matrix() @ R_OT.T
+    J_T_F = J[:3].T @ (R_WO @ h_O[3:]) + J[3:].T @ (R_WO @ h_O[:3])
+    assert np.all(np.abs(tau) < plant.GetEffortUpperLimits())  # not clipped
+    np.testing.assert_allclose(tau, feedforward + J_T_F, atol=1e-9)
+    assert np.abs(feedforward + tau_g).max() > 0.5  # impedance and posture in it
+    ports = {dut.get_input_port(i).get_name(): i for i in range(dut.num_input_ports())}
+    output = dut.get_output_port_feedforward_torques().get_index()
+    assert not dut.HasDirectFeedthrough(ports["desired_wrench"], output)
+    assert dut.HasDirectFeedthrough(ports["arm_state"], output)
+
+
+def test_the_posture_is_a_parameter_of_the_context(arm):
+    plant, q, X_WT, J, _ = arm
+    q_other = q + np.array([0.2, -0.1, 0.15, 0.05, -0.2, 0.1, 0.3])
+    built_with, set_later = (
+        make(plant, q_other, (10.0, 2.0)),
+        make(plant, q, (10.0, 2.0)),
+    )
+    state = np.r_[q, np.zeros(7)]
+    expected, _ = evaluate(built_with, state, X_WT, np.zeros(6))
+    context = set_later.CreateDefaultContext()
+    set_later.set_posture(context, q_other)
+    set_later.get_input_port_arm_state().FixValue(context, state)
+    set_later.get_input_port_desired_tool_pose().FixValue(context, X_WT)
+    set_later.get_input_port_desired_tool_spatial_velocity().FixValue(
+        context, np.zeros(6)
+    )
+    set_later.get_input_port_desired_wrench().FixValue(context, np.zeros(6))
+    tau = set_later.get_output_port_joint_torques().Eval(context)
+    np.testing.assert_array_equal(tau, expected)
+    unchanged, _ = evaluate(set_later, state, X_WT, np.zeros(6))
+    assert np.abs(unchanged - tau).max() > 0.1
+    with pytest.raises(ValueError, match="q_nominal must have shape"):
+        set_later.set_posture(context, q[:6])

@@ -3,7 +3,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from coopdrake.diagrams.scenario import Scenario
 from coopdrake.experiments.runner import simulate_case
 from coopdrake.systems.grasp import grasp_matrix, grasp_null_space
 from coopdrake.systems.minimum_effort_allocator import (
@@ -12,6 +11,7 @@ from coopdrake.systems.minimum_effort_allocator import (
     minimum_effort_wrenches,
 )
 from coopdrake.systems.static_allocation import allocate_wrench
+from tests.cases import planned
 from tests.strategies import grasps, wrenches
 
 
@@ -60,7 +60,8 @@ def test_a_singular_arm_still_meets_the_object_wrench():
 
 
 def test_on_the_sec_v_beam_it_spends_less_effort_than_the_static_shares():
-    stack, _ = simulate_case(Scenario(duration=0.01, log_period=0.001), name="rest")
+    scenario = planned(every={"duration": 0.01, "log_period": 0.001})
+    stack, _ = simulate_case(scenario, name="rest")
     arms = stack.cooperative.arms
     dut = MinimumEffortAllocator(
         stack.cooperative.p_OGs_O,
