@@ -86,13 +86,16 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
     module_name, _, function_name = config.factory.partition(":")
     where = f"allocation.factory {config.factory}"
     try:
-        factory = getattr(importlib.import_module(module_name), function_name)
-    except (ImportError, AttributeError) as error:
-        raise ValueError(f"{where} does not import: {error}") from error
+        module = importlib.import_module(module_name)
+    except (Exception, SystemExit) as error:  # noqa: BLE001 - the user's code
+        raise ValueError(f"{where} does not import: {_named(error)}") from error
+    factory = getattr(module, function_name, None)
+    if not callable(factory):
+        raise ValueError(f"{where}: module {module_name} has no {function_name}()")
     try:
         system = factory(p_OGs_O, **config.parameters)
-    except Exception as error:  # noqa: BLE001 - the user's code, named
-        raise ValueError(f"{where} failed: {type(error).__name__}: {error}") from error
+    except (Exception, SystemExit) as error:  # noqa: BLE001 - the user's code
+        raise ValueError(f"{where} failed: {_named(error)}") from error
     if not isinstance(system, LeafSystem):
         raise ValueError(f"{where} returned {type(system).__name__}, not a LeafSystem")
     count = len(p_OGs_O)
@@ -107,6 +110,13 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
                 f"{where}: the system needs an {kind} port {name!r} of size {size}"
             )
     return system
+
+
+def _named(error: BaseException) -> str:
+    """A failure of the user's code in one line: its type and message."""
+    if isinstance(error, SystemExit):
+        return f"it called sys.exit({error.code!r})"
+    return f"{type(error).__name__}: {' '.join(str(error).split())}"
 
 
 def strategy_system(allocation, believed, period: float) -> LeafSystem:

@@ -16,6 +16,7 @@ tags (``!Rpy``) pass through untouched.
 
 import dataclasses
 import io
+import re
 import types
 import typing
 
@@ -41,7 +42,8 @@ def compose(text: str) -> yaml.MappingNode:
 
     Raises:
         yaml.YAMLError: malformed YAML.
-        ValueError: a document that is not a mapping.
+        ValueError: a document that is not a mapping, that names a key twice
+            in one mapping, or that expands into more than MAX_NODES values.
     """
     try:
         node = yaml.compose(text, Loader=_LOADER)
@@ -52,26 +54,51 @@ def compose(text: str) -> yaml.MappingNode:
         return yaml.MappingNode(_MAP, [])
     if not isinstance(node, yaml.MappingNode):
         raise ValueError("must be a mapping of keys to values")
+    if node_size(node) > MAX_NODES:
+        raise ValueError(
+            f"expands into more than {MAX_NODES} values (YAML aliases?); refused"
+        )
+    check_unique_keys(node)
     return node
+
+
+def check_unique_keys(node: yaml.Node) -> None:
+    """Raises ValueError at the first mapping that names a key twice (YAML
+    would keep the last one silently)."""
+    seen, stack = set(), [node]
+    while stack:
+        current = stack.pop()
+        if id(current) in seen:
+            continue
+        seen.add(id(current))
+        if isinstance(current, yaml.SequenceNode):
+            stack.extend(current.value)
+        elif isinstance(current, yaml.MappingNode):
+            lines = {}
+            for key, value in current.value:
+                if isinstance(key, yaml.ScalarNode) and key.value in lines:
+                    raise ValueError(
+                        f"duplicate key {key.value!r} at line"
+                        f" {key.start_mark.line + 1} (first at line"
+                        f" {lines[key.value]})"
+                    )
+                if isinstance(key, yaml.ScalarNode):
+                    lines[key.value] = key.start_mark.line + 1
+                stack.append(value)
 
 
 def read_file(path) -> tuple[str, yaml.MappingNode]:
     """A YAML file's text and node tree (``compose``).
 
     Raises:
-        ValueError: no such file, or a document that expands into more than
-            MAX_NODES values (YAML aliases).
+        ValueError: no such file, a duplicate key, or a document that
+            expands into more than MAX_NODES values (YAML aliases).
         yaml.YAMLError: malformed YAML.
     """
     if not path.is_file():
         raise ValueError("no such file")
     text = path.read_text()
-    node = compose(text)
-    if node_size(node) > MAX_NODES:
-        raise ValueError(
-            f"expands into more than {MAX_NODES} values (YAML aliases?); refused"
-        )
-    return text, node
+    return text, compose(text)
 
 
 def node_size(node: yaml.Node, limit: int = MAX_NODES) -> int:
@@ -128,8 +155,14 @@ def field_types(schema) -> dict | None:
         return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
     drake_fields = getattr(schema, "__fields__", None)
     if drake_fields is not None and isinstance(schema, type):
-        return {f.name: None for f in drake_fields}  # their values: Drake's check
+        # Plain scalars are checked here, the rest by Drake (its messages
+        # pass through ``without_values``).
+        return {f.name: f.type if f.type in SCALARS else None for f in drake_fields}
     return None
+
+
+#: What a scalar field must hold, in words.
+SCALARS = {float: "a number", int: "a whole number", bool: "true or false", str: "text"}
 
 
 def union_options(kind) -> tuple:
@@ -152,24 +185,84 @@ def check_schema(node: yaml.Node, schema, where: str = "") -> None:
     if schema is np.ndarray:
         _check_numbers(node, where)
         return
-    if isinstance(node, yaml.SequenceNode) and typing.get_origin(schema) is list:
-        (item,) = typing.get_args(schema) or (None,)
+    if _is_null(node, schema):
+        return
+    options = [option for option in union_options(schema) if option is not type(None)]
+    if len(options) == 1 and options[0] in SCALARS:
+        _check_scalar(node, options[0], where)
+        return
+    if len(options) == 1 and typing.get_origin(options[0]) is list:
+        if not isinstance(node, yaml.SequenceNode):
+            raise ValueError(f"{where or 'the file'} must be a list")
+        (item,) = typing.get_args(options[0]) or (None,)
         for index, child in enumerate(node.value):
-            check_schema(child, item, f"{where}[{index}]")
+            check_schema(child, item, f"{where}[{item_label(child, index)}]")
         return
     if typing.get_origin(schema) is dict:
         _check_dict(node, schema, where)
         return
-    options = [option for option in union_options(schema) if option is not type(None)]
     structs = [option for option in options if field_types(option) is not None]
     if not structs or _is_null(node, schema):
         return
     if not isinstance(node, yaml.MappingNode):
-        got = yaml.safe_load(to_text(node))
         raise ValueError(
-            f"{where or 'the file'} must be a mapping of keys to values, got {got!r}"
+            f"{where or 'the file'} must be a mapping of keys to values, got"
+            f" {_kind_of(node)}"
         )
     _check_struct(node, structs, where)
+
+
+def _kind_of(node: yaml.Node) -> str:
+    """What a node holds, in words (never its text: errors quote no file)."""
+    if isinstance(node, yaml.SequenceNode):
+        return "a list"
+    if isinstance(node, yaml.MappingNode):
+        return "a mapping"
+    value = yaml.safe_load(to_text(node))
+    if isinstance(value, bool):
+        return "true or false"
+    return "text" if _number(node) is None else "a number"
+
+
+def _number(node: yaml.ScalarNode):
+    """The number a scalar reads as, or None: YAML's numbers, and plain
+    scalars such as ``1e-9`` that YAML 1.1 calls text but Drake's loader
+    reads as numbers."""
+    value = yaml.safe_load(to_text(node))
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int | float):
+        return value
+    if isinstance(value, str) and not node.style:  # plain, not quoted
+        for kind in (int, float):
+            try:
+                return kind(value)
+            except ValueError:
+                continue
+    return None
+
+
+def _check_scalar(node: yaml.Node, kind: type, where: str) -> None:
+    """A value of a scalar field: one scalar of the right kind."""
+    got = _kind_of(node)
+    fits = {
+        float: got == "a number",
+        int: got == "a number" and isinstance(_number(node), int),
+        bool: got == "true or false",
+        str: isinstance(node, yaml.ScalarNode),
+    }[kind]
+    if not fits:
+        raise ValueError(f"{where or 'the file'} must be {SCALARS[kind]}, got {got}")
+
+
+def item_label(node: yaml.Node, index: int) -> str:
+    """How a path names a list item: by its ``name`` where it has one
+    (``arms[left]``), else by its index."""
+    if isinstance(node, yaml.MappingNode):
+        name = mapping_get(node, "name")
+        if isinstance(name, yaml.ScalarNode) and name.value:
+            return name.value
+    return str(index)
 
 
 def _is_null(node, schema) -> bool:
@@ -186,7 +279,7 @@ def _check_numbers(node, where: str) -> None:
             continue
         number = yaml.safe_load(to_text(value)) if value.tag != _NULL else None
         if isinstance(number, bool) or not isinstance(number, int | float):
-            raise ValueError(f"{where} must be numbers, got {value.value!r}")
+            raise ValueError(f"{where} must be numbers, got {_kind_of(value)}")
 
 
 def _check_dict(node, schema, where: str) -> None:
@@ -253,8 +346,16 @@ def load_typed(schema, node: yaml.MappingNode, *, defaults=None):
         if defaults is None:
             return yaml_load_typed(schema=schema, data=to_text(node))
         return yaml_load_typed(schema=schema, data=to_text(node), defaults=defaults)
-    except (RuntimeError, TypeError) as error:
-        raise ValueError(" ".join(str(error).split())) from error
+    except (RuntimeError, TypeError, ValueError, AssertionError) as error:
+        raise ValueError(without_values(str(error))) from error
+
+
+def without_values(message: str) -> str:
+    """Drake's message for a value of the wrong type, in one line, with the
+    field it names but not the value (errors quote no file's text)."""
+    field = re.search(r"for '([A-Za-z_][A-Za-z0-9_]*)'", message)
+    where = f"{field.group(1)}: " if field else ""
+    return f"{where}a value of the wrong type for its field"
 
 
 def override_node(base, overrides: dict) -> yaml.MappingNode:

@@ -39,8 +39,13 @@ from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.solvers import SnoptSolver, SolverOptions
 
 from coopdrake.diagrams.arm_model import add_arm
-from coopdrake.diagrams.model_files import add_model
-from coopdrake.diagrams.scenario import ArmConfig, Scenario, require_resolved
+from coopdrake.diagrams.model_files import add_model, inertial_problem
+from coopdrake.diagrams.scenario import (
+    ArmConfig,
+    Scenario,
+    arm_path,
+    require_resolved,
+)
 from coopdrake.models import configure_parser
 from coopdrake.systems.grasp_wrench_sensor import GraspWrenchSensor
 from coopdrake.systems.wrench_convention import rotated_to_drake_order
@@ -152,12 +157,13 @@ def _add_model(parser: Parser, url: str, what: str):
 def _add_arm_model(plant, parser, scenario: Scenario, index: int, X_WA, rename):
     """``add_arm`` of arm ``index``, a model that does not parse named."""
     arm = scenario.arms[index]
+    where = arm_path(arm.name)
     try:
-        return add_arm(plant, parser, arm, X_WA, where=f"arms[{index}]", rename=rename)
+        return add_arm(plant, parser, arm, X_WA, where=where, rename=rename)
     except RuntimeError as error:
         message = " ".join(str(error).split())
         raise ValueError(
-            f"{arm.name}.model: {arm.model} does not resolve: {message}"
+            f"{where}.model: {arm.model} does not resolve: {message}"
         ) from error
 
 
@@ -177,7 +183,28 @@ def check_arm_models(scenario: Scenario) -> None:
 def _check_arm_model(arm_yaml: str, packages: tuple, index: int) -> None:
     arm = yaml_load_typed(schema=ArmConfig, data=arm_yaml)
     scenario = Scenario(arms=[arm] * (index + 1), package_paths=list(packages))
-    make_controller_plant(scenario, index)
+    plant = make_controller_plant(scenario, index).plant
+    where = arm_path(arm.name)
+    if len(arm.q_nominal) != plant.num_positions():
+        raise ValueError(
+            f"{where}.q_nominal must have {plant.num_positions()} entries (one per"
+            f" joint of {arm.model}), got {len(arm.q_nominal)}"
+        )
+    check_model_inertias(packages, arm.model, f"{where}.model")
+
+
+def check_model_inertias(packages, url: str, where: str) -> None:
+    """Raises ValueError, naming ``where`` and the link, when the model file
+    at ``url`` gives a link a mass or inertia Drake would replace
+    (``model_files.inertial_problem``)."""
+    parser = configure_parser(Parser(MultibodyPlant(0.0)), packages)
+    try:
+        path = parser.package_map().ResolveUrl(url)
+    except RuntimeError:
+        return  # parsing the model names the problem
+    problem = inertial_problem(path)
+    if problem:
+        raise ValueError(f"{where}: {url}: {problem}")
 
 
 @dataclass(frozen=True)
@@ -348,7 +375,8 @@ def grasp_frames(plant, object_instance, arms: list[ArmConfig]) -> list[RigidTra
     for arm in arms:
         if not plant.HasFrameNamed(arm.grasp_frame, object_instance):
             raise ValueError(
-                f"{arm.name}.grasp_frame: the object has no frame {arm.grasp_frame!r}"
+                f"{arm_path(arm.name)}.grasp_frame: the object has no frame"
+                f" {arm.grasp_frame!r}"
             )
         frame = plant.GetFrameByName(arm.grasp_frame, object_instance)
         X_OGs.append(frame.GetFixedPoseInBodyFrame())
@@ -410,6 +438,7 @@ def _parsed_object(object_model: str, grasps: tuple, packages: tuple, mass):
     plant = MultibodyPlant(0.0)
     parser = configure_parser(Parser(plant), packages)
     instance = _add_model(parser, object_model, "object_model")
+    check_model_inertias(packages, object_model, "object_model")
     body = _object_body(plant, instance, object_model)
     arms = [ArmConfig(name=name, grasp_frame=frame) for name, frame in grasps]
     X_OGs = tuple(grasp_frames(plant, instance, arms))
@@ -565,7 +594,7 @@ def _add_arm_handles(builder, plant, config_arm, models, X_WG, object_body):
     (``models``: its ArmModel in the plant and its ControllerArm)."""
     model, controller = models
     q0, position_error, angle_error = solve_grasp_configuration(
-        controller, X_WG, config_arm.q_nominal, config_arm.name
+        controller, X_WG, config_arm.q_nominal, arm_path(config_arm.name)
     )
     plant.SetDefaultPositions(model.instance, q0)
     tool_frame = model.tool_frame

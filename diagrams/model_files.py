@@ -18,8 +18,10 @@ disk (the tests compare both ways).
 
 import contextlib
 import functools
+import math
 import os
 import re
+from xml.etree import ElementTree
 
 #: Whether add_model parses cached SDF text (see ``caching``).
 _CACHING = [True]
@@ -60,3 +62,59 @@ def add_model(parser, url: str):
     else:
         (instance,) = parser.AddModelsFromString(text, "sdf")
     return instance
+
+
+#: The inertia entries of a URDF <inertia> (attributes) or SDF <inertia>
+#: (child elements), kg·m².
+_INERTIA_ENTRIES = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+
+def inertial_problem(path: str) -> str | None:
+    """The first link of a URDF or SDF file whose <inertial> has a mass not
+    finite or < 0, or an inertia not finite, as a short phrase; None when
+    none has (or the file is not XML: Drake's parser reports that). Drake
+    replaces such an inertial with a default and only warns, so the file's
+    bad mass would otherwise simulate."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except (ElementTree.ParseError, OSError):
+        return None
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        mass = _inertial_value(inertial.find("mass"))
+        inertia = inertial.find("inertia")
+        entries = [_inertial_value(inertia, name) for name in _INERTIA_ENTRIES]
+        problem = _inertia_problem(mass, entries)
+        if problem:
+            return f"link {link.get('name')!r}: {problem}"
+    return None
+
+
+def _inertial_value(element, name: str | None = None) -> float:
+    """A number of an <inertial> element: its ``value`` attribute (URDF) or
+    text (SDF), or its child/attribute ``name``; 0 where absent."""
+    if element is None:
+        return 0.0
+    if name is not None:
+        text = element.get(name)
+        child = element.find(name)
+        text = text if text is not None else (child.text if child is not None else "0")
+    else:
+        text = element.get("value", element.text)
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _inertia_problem(mass: float, entries: list[float]) -> str | None:
+    """What is wrong with a link's mass (kg) and inertia entries (kg·m²):
+    Drake would replace them silently. (Inertias that break the triangle
+    inequality, common in shipped descriptions, Drake warns about itself.)"""
+    if not (math.isfinite(mass) and mass >= 0.0):
+        return f"mass {mass:g} kg (must be finite and >= 0)"
+    if not all(math.isfinite(value) for value in entries):
+        return f"inertia {entries} kg·m² (must be finite)"
+    return None

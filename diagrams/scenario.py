@@ -15,7 +15,6 @@ Units: m, rad, s, N, N·m; poses are ``pydrake.common.schema.Transform``
 """
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import yaml
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+from pydrake.systems.analysis import SimulatorConfig
 
 from coopdrake.diagrams.config_yaml import (
     compose,
@@ -34,8 +33,6 @@ from coopdrake.diagrams.config_yaml import (
     override_node,
 )
 from coopdrake.models import model_url
-from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
-from coopdrake.systems.wrench_convention import WRENCH_AXES
 
 
 def _transform(x: float, y: float, z: float) -> Transform:
@@ -401,8 +398,16 @@ class Scenario:
         upgrade_legacy_keys(node)
 
     def validate(self) -> None:
-        """``validate_scenario``; an extension checks its own fields too."""
+        """``scenario_checks.validate_scenario``; an extension checks its own
+        fields too."""
+        from coopdrake.diagrams.scenario_checks import validate_scenario
+
         validate_scenario(self)
+
+
+def arm_path(name: str) -> str:
+    """The dotted path of the arm named ``name``: ``arms[left]``."""
+    return f"arms[{name}]"
 
 
 def require_resolved(scenario: Scenario, builder: str) -> None:
@@ -613,8 +618,7 @@ def _upgrade_limits(block, where: str) -> None:
     if tag is None:
         raise ValueError(
             f"{where}.limits must be one of {', '.join(LIMITS_SHORTHANDS)}"
-            f" or a tagged block ({', '.join(LIMITS_SHORTHANDS.values())}), got"
-            f" {limits.value!r}"
+            f" or a tagged block ({', '.join(LIMITS_SHORTHANDS.values())})"
         )
     moved = []
     for key in ("initial_limits", "limit_changes"):
@@ -643,257 +647,3 @@ def _resolve_model_paths(scenario: Scenario, folder: Path) -> None:
     scenario.package_paths = [
         str((folder / path).resolve()) for path in scenario.package_paths
     ]
-
-
-def _require(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
-
-
-def _positive_finite(value, name: str, unit: str = "s") -> None:
-    _require(
-        isinstance(value, int | float) and math.isfinite(value) and value > 0.0,
-        f"{name} must be finite and > 0{' ' + unit if unit else ''}, got {value}",
-    )
-
-
-def validate_scenario(scenario: Scenario) -> None:
-    """Checks what can be checked without the models.
-
-    Raises:
-        ValueError: naming the field and the rule, e.g. "duration must be
-            finite and > 0 s, got inf".
-    """
-    _positive_finite(scenario.duration, "duration")
-    _positive_finite(scenario.time_step, "time_step")
-    _require(
-        scenario.duration >= scenario.time_step,
-        f"duration ({scenario.duration:g} s) must be at least one time_step"
-        f" ({scenario.time_step:g} s): the plant never steps otherwise",
-    )
-    _positive_finite(scenario.log_period, "log_period")
-    _validate_plant_config(scenario)
-    _validate_simulator_config(scenario.simulator_config)
-    count = len(scenario.arms)
-    _require(count >= 2, f"arms: a cooperative grasp needs >= 2 arms, got {count}")
-    names = [arm.name for arm in scenario.arms]
-    _require(len(set(names)) == count, f"arms: names must be distinct, got {names}")
-    _require(
-        scenario.contact is None or scenario.allocation is None,
-        "allocation: point contacts (contact:) take their forces from the friction"
-        " cones, not from an allocation strategy; leave allocation out",
-    )
-    _validate_allocation(scenario.allocation, count)
-    if scenario.object_mass is not None:
-        _positive_finite(scenario.object_mass, "object_mass", "kg")
-    for index, arm in enumerate(scenario.arms):
-        _validate_arm(arm, f"arms[{index}]")
-    _validate_errors(scenario.errors, count)
-    if scenario.contact is not None:
-        _validate_contact(scenario.contact)
-
-
-#: The values of MultibodyPlantConfig's choices ("" : the stack's choice).
-CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
-CONTACT_MODELS = ("", "point", "hydroelastic", "hydroelastic_with_fallback")
-
-
-def _validate_plant_config(scenario: Scenario) -> None:
-    config = scenario.plant_config
-    _require(
-        config.time_step in (0.0, scenario.time_step),
-        f"plant_config.time_step ({config.time_step:g} s) must be left out or equal"
-        f" time_step ({scenario.time_step:g} s): the plant steps at the top-level"
-        " time_step",
-    )
-    _require(
-        config.discrete_contact_approximation in CONTACT_APPROXIMATIONS,
-        "plant_config.discrete_contact_approximation must be one of"
-        f" {', '.join(repr(c) for c in CONTACT_APPROXIMATIONS)}, got"
-        f" {config.discrete_contact_approximation!r}",
-    )
-    _require(
-        scenario.contact is not None
-        or config.discrete_contact_approximation != "tamsi",
-        "plant_config.discrete_contact_approximation: welded grasps are SAP weld"
-        " constraints; tamsi has none (use sap, similar or lagged)",
-    )
-    _require(
-        config.contact_model in CONTACT_MODELS,
-        f"plant_config.contact_model must be one of"
-        f" {', '.join(repr(c) for c in CONTACT_MODELS)}, got {config.contact_model!r}",
-    )
-    _positive_finite(
-        config.penetration_allowance, "plant_config.penetration_allowance", "m"
-    )
-    _positive_finite(
-        config.stiction_tolerance, "plant_config.stiction_tolerance", "m/s"
-    )
-
-
-def _weights(values, count: int, name: str) -> None:
-    given = len(values or [])
-    _require(
-        given in (0, count),
-        f"{name} must have one entry per arm ({count}) or none, got {given}",
-    )
-
-
-def _validate_allocation(allocation, count: int) -> None:
-    """The checks of each strategy's own fields (shares are checked as load
-    shares when the scenario is resolved)."""
-    if hasattr(allocation, "beta"):
-        _weights(allocation.beta, count, "allocation.beta")
-        _weights(allocation.lam, count, "allocation.lam")
-    if hasattr(allocation, "limits"):
-        validate_limits(allocation.limits, count, "allocation.limits")
-    if isinstance(allocation, DynamicNullSpace):
-        _positive_finite(allocation.K, "allocation.K", "N/s")
-        _require(
-            math.isfinite(allocation.epsilon) and 0.0 < allocation.epsilon < 1.0,
-            f"allocation.epsilon must lie in (0, 1), got {allocation.epsilon}",
-        )
-    if isinstance(allocation, LimitQP) and allocation.max_rate:
-        rate = allocation.max_rate
-        _require(
-            len(rate) in (6, 6 * count),
-            f"allocation.max_rate must have 6 entries (every arm) or {6 * count},"
-            f" got {len(rate)}",
-        )
-        _require(
-            all(math.isfinite(value) and value > 0.0 for value in rate),
-            f"allocation.max_rate must be finite and > 0 (N/s, N·m/s), got {rate}",
-        )
-    if isinstance(allocation, MoorePenrose):
-        _positive_finite(allocation.length_m, "allocation.length_m", "m")
-    if isinstance(allocation, Custom):
-        module, _, function = allocation.factory.partition(":")
-        _require(
-            bool(module) and bool(function),
-            f"allocation.factory must be module:function, got {allocation.factory!r}",
-        )
-        _require(
-            all(math.isfinite(value) for value in allocation.parameters.values()),
-            "allocation.parameters must be finite numbers, got"
-            f" {allocation.parameters}",
-        )
-
-
-def validate_limits(limits_config, count: int, where: str) -> None:
-    """Checks scripted limits (their size, values and changes); raises
-    ValueError naming ``where`` (the field's dotted path)."""
-    if not isinstance(limits_config, ScriptedLimits):
-        return
-    limits = limits_config.initial_limits
-    _require(
-        len(limits) == 6 * count,
-        f"{where}.initial_limits must have {6 * count} entries (6 per arm, (f; t)),"
-        f" got {len(limits)}",
-    )
-    _require(
-        all(math.isfinite(value) and value > 0.0 for value in limits),
-        f"{where}.initial_limits must be finite and > 0 (N, N·m), got {limits}",
-    )
-    for index, change in enumerate(limits_config.limit_changes):
-        name = f"{where}.limit_changes[{index}]"
-        _require(
-            1 <= change.arm <= count and change.axis in WRENCH_AXES,
-            f"{name}: arm must be 1..{count} and axis one of"
-            f" {', '.join(WRENCH_AXES)}, got arm {change.arm}, axis {change.axis}",
-        )
-        _require(
-            math.isfinite(change.start) and change.start >= 0.0,
-            f"{name}.start must be finite and >= 0 s, got {change.start}",
-        )
-        _require(
-            math.isfinite(change.duration) and change.duration >= 0.0,
-            f"{name}.duration must be finite and >= 0 s, got {change.duration}",
-        )
-        _positive_finite(change.value, f"{name}.value", "N or N·m")
-
-
-def _validate_arm(arm: ArmConfig, where: str) -> None:
-    for name in ("base_frame", "tool_frame", "wrench_sensor_joint", "grasp_frame"):
-        _require(bool(getattr(arm, name)), f"{where}.{name} must name a frame or joint")
-    _require(
-        all(math.isfinite(v) and v > 0.0 for v in arm.effort_limits),
-        f"{where}.effort_limits must be finite and > 0 N·m, got {arm.effort_limits}",
-    )
-    _require(
-        not arm.effort_limits or arm.add_actuators,
-        f"{where}.effort_limits are for add_actuators: true",
-    )
-
-
-def _validate_simulator_config(config: SimulatorConfig) -> None:
-    schemes = GetIntegrationSchemes()
-    _require(
-        config.integration_scheme in schemes,
-        f"simulator_config.integration_scheme must be one of {', '.join(schemes)},"
-        f" got {config.integration_scheme!r}",
-    )
-    _positive_finite(config.max_step_size, "simulator_config.max_step_size")
-    _positive_finite(config.accuracy, "simulator_config.accuracy", "")
-    _require(
-        config.start_time == 0.0,
-        f"simulator_config.start_time must be 0 (every run starts at t = 0), got"
-        f" {config.start_time}",
-    )
-    _require(
-        math.isfinite(config.target_realtime_rate) and config.target_realtime_rate >= 0,
-        "simulator_config.target_realtime_rate must be finite and >= 0, got"
-        f" {config.target_realtime_rate}",
-    )
-
-
-def _finite_vector(values, size: int, name: str, *, non_negative=False) -> None:
-    _require(
-        len(values) == size and all(math.isfinite(v) for v in values),
-        f"{name} must have {size} finite entries, got {list(values)}",
-    )
-    if non_negative:
-        _require(min(values) >= 0.0, f"{name} must be >= 0, got {list(values)}")
-
-
-def _validate_errors(errors: ErrorsConfig, count: int) -> None:
-    _require(
-        math.isfinite(errors.object_mass) and errors.object_mass > -1.0,
-        f"errors.object_mass is a fraction > -1, got {errors.object_mass}",
-    )
-    _finite_vector(errors.object_com, 3, "errors.object_com")
-    _require(
-        len(errors.arms) in (0, count),
-        f"errors.arms must have one entry per arm ({count}) or none, got"
-        f" {len(errors.arms)}",
-    )
-    for index, arm in enumerate(errors.arms, start=1):
-        where = f"errors.arms[{index}]"
-        for name in ("grasp_position", "grasp_rotation", "base_position"):
-            _finite_vector(getattr(arm, name), 3, f"{where}.{name}")
-        _finite_vector(arm.base_rotation, 3, f"{where}.base_rotation")
-        _finite_vector(arm.sensor_bias, 6, f"{where}.sensor_bias")
-        _finite_vector(arm.sensor_noise, 6, f"{where}.sensor_noise", non_negative=True)
-        _require(
-            math.isfinite(arm.sensor_cutoff_hz) and arm.sensor_cutoff_hz >= 0.0,
-            f"{where}.sensor_cutoff_hz must be finite and >= 0 Hz, got"
-            f" {arm.sensor_cutoff_hz}",
-        )
-
-
-def _validate_contact(contact: ContactConfig) -> None:
-    for name in ("mu", "fingertip_radius", "handover_s", "slip_limit_m"):
-        _positive_finite(getattr(contact, name), f"contact.{name}", "")
-    if contact.allocator_mu is not None:
-        _positive_finite(contact.allocator_mu, "contact.allocator_mu", "")
-    _require(
-        contact.method in HOLD_FORCE_METHODS,
-        f"contact.method must be one of {', '.join(HOLD_FORCE_METHODS)}, got"
-        f" {contact.method!r}",
-    )
-    _require(
-        math.isfinite(contact.hold_margin) and contact.hold_margin >= 0.0,
-        f"contact.hold_margin must be finite and >= 0, got {contact.hold_margin}",
-    )
-    _positive_finite(
-        contact.normal_force_tolerance, "contact.normal_force_tolerance", ""
-    )

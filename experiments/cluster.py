@@ -8,8 +8,11 @@ they finish and asks ``stop`` between them, so Ctrl-C ends a sweep within a
 fraction of a second of wall time.
 """
 
+import contextlib
 import logging
 import os
+import shutil
+import tempfile
 import time
 
 from coopdrake.experiments.interrupts import NEVER
@@ -33,11 +36,27 @@ def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)))
 
 
-def local_cluster(workers: int):
+#: How long (s) closing the client or the local cluster may take.
+CLOSE_TIMEOUT_S = 5.0
+
+
+@contextlib.contextmanager
+def private_scratch():
+    """A folder of this run alone (mode 700) for the local workers' scratch
+    space and lock files, removed at the end: Dask's default is a shared
+    folder of the system's temporary directory, left behind."""
+    folder = tempfile.mkdtemp(prefix="coopdrake-dask-")
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def local_cluster(workers: int, scratch: str):
     """Worker processes forked from a server that has the sweep engine (and
     so drake) imported (DASK_CONFIG's multiprocessing method), one thread
     each, every listener on 127.0.0.1 (a random port; nothing on Dask's
-    8787).
+    8787), their scratch space in ``scratch``.
 
     Spawned workers would each import drake and scipy first (about 1.5 s of
     CPU each); the fork server imports them once per process that starts
@@ -54,6 +73,7 @@ def local_cluster(workers: int):
     )
     return LocalCluster(
         n_workers=workers,
+        local_directory=scratch,
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
@@ -77,35 +97,36 @@ def dask_map(
     local cluster of ``workers`` processes (or the ``scheduler``'s cluster);
     yields (key, result, attempts) as they finish (an exception raised in
     the task, e.g. KilledWorker, as the result), asks ``stop`` every POLL_S
-    while waiting, and cancels what is left on exit."""
+    while waiting, and releases what is left on exit (closing its client
+    and the local cluster, each within CLOSE_TIMEOUT_S)."""
     import dask
     from dask.distributed import Client, as_completed
 
-    with dask.config.set(DASK_CONFIG):
-        cluster = local_cluster(workers) if scheduler is None else None
+    with contextlib.ExitStack() as stack, dask.config.set(DASK_CONFIG):
+        cluster = None
+        if scheduler is None:
+            scratch = stack.enter_context(private_scratch())
+            stack.enter_context(dask.config.set({"temporary-directory": scratch}))
+            cluster = local_cluster(workers, scratch)
+            stack.callback(cluster.close, timeout=CLOSE_TIMEOUT_S)
         client = Client(
             cluster if cluster is not None else scheduler, security=security
         )
-    try:
+        # Closing the client releases its tasks (no cancel: a blocking call
+        # that once waited forever after a write error).
+        stack.callback(client.close, timeout=CLOSE_TIMEOUT_S)
         futures = {
             client.submit(function, *arguments, key=key, pure=False): key
             for key, arguments in tasks.items()
         }
         finished = as_completed(futures)
-        try:
-            while not finished.is_empty():
-                stop.check()
-                batch = finished.next_batch(block=False)
-                if not batch:
-                    time.sleep(POLL_S)
-                for future in batch:
-                    yield futures[future], _result(future), _attempts(client, future)
-        finally:
-            client.cancel(list(futures))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        while not finished.is_empty():
+            stop.check()
+            batch = finished.next_batch(block=False)
+            if not batch:
+                time.sleep(POLL_S)
+            for future in batch:
+                yield futures[future], _result(future), _attempts(client, future)
 
 
 def _result(future):
@@ -144,10 +165,37 @@ def dask_security(arguments):
     )
 
 
+#: Local workers per core at most: each is a process with drake loaded
+#: (~0.3 GB), and more than a few per core only queue for the cores.
+MAX_WORKERS_PER_CORE = 4
+
+
 def check_engine_arguments(arguments):
-    """Checks --workers and --scheduler; returns the Dask security to use."""
-    if arguments.workers is not None and arguments.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {arguments.workers}")
-    if arguments.workers is not None and arguments.scheduler is not None:
+    """Checks --workers, --max-cases and --scheduler; returns the Dask
+    security to use."""
+    workers = arguments.workers
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    if workers is not None and arguments.scheduler is not None:
         raise ValueError("--workers and --scheduler exclude each other")
+    cores = default_workers()
+    if workers is not None and workers > MAX_WORKERS_PER_CORE * cores:
+        raise ValueError(
+            f"--workers {workers}: at most {MAX_WORKERS_PER_CORE} per core here"
+            f" ({MAX_WORKERS_PER_CORE * cores} on {cores} cores); for more, start a"
+            " Dask cluster and pass its --scheduler"
+        )
+    max_cases = getattr(arguments, "max_cases", None)
+    if max_cases is not None and max_cases < 1:
+        raise ValueError(f"--max-cases must be >= 1, got {max_cases}")
     return dask_security(arguments)
+
+
+def check_case_count(count: int, max_cases: int, what: str) -> None:
+    """Raises ValueError, before any case is planned, when ``what`` would
+    run more than ``max_cases`` cases."""
+    if count > max_cases:
+        raise ValueError(
+            f"{what} has {count:,} cases, more than --max-cases {max_cases:,}: raise"
+            " --max-cases to run it"
+        )

@@ -53,8 +53,8 @@ from coopdrake.diagrams.scenario import (
     ConfigurationLimits,
     yaml_error_message,
 )
-from coopdrake.experiments.cluster import check_engine_arguments
-from coopdrake.experiments.flags import ENGINE_FLAGS, add_flags
+from coopdrake.experiments.cluster import check_case_count, check_engine_arguments
+from coopdrake.experiments.flags import DEFAULT_MAX_CASES, ENGINE_FLAGS, add_flags
 from coopdrake.experiments.interrupts import NEVER
 from coopdrake.experiments.metrics import METRICS, case_metrics
 from coopdrake.experiments.outputs import (
@@ -137,10 +137,14 @@ class Study:
     sweep: Sweep
 
 
-def load_study(path: Path, *, trials: int | None = None, seed: int | None = None):
+def load_study(
+    path: Path, *, trials: int | None = None, seed: int | None = None,
+    max_cases: int = DEFAULT_MAX_CASES,
+):  # fmt: skip
     """Reads a study file and expands it into resolved cases (a Study).
 
-    ``trials`` and ``seed`` replace the file's when given.
+    ``trials`` and ``seed`` replace the file's when given; a study of more
+    than ``max_cases`` cases is refused before any is planned.
 
     Raises:
         ValueError: one line naming the file, the field and the rule.
@@ -149,6 +153,8 @@ def load_study(path: Path, *, trials: int | None = None, seed: int | None = None
     try:
         text, node = read_file(path)
         study = read_study(node, text, path.resolve().parent, trials, seed)
+        count = len(study.strategies) * len(study.scenarios) * (study.trials + 1)
+        check_case_count(count, max_cases, "the study")
         study.sweep = study_sweep(study)
         return study
     except yaml.YAMLError as error:
@@ -210,8 +216,7 @@ def _study_scenario(name: str, entry, overrides, folder: Path) -> StudyScenario:
     if entry.command not in SWEEP_COMMANDS:
         raise ValueError(
             f"{where}.command must be one of {', '.join(SWEEP_COMMANDS)} (the"
-            f" welded-grasp commands that take an allocation strategy), got"
-            f" {entry.command!r}"
+            f" welded-grasp commands that take an allocation strategy)"
         )
     base = load_base(folder / entry.scenario if entry.scenario else None)
     if base.contact is not None:
@@ -482,7 +487,10 @@ def run_compare_command(arguments, stop=NEVER) -> int:
         value = getattr(arguments, flag)
         if value is not None and value < 0:
             raise ValueError(f"--{flag} must be >= 0, got {value}")
-    study = load_study(arguments.file, trials=arguments.trials, seed=arguments.seed)
+    study = load_study(
+        arguments.file, trials=arguments.trials, seed=arguments.seed,
+        max_cases=arguments.max_cases,
+    )  # fmt: skip
     print(f"planning {len(study.sweep.cases):,} cases", flush=True)
     check_writable(arguments.out)
     with output_lock(arguments.out, "compare"):

@@ -17,6 +17,9 @@ def tls_file_flag(what: str) -> tuple[dict, str]:
     )
 
 
+#: A sweep or study of more cases is refused unless --max-cases says more.
+DEFAULT_MAX_CASES = 10_000
+
 #: Every shared flag: name -> (argparse keyword arguments, its help).
 FLAGS = {
     "scenario": (
@@ -57,6 +60,10 @@ FLAGS = {
         "an existing Dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)",
     ),
     "resume": ({"action": "store_true"}, "run only the cases with no result"),
+    "max-cases": (
+        {"type": int, "metavar": "N", "default": DEFAULT_MAX_CASES},
+        "refuse to run more cases than this",
+    ),
     "tls-ca-file": tls_file_flag(
         "the certificate authority that signed the scheduler's"
     ),
@@ -77,6 +84,7 @@ ENGINE_FLAGS = (
     "workers",
     "scheduler",
     "resume",
+    "max-cases",
     "no-plots",
     "tls-ca-file",
     "tls-cert",

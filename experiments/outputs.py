@@ -9,6 +9,7 @@ import datetime
 import json
 import os
 import platform
+import socket
 import sys
 import time
 from importlib.metadata import version
@@ -88,6 +89,11 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _held_elsewhere(holder: dict, host: str) -> bool:
+    """Whether a lock names another host (its pid means nothing here)."""
+    return isinstance(holder.get("host"), str) and holder["host"] != host
+
+
 def _lock_holder(path: Path) -> dict | None:
     """The lock's record, or None when it cannot be read (a lock being
     written is given a moment)."""
@@ -105,8 +111,9 @@ def _lock_holder(path: Path) -> dict | None:
 @contextlib.contextmanager
 def output_lock(out_dir: Path, command: str):
     """Holds ``out_dir`` for one run: a second run into it exits 2 naming
-    this one (pid, command, start time); the lock of a run that died is
-    taken over with a note.
+    this one (host, pid, command, start time); the lock of a run on this
+    host that died is taken over with a note, and one held on another host
+    (a shared network folder) is never taken over.
 
     Raises:
         ValueError: when a live process holds the folder.
@@ -114,6 +121,7 @@ def output_lock(out_dir: Path, command: str):
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / LOCK_NAME
     record = {
+        "host": socket.gethostname(),
         "pid": os.getpid(),
         "command": command,
         "started": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
@@ -123,6 +131,13 @@ def output_lock(out_dir: Path, command: str):
             descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
             holder = _lock_holder(path)
+            if holder is not None and _held_elsewhere(holder, record["host"]):
+                raise ValueError(
+                    f"output folder {out_dir} is in use by pid {holder['pid']} on"
+                    f" host {holder['host']} (coopdrake {holder.get('command')},"
+                    f" started {holder.get('started')}); this host cannot tell"
+                    f" whether it is alive: if it is not, remove {path}"
+                ) from None
             if holder is not None and _alive(holder["pid"]):
                 raise ValueError(
                     f"output folder {out_dir} is in use by pid {holder['pid']}"

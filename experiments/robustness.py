@@ -20,9 +20,9 @@ import dataclasses
 import numpy as np
 
 from coopdrake.diagrams.scenario import ArmErrorsConfig, ErrorsConfig
-from coopdrake.experiments.cluster import check_engine_arguments
+from coopdrake.experiments.cluster import check_case_count, check_engine_arguments
 from coopdrake.experiments.figures import pyplot, write_figure
-from coopdrake.experiments.flags import ENGINE_FLAGS, add_flags
+from coopdrake.experiments.flags import DEFAULT_MAX_CASES, ENGINE_FLAGS, add_flags
 from coopdrake.experiments.interrupts import NEVER
 from coopdrake.experiments.outputs import (
     atomic_write,
@@ -76,13 +76,15 @@ def draw_errors(scenario: CaseScenario, rng: np.random.Generator, seed: int):
 
 
 def robustness_sweep(
-    base: CaseScenario, *, trials: int, seed: int, every=None
-) -> Sweep:
+    base: CaseScenario, *, trials: int, seed: int, every=None,
+    max_cases: int = DEFAULT_MAX_CASES,
+) -> Sweep:  # fmt: skip
     """The Sec. V cases (hold-beam's three, whatever beta ``base`` sets),
     each resolved once with ``every`` applied, times ``trials`` error draws,
-    as a sweep."""
+    as a sweep (refused, before any is drawn, past ``max_cases``)."""
     if trials < 1:
         raise ValueError(f"--trials must be >= 1, got {trials}")
+    check_case_count(3 * trials, max_cases, f"robustness with --trials {trials}")
     if len(base.arms) != 2:
         raise ValueError(
             f"robustness runs the two-arm Sec. V cases; the scenario has"
@@ -236,6 +238,7 @@ def run_robustness_command(arguments, stop=NEVER) -> int:
         trials=arguments.trials,
         seed=arguments.seed,
         every=run_overrides(arguments),
+        max_cases=arguments.max_cases,
     )
     check_writable(arguments.out)
     with output_lock(arguments.out, "robustness"):

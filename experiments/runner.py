@@ -68,19 +68,21 @@ class CaseResult:
     log: dict
 
 
-def simulate_case(
-    scenario: Scenario, *, name: str, meshcat=None, progress=None, stop=NEVER
-) -> tuple[Stack, CaseResult]:
-    """Builds and simulates one resolved case; returns the stack and its
-    result.
+def build_case(scenario: Scenario, *, meshcat=None) -> Stack:
+    """The stack of one resolved case. Every check that needs the built
+    models runs here (model files, meshes, the grasps' inverse kinematics):
+    a command builds all its cases before it removes anything."""
+    return case_kind(scenario).build(scenario, meshcat=meshcat)
+
+
+def simulate_stack(stack: Stack, *, name: str, progress=None, stop=NEVER) -> CaseResult:
+    """Simulates one built case to its duration; its result.
 
     Args:
         progress: called as progress(simulated_s, duration_s) every 0.1 s of
             simulated time.
         stop: asked (``StopRequests.check``) every 0.1 s of simulated time.
     """
-    kind = case_kind(scenario)
-    stack = kind.build(scenario, meshcat=meshcat)
     scenario = stack.scenario
     simulator = make_simulator(stack)
     if stack.visualizer is not None:
@@ -93,10 +95,18 @@ def simulate_case(
         if progress is not None:
             progress(now, duration)
     wall = time.perf_counter() - start
-    context = simulator.get_context()
-    log = logged_signals(stack.logs, context)
-    summary = summarize(kind, stack, log, name=name, wall_seconds=wall)
-    return stack, CaseResult(name, summary, log)
+    log = logged_signals(stack.logs, simulator.get_context())
+    summary = summarize(case_kind(scenario), stack, log, name=name, wall_seconds=wall)
+    return CaseResult(name, summary, log)
+
+
+def simulate_case(
+    scenario: Scenario, *, name: str, meshcat=None, progress=None, stop=NEVER
+) -> tuple[Stack, CaseResult]:
+    """Builds and simulates one resolved case (``build_case``,
+    ``simulate_stack``); the stack and its result."""
+    stack = build_case(scenario, meshcat=meshcat)
+    return stack, simulate_stack(stack, name=name, progress=progress, stop=stop)
 
 
 def summarize(kind: CaseKind, stack, log: dict, *, name: str, wall_seconds: float):
@@ -221,6 +231,20 @@ def _record_case(summary, stack, result, out_dir: Path, meshcat, *, first, plots
     _save_summary(summary, out_dir, files=written + files)
 
 
+def new_summary(command: str) -> dict:
+    """A run summary before its first case (``run_cases``)."""
+    return {
+        "command": command,
+        "versions": versions(),
+        "passed": False,
+        "complete": False,
+        "interrupted": False,
+        "cases": [],
+        "files": [],
+        "notes": [],
+    }
+
+
 def run_cases(
     command: str, cases, out_dir: Path, *, html=True, plots=True, progress=None,
     stop=NEVER,
@@ -238,28 +262,19 @@ def run_cases(
         plots: write each case's plots (.png).
         progress: a factory progress(label) -> callable(simulated, duration).
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    remove_previous_outputs(out_dir)
     meshcat = start_meshcat() if html else None
-    summary = {
-        "command": command,
-        "versions": versions(),
-        "passed": False,
-        "complete": False,
-        "interrupted": False,
-        "cases": [],
-        "files": [],
-        "notes": [],
-    }
+    stacks = [build_case(scenario, meshcat=meshcat) for _, scenario in cases]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    remove_previous_outputs(out_dir)  # only once every case has been built
+    summary = new_summary(command)
     try:
-        for index, (name, scenario) in enumerate(cases, start=1):
+        for index, ((name, _), stack) in enumerate(zip(cases, stacks, strict=True), 1):
             if meshcat is not None:
                 meshcat.Delete()
             label = f"{command} case {index}/{len(cases)} {name}"
-            stack, result = simulate_case(
-                scenario,
+            result = simulate_stack(
+                stack,
                 name=name,
-                meshcat=meshcat,
                 progress=progress(label) if progress else None,
                 stop=stop,
             )
@@ -283,16 +298,8 @@ def record_run(
     LCM process): its files (plots with ``plots``), graphs and summary.json;
     returns the summary. ``interrupted``: the signal's name when it was
     stopped early."""
-    summary = {
-        "command": command,
-        "versions": versions(),
-        "passed": False,
-        "complete": False,
-        "interrupted": interrupted is not None,
-        "cases": [],
-        "files": [],
-        "notes": [],
-    }
+    summary = new_summary(command)
+    summary["interrupted"] = interrupted is not None
     if interrupted:
         summary["signal"] = interrupted
     _record_case(summary, stack, result, out_dir, None, first=True, plots=plots)

@@ -23,8 +23,8 @@ from coopdrake.diagrams.scenario import (
     LimitsConfig,
     Scenario,
     load_scenario,
-    validate_limits,
 )
+from coopdrake.diagrams.scenario_checks import validate_limits
 
 #: The arm-driver message types ``DriverConfig.messages`` may name.
 DRIVER_MESSAGES = ("iiwa", "panda")
@@ -176,8 +176,7 @@ def validate_settings(case: CaseScenario) -> None:
             raise ValueError(f"{where}: no arm named {name!r} (arms: {names})")
         if driver.messages not in DRIVER_MESSAGES:
             raise ValueError(
-                f"{where}.messages must be one of {', '.join(DRIVER_MESSAGES)}, got"
-                f" {driver.messages!r}"
+                f"{where}.messages must be one of {', '.join(DRIVER_MESSAGES)}"
             )
         _non_negative(driver.status_period, f"{where}.status_period", positive=True)
 

@@ -442,13 +442,27 @@ def study_passed(result: dict) -> bool:
     )
 
 
-def check_numbers(values, flag: str) -> list[float] | None:
-    """The values of ``flag`` (None: not given), each finite and > 0."""
+#: The largest gain (N/s) and fall rate (N/s) the study simulates: the
+#: allocator's time constant 1/K and a 28 N ramp stay well above the
+#: integrator's smallest steps. The bound is linear in K (docs/stability.md),
+#: so larger gains need no simulation to be read off.
+MAX_GAIN = 1e4
+MAX_RATE = 1e7
+
+
+def check_numbers(values, flag: str, largest: float) -> list[float] | None:
+    """The values of ``flag`` (None: not given), each finite, > 0 and at most
+    ``largest``."""
     if values is None:
         return None
     for value in values:
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"{flag} must be finite and > 0, got {value:g}")
+        if value > largest:
+            raise ValueError(
+                f"{flag} {value:g}: at most {largest:g} N/s are simulated (the rate"
+                " bound is linear in K: scale it, docs/stability.md)"
+            )
     return [float(value) for value in values]
 
 
@@ -482,7 +496,7 @@ def add_stability_arguments(commands, *, formatter_class):
     )  # fmt: skip
     add_flags(
         stability, "scenario",
-        *(flag for flag in ENGINE_FLAGS if flag != "resume"),
+        *(flag for flag in ENGINE_FLAGS if flag not in ("resume", "max-cases")),
         help={
             "scenario": "scenario YAML file whose capacity drop is ramped"
             " (default: the Sec. V beam, arm 2's f_z limit 40 -> 12 N)",
@@ -495,8 +509,8 @@ def add_stability_arguments(commands, *, formatter_class):
 def run_stability_command(arguments, stop=NEVER) -> int:
     """The stability command: plan, run, report; the exit code."""
     security = check_engine_arguments(arguments)
-    gains = check_numbers(arguments.gains, "--gains") or list(DEFAULT_GAINS)
-    rates = check_numbers(arguments.rates, "--rates")
+    gains = check_numbers(arguments.gains, "--gains", MAX_GAIN) or list(DEFAULT_GAINS)
+    rates = check_numbers(arguments.rates, "--rates", MAX_RATE)
     case, scenario_K = ramp_case(load_base(arguments.scenario))
     carry_base = None
     if arguments.carry is not None:

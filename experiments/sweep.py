@@ -40,6 +40,7 @@ needs a folder every worker can write), ``results.parquet`` and
 counts) and ``plots/``.
 """
 
+import contextlib
 import dataclasses
 import hashlib
 import itertools
@@ -63,11 +64,12 @@ from coopdrake.diagrams.config_yaml import (
 )
 from coopdrake.diagrams.scenario import scenario_to_yaml, yaml_error_message
 from coopdrake.experiments.cluster import (
+    check_case_count,
     check_engine_arguments,
     dask_map,
     default_workers,
 )
-from coopdrake.experiments.flags import ENGINE_FLAGS, add_flags
+from coopdrake.experiments.flags import DEFAULT_MAX_CASES, ENGINE_FLAGS, add_flags
 from coopdrake.experiments.interrupts import (
     INTERRUPTED_EXIT_CODES,
     NEVER,
@@ -173,8 +175,7 @@ def draw(distribution: RandomDraw, rng: np.random.Generator, path: str):
     kind = distribution.distribution
     if kind not in DISTRIBUTIONS:
         raise ValueError(
-            f"random.{path}.distribution must be one of"
-            f" {', '.join(DISTRIBUTIONS)}, got {kind!r}"
+            f"random.{path}.distribution must be one of {', '.join(DISTRIBUTIONS)}"
         )
     names = DISTRIBUTIONS[kind]
     given = [n for n in ("low", "high", "mean", "std") if getattr(distribution, n).size]
@@ -210,10 +211,6 @@ def case_id_of(command: str, scenario_yaml: str) -> str:
     """A stable id: a hash of the command and the resolved scenario."""
     digest = hashlib.sha256(f"{command}\n{scenario_yaml}".encode()).hexdigest()
     return digest[:12]
-
-
-#: A sweep larger than this many cases is refused unless --max-cases says more.
-DEFAULT_MAX_CASES = 10_000
 
 
 def load_sweep(path: Path, *, max_cases: int = DEFAULT_MAX_CASES, progress=None):
@@ -269,10 +266,7 @@ def read_sweep_file(node) -> tuple[SweepFile, dict]:
     paths = path_mappings(node, PATH_KEYS)
     sweep_file = load_typed(SweepFile, node)
     if sweep_file.command not in SWEEP_COMMANDS:
-        raise ValueError(
-            f"command must be one of {', '.join(SWEEP_COMMANDS)}, got"
-            f" {sweep_file.command!r}"
-        )
+        raise ValueError(f"command must be one of {', '.join(SWEEP_COMMANDS)}")
     for name in ("samples", "seed"):
         value = getattr(sweep_file, name)
         if value < 0:
@@ -296,10 +290,7 @@ def case_count(sweep_file: SweepFile, grid: dict) -> int:
 def _expand(sweep_file, paths, text, folder, max_cases, progress) -> Sweep:
     grid, overrides = paths["grid"], paths["overrides"]
     count = case_count(sweep_file, grid)
-    if count > max_cases:
-        raise ValueError(
-            f"the sweep has {count:,} cases, more than --max-cases {max_cases:,}"
-        )
+    check_case_count(count, max_cases, "the sweep")
     if progress is not None:
         progress(count)
     command = sweep_file.command
@@ -427,14 +418,16 @@ def _dask_results(cases, tasks, *, workers, scheduler, security, stop):
     """Yields (case, outcome, attempts) as the cases' tasks finish."""
     by_key = {f"case-{case.case_id}": case for case in cases}
     keyed = dict(zip(by_key, tasks, strict=True))
-    for key, result, attempts in dask_map(
+    finished = dask_map(
         run_case_task, keyed, workers=workers, scheduler=scheduler,
         security=security, stop=stop,
-    ):  # fmt: skip
-        case = by_key[key]
-        if isinstance(result, Exception):
-            result = _failed_outcome(case, result)
-        yield case, result, attempts
+    )  # fmt: skip
+    with contextlib.closing(finished):  # the cluster ends with this generator
+        for key, result, attempts in finished:
+            case = by_key[key]
+            if isinstance(result, Exception):
+                result = _failed_outcome(case, result)
+            yield case, result, attempts
 
 
 def _serial_results(todo, tasks, stop):
@@ -483,13 +476,15 @@ def run_sweep(
                 todo, tasks, workers=workers, scheduler=scheduler,
                 security=security, stop=stop,
             )  # fmt: skip
-        for case, outcome, attempts in results:
-            record = case_record(case, outcome, attempts)
-            write_json(cases_dir / f"{case.case_id}.json", record)
-            failed += not record["passed"]
-            bar.set_postfix(checks_failed=failed)
-            bar.update()
-            stop.check()
+        # Closed on any error (a full disk): the cluster ends then, not at exit.
+        with contextlib.closing(results):
+            for case, outcome, attempts in results:
+                record = case_record(case, outcome, attempts)
+                write_json(cases_dir / f"{case.case_id}.json", record)
+                failed += not record["passed"]
+                bar.set_postfix(checks_failed=failed)
+                bar.update()
+                stop.check()
     except Interrupted as interruption:
         interrupted = interruption.signal
     finally:
@@ -613,13 +608,6 @@ def add_sweep_arguments(commands, *, formatter_class):
     sweep.add_argument(
         "--save-logs", action="store_true", help="also write cases/<id>.npz"
     )
-    sweep.add_argument(
-        "--max-cases",
-        type=int,
-        default=DEFAULT_MAX_CASES,
-        metavar="N",
-        help="refuse a sweep of more cases",
-    )
     return sweep
 
 
@@ -652,8 +640,6 @@ def _announce(count: int) -> None:
 def run_sweep_command(arguments, stop=NEVER) -> int:
     """The sweep command: load, run, report; the exit code."""
     security = check_engine_arguments(arguments)
-    if arguments.max_cases < 1:
-        raise ValueError(f"--max-cases must be >= 1, got {arguments.max_cases}")
     sweep = load_sweep(
         arguments.file, max_cases=arguments.max_cases, progress=_announce
     )

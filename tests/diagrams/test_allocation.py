@@ -100,13 +100,25 @@ def wrong_size(p_OGs_O):
 
 def not_a_system(p_OGs_O):
     return 42
+
+
+def exits(p_OGs_O):
+    sys.exit(0)
 """
+#: Modules that fail as they are imported.
+FAILING_MODULES = {
+    "raises_at_import": "raise RuntimeError('no licence server')\n",
+    "exits_at_import": "import sys\nsys.exit(0)\n",
+}
 
 
 def run_hold(tmp_path, monkeypatch, block: str):
     """``coopdrake hold`` with ``block``, my_allocation.py on the path (as
     PYTHONPATH would put it) and imported afresh."""
-    (tmp_path / "my_allocation.py").write_text(FACTORY)
+    (tmp_path / "my_allocation.py").write_text("import sys\n" + FACTORY)
+    for name, text in FAILING_MODULES.items():
+        (tmp_path / f"{name}.py").write_text(text)
+        monkeypatch.delitem(sys.modules, name, raising=False)
     scenario = tmp_path / "custom.yaml"
     scenario.write_text(f"duration: 0.3\nallocation: {block}\n")
     monkeypatch.syspath_prepend(tmp_path)
@@ -132,7 +144,19 @@ def test_your_own_strategy_runs_in_hold(tmp_path, monkeypatch):
     "block, message",
     [
         ("!Custom {factory: 'no_such_module:make'}", "does not import"),
-        ("!Custom {factory: 'my_allocation:nothing'}", "does not import"),
+        ("!Custom {factory: 'my_allocation:nothing'}", "has no nothing()"),
+        (
+            "!Custom {factory: 'raises_at_import:make'}",
+            "raises_at_import:make does not import: RuntimeError: no licence server",
+        ),
+        (
+            "!Custom {factory: 'exits_at_import:make'}",
+            "exits_at_import:make does not import: it called sys.exit(0)",
+        ),
+        (
+            "!Custom {factory: 'my_allocation:exits'}",
+            "my_allocation:exits failed: it called sys.exit(0)",
+        ),
         ("!Custom {factory: 'my_allocation:not_a_system'}", "returned int, not a"),
         (
             "!Custom {factory: 'my_allocation:wrong_size'}",
@@ -255,7 +279,10 @@ STRATEGY_BLOCKS = (
 def test_every_strategy_is_a_leaf_system_on_one_port_contract(
     tmp_path, monkeypatch, block
 ):
-    (tmp_path / "my_allocation.py").write_text(FACTORY)
+    (tmp_path / "my_allocation.py").write_text("import sys\n" + FACTORY)
+    for name, text in FAILING_MODULES.items():
+        (tmp_path / f"{name}.py").write_text(text)
+        monkeypatch.delitem(sys.modules, name, raising=False)
     monkeypatch.syspath_prepend(tmp_path)
     monkeypatch.delitem(sys.modules, "my_allocation", raising=False)
     scenario = resolve_scenario(load_scenario(data=f"allocation: {block}\n"))

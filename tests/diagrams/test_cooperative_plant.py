@@ -237,7 +237,9 @@ def test_an_unreachable_grasp_names_the_arm_the_miss_and_the_pinned_joint():
     with pytest.raises(ValueError) as raised:
         build_cooperative_plant(DiagramBuilder(), resolve_scenario(scenario))
     message = str(raised.value)
-    assert message.startswith("arm2 cannot reach its grasp within its joint limits")
+    assert message.startswith(
+        "arms[arm2] cannot reach its grasp within its joint limits"
+    )
     assert "(SNOPT: SolutionResult.kInfeasibleConstraints)" in message
     assert re.search(r"misses it by 0\.1\d+ m", message), message
     assert "joint 2 at its upper limit 1.763 rad" in message
@@ -259,7 +261,9 @@ def test_a_grasp_met_only_by_the_polish_stays_within_joint_limits():
 def test_a_model_that_does_not_resolve_is_named():
     scenario = Scenario()
     scenario.arms[0].model = "package://coopdrake_models/no_such_arm.sdf"
-    with pytest.raises(ValueError, match="arm1.model: package://coopdrake_models/no"):
+    with pytest.raises(
+        ValueError, match=r"arms\[arm1\].model: package://coopdrake_models/no"
+    ):
         build_cooperative_plant(DiagramBuilder(), resolve_scenario(scenario))
 
 

@@ -165,18 +165,21 @@ def test_the_capacity_drop_runs_on_the_pandas(tmp_path):
     [
         (
             {"arms.0.tool_frame": "flange"},
-            "arms[0].tool_frame: model panda has no frame 'flange' (frames:"
+            "arms[arm1].tool_frame: model panda has no frame 'flange' (frames:"
             " panda_link0, panda_link1, panda_link2 ...",
         ),
-        ({"arms.1.base_frame": "base"}, "arms[1].base_frame: model panda has no frame"),
-        ({"arms.0.add_actuators": False}, "arms[0]: model panda has no actuators"),
+        (
+            {"arms.1.base_frame": "base"},
+            "arms[arm2].base_frame: model panda has no frame",
+        ),
+        ({"arms.0.add_actuators": False}, "arms[arm1]: model panda has no actuators"),
         (
             {"arms.0.weld_joints": ["panda_finger_joint3"]},
-            "arms[0].weld_joints: model panda has no joint 'panda_finger_joint3'",
+            "arms[arm1].weld_joints: model panda has no joint 'panda_finger_joint3'",
         ),
         (
             {"arms.1.wrench_sensor_joint": "wrist"},
-            "arms[1].wrench_sensor_joint: model panda has no joint 'wrist'",
+            "arms[arm2].wrench_sensor_joint: model panda has no joint 'wrist'",
         ),
     ],
 )
@@ -210,7 +213,7 @@ def arm7_without_actuators(folder: Path, effort: str = "0") -> Path:
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({}, "arms[0]: model arm7 has no actuators"),
+        ({}, "arms[arm1]: model arm7 has no actuators"),
         ({"arms.0.add_actuators": True}, "needs an effort limit > 0 N·m"),
         (
             {"arms.0.add_actuators": True, "arms.0.effort_limits": [1.0] * 6},
@@ -219,7 +222,7 @@ def arm7_without_actuators(folder: Path, effort: str = "0") -> Path:
         ({"arms.0.object_contact_bodies": ["palm"]}, "has no body 'palm'"),
         (
             {"unlimited": True},
-            "arms[0]: joint joint1 of model arm7 has no effort limit",
+            "arms[arm1]: joint joint1 of model arm7 has no effort limit",
         ),
     ],
 )

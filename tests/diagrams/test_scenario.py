@@ -95,7 +95,7 @@ from coopdrake.systems.static_allocation import zero_offset_weights
             "initial_limits and limit_changes belong to limits: !ScriptedLimits",
         ),
         ("carry: {distance: 1}\n", "carry.distance: unknown key"),
-        ("arms: [{name: a, reach: 1}]\n", "arms[0].reach: unknown key"),
+        ("arms: [{name: a, reach: 1}]\n", "arms[a].reach: unknown key"),
         ("log_period: 0\n", "log_period must be finite and > 0 s"),
         (
             "beta: [0.2, 0.3, 0.5]\n",
@@ -242,7 +242,7 @@ def test_model_paths_resolve_relative_to_the_file(tmp_path):
         (lambda s: setattr(s.arms[1], "grasp_frame", "grasp1"), "are 0 cm apart"),
         (
             lambda s: s.arms.append(ArmConfig(name="arm3", grasp_frame="grasp3")),
-            "arm3.grasp_frame: the object has no frame 'grasp3'",
+            r"arms\[arm3\].grasp_frame: the object has no frame 'grasp3'",
         ),
         (
             lambda s: setattr(s, "object_model", "package://coopdrake_models/no.sdf"),

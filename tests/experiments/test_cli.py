@@ -120,7 +120,7 @@ THREE_ARMS = """arms:
         (
             ["hold"],
             THREE_ARMS + "beta: []\n",
-            "arm3.grasp_frame: the object has no frame 'grasp3'",
+            "arms[arm3].grasp_frame: the object has no frame 'grasp3'",
         ),
         (
             ["hold"],
@@ -164,7 +164,7 @@ def test_an_unreachable_grasp_names_the_arm_the_joint_and_its_limit(capsys, tmp_
     path = beam_with(tmp_path, "far.yaml", text)
     code, _, stderr = coopdrake("hold", "--scenario", path, "--out", tmp_path)
     assert code == 2
-    assert "arm2 cannot reach its grasp within its joint limits" in stderr
+    assert "arms[arm2] cannot reach its grasp within its joint limits" in stderr
     assert "joint 2 at its upper limit 1.763 rad" in stderr
     assert stderr.strip().count("\n") == 0
 
@@ -364,12 +364,12 @@ def test_a_ctrl_c_lost_during_a_case_stops_the_run_after_it(tmp_path, monkeypatc
     from coopdrake.experiments import runner
 
     def simulate_then_lose_a_ctrl_c(*arguments, **keywords):
-        simulated = simulate_case(*arguments, **keywords)
+        simulated = simulate_stack(*arguments, **keywords)
         lose_a_ctrl_c()
         return simulated
 
-    simulate_case = runner.simulate_case
-    monkeypatch.setattr(runner, "simulate_case", simulate_then_lose_a_ctrl_c)
+    simulate_stack = runner.simulate_stack
+    monkeypatch.setattr(runner, "simulate_stack", simulate_then_lose_a_ctrl_c)
     result = coopdrake(
         "hold-beam", "--duration", 0.3, "--out", tmp_path, "--no-html", "--no-plots"
     )

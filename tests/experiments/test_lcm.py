@@ -213,7 +213,7 @@ def test_control_without_robots_exits_2_naming_the_silent_arms(capsys, tmp_path)
         (
             "arms:\n- {name: a, driver: {messages: ur5}}\n- {name: b}\n",
             [],
-            "drivers.a.messages must be one of iiwa, panda, got 'ur5'",
+            "drivers.a.messages must be one of iiwa, panda",
         ),
         (
             "",

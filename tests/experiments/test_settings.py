@@ -68,7 +68,7 @@ def test_an_arm_s_driver_entry_of_earlier_files_moves_to_drivers():
         ("drivers: {arm9: {}}\n", "drivers.arm9: no arm named 'arm9'"),
         (
             "drivers: {arm1: {messages: ur}}\n",
-            "drivers.arm1.messages must be one of iiwa, panda, got 'ur'",
+            "drivers.arm1.messages must be one of iiwa, panda",
         ),
         ("drivers: {arm2: {status_period: 0}}\n", "drivers.arm2.status_period"),
         (

@@ -119,7 +119,7 @@ def test_paths_reach_list_entries_and_absent_blocks():
         ),
         (
             "command: hold\nsamples: true\n",
-            "Expected a <class 'int'> value for 'samples'",
+            "samples must be a whole number, got true or false",
         ),
         ("command: hold\ngrid: {bet: [[0.5, 0.5]]}\n", "bet: unknown key"),
         ("command: hold\ngrid: {arms.7.name: [a]}\n", "arms.7.name: no list entry 7"),
@@ -138,7 +138,7 @@ def test_paths_reach_list_entries_and_absent_blocks():
         ("command: hold\nscenario: nowhere.yaml\n", "no such file"),
         (
             "command: hold\nsamples: 2\nrandom: {duration: 1}\n",
-            "random.duration must be a mapping of keys to values, got 1",
+            "random.duration must be a mapping of keys to values, got a number",
         ),
         ("command: hold\nrandom: 3\n", "random must map names to entries"),
         (
@@ -148,7 +148,7 @@ def test_paths_reach_list_entries_and_absent_blocks():
         ),
         (
             "command: hold\nsamples: 2\nrandom: {duration: {distribution: beta}}\n",
-            "distribution must be one of uniform, normal, got 'beta'",
+            "distribution must be one of uniform, normal",
         ),
         (
             "command: hold\nsamples: 2\nrandom:"
@@ -158,7 +158,7 @@ def test_paths_reach_list_entries_and_absent_blocks():
         (
             "command: hold\nsamples: 2\nrandom:"
             " {duration: {distribution: uniform, low: a, high: 2}}\n",
-            "random.duration.low must be numbers, got 'a'",
+            "random.duration.low must be numbers, got text",
         ),
         (
             "command: hold\nsamples: 2\nrandom:"
