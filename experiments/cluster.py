@@ -39,6 +39,27 @@ def default_workers() -> int:
 #: How long (s) closing the client or the local cluster may take.
 CLOSE_TIMEOUT_S = 5.0
 
+#: Longest path (bytes) of a Unix socket on Linux, its terminating zero
+#: included (``sun_path``).
+UNIX_SOCKET_PATH_MAX = 108
+#: The fork server's socket, as multiprocessing names it in the system's
+#: temporary directory: ``pymp-XXXXXXXX/listener-XXXXXXXX``.
+FORKSERVER_SOCKET_SUFFIX = len("/pymp-xxxxxxxx/listener-xxxxxxxx")
+
+
+def check_temporary_directory(folder: str) -> None:
+    """Raises OSError (exit 2, before any case runs) when the fork server's
+    socket in ``folder`` (TMPDIR) would not fit a Unix socket path: Dask's
+    nannies would otherwise fail with a traceback per worker."""
+    length = len(os.fsencode(folder)) + FORKSERVER_SOCKET_SUFFIX + 1
+    if length > UNIX_SOCKET_PATH_MAX:
+        longest = UNIX_SOCKET_PATH_MAX - FORKSERVER_SOCKET_SUFFIX - 1
+        raise OSError(
+            f"TMPDIR must be at most {longest} bytes long for local Dask "
+            f"workers (theirs is {len(os.fsencode(folder))}): a Unix socket "
+            f"path holds {UNIX_SOCKET_PATH_MAX} bytes"
+        )
+
 
 @contextlib.contextmanager
 def private_scratch():
@@ -105,6 +126,7 @@ def dask_map(
     with contextlib.ExitStack() as stack, dask.config.set(DASK_CONFIG):
         cluster = None
         if scheduler is None:
+            check_temporary_directory(tempfile.gettempdir())
             scratch = stack.enter_context(private_scratch())
             stack.enter_context(dask.config.set({"temporary-directory": scratch}))
             cluster = local_cluster(workers, scratch)
@@ -185,6 +207,8 @@ def check_engine_arguments(arguments):
             f" ({MAX_WORKERS_PER_CORE * cores} on {cores} cores); for more, start a"
             " Dask cluster and pass its --scheduler"
         )
+    if arguments.scheduler is None and (workers or cores) > 1:
+        check_temporary_directory(tempfile.gettempdir())
     max_cases = getattr(arguments, "max_cases", None)
     if max_cases is not None and max_cases < 1:
         raise ValueError(f"--max-cases must be >= 1, got {max_cases}")

@@ -4,23 +4,25 @@
     coopdrake control [--scenario FILE] --lcm-url URL [--dry-run] ...
 
 Both take --scenario, --lcm-url, --duration, --log-period and --out;
-control also --no-plots and --beta/--lam (as ``hold``), robots --no-html
-(its replay). Each writes ``<out>/summary.json`` and
+control also --no-plots, --beta/--lam (as ``hold``) and its safety limits,
+robots --no-html (its replay). Each writes ``<out>/summary.json`` and
 ``<out>/<command>.npz`` (the same format as a simulated case); the control
 process's summary has the welded-grasp checks (its object state from the
-first arm's kinematics) and the cycle times. ``run_lockstep`` runs both
-loops in one process on ``memq://``, stepped in turn.
+first arm's kinematics), the cycle times, the safety limits and the
+messages that did not decode. ``run_lockstep`` runs both loops in one
+process on ``memq://``, stepped in turn.
 
-Exit codes: 0 passed; 1 a check failed or an arm's status went stale
-(control); 2 bad input, or no status from some arm within the start-up
-timeout (control); 130/143 on SIGINT/SIGTERM, with the logs written.
+Exit codes: 0 passed; 1 a check failed, or commanding stopped for safety
+(control, ``lcm_safety``), or the bus was lost (both); 2 bad input, a bus
+that cannot be reached, no status from some arm within the start-up
+timeout or another controller on the arms' channels (control); 130/143 on
+SIGINT/SIGTERM, with the logs written. Nothing of an earlier run in --out
+is removed before control commands, or before robots simulate.
 """
 
 import sys
 import time
 from pathlib import Path
-
-from pydrake.lcm import DrakeLcm
 
 from coopdrake.diagrams import signals
 from coopdrake.diagrams.scenario import scenario_to_yaml
@@ -28,21 +30,26 @@ from coopdrake.diagrams.visualization import start_meshcat, write_replay
 from coopdrake.experiments.case_kinds import WELDED
 from coopdrake.experiments.checks import non_finite_count
 from coopdrake.experiments.flags import add_flags
-from coopdrake.experiments.interrupts import INTERRUPTED_EXIT_CODES, NEVER
+from coopdrake.experiments.interrupts import (
+    INTERRUPTED_EXIT_CODES,
+    NEVER,
+    Interrupted,
+)
+from coopdrake.experiments.lcm_bus import Bus, BusLostError
 from coopdrake.experiments.lcm_control import (
-    CommandingStoppedError,
     ControlLoop,
-    StartupTimeoutError,
     command_until,
     gc_paused,
     wait_for_arms,
 )
-from coopdrake.experiments.lcm_messages import (
-    arm_channels,
-    check_lcm_url,
-    handle_messages,
-)
+from coopdrake.experiments.lcm_messages import arm_channels, check_lcm_url
 from coopdrake.experiments.lcm_robots import COMMAND_TIMEOUT_S, RobotsLoop, run_robots
+from coopdrake.experiments.lcm_safety import (
+    AnotherControllerError,
+    CommandingStoppedError,
+    SafetyLimits,
+    StartupTimeoutError,
+)
 from coopdrake.experiments.outputs import (
     check_writable,
     output_lock,
@@ -63,8 +70,8 @@ from coopdrake.experiments.runner import (
     summarize,
 )
 
-#: Defaults of the control process's safety limits (s).
-STATUS_TIMEOUT_S = 0.1
+#: Defaults of the control process's start-up (s); its safety limits are
+#: ``lcm_safety.SafetyLimits``'.
 STARTUP_TIMEOUT_S = 10.0
 #: Statuses listened to before the first command (kuka_driver's own guard:
 #: 0.25 s).
@@ -87,12 +94,13 @@ def run_lockstep(scenario, *, dry_run: bool = False):
     """The control and robots loops on one ``memq://`` bus, in turn: the
     robots publish their status, the controller answers, the robots step.
     Returns (control loop, robots loop) after ``scenario.duration``."""
-    lcm = DrakeLcm("memq://")
-    robots = RobotsLoop(scenario, lcm)
-    control = ControlLoop(scenario, lcm, dry_run=dry_run)
+    bus = Bus("memq://")
+    robots = RobotsLoop(scenario, bus)
+    control = ControlLoop(scenario, bus, dry_run=dry_run)
     robots.publish_status()
     while robots.time < scenario.duration - 1e-9:
-        handle_messages(lcm)
+        bus.handle()
+        control.check_messages()
         control.cycle()
         robots.step()
     return control, robots
@@ -129,9 +137,23 @@ def add_control_arguments(commands, *, formatter_class):
         "--dry-run", action="store_true",
         help="run the loop on the statuses, publish no command",
     )  # fmt: skip
+    limits = SafetyLimits()
     control.add_argument(
-        "--status-timeout", type=float, default=STATUS_TIMEOUT_S, metavar="S",
-        help="stop commanding (exit 1) when an arm's status is this old",
+        "--status-timeout", type=float, default=limits.status_timeout, metavar="S",
+        help="stop commanding (exit 1) when an arm's status is this old, or its"
+        " status clock steps by more than its status period plus this",
+    )  # fmt: skip
+    control.add_argument(
+        "--max-pose-error", type=float, nargs=2, metavar=("M", "RAD"),
+        default=[limits.max_position_error_m, limits.max_rotation_error_rad],
+        help="stop commanding (exit 1) when the estimated object or a tool is"
+        " this far from its commanded pose",
+    )  # fmt: skip
+    control.add_argument(
+        "--max-saturation", type=float, default=limits.max_saturation_s,
+        metavar="S",
+        help="stop commanding (exit 1) when an arm stays clipped at its effort"
+        " limits this long",
     )  # fmt: skip
     control.add_argument(
         "--startup-timeout", type=float, default=STARTUP_TIMEOUT_S, metavar="S",
@@ -174,32 +196,44 @@ def add_robots_arguments(commands, *, formatter_class):
 
 def _positive(arguments, *names) -> None:
     for name in names:
-        value = getattr(arguments, name)
-        if not value > 0.0:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0 s, got {value}")
+        values = getattr(arguments, name)
+        for value in values if isinstance(values, list) else [values]:
+            if not value > 0.0:
+                raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {value}")
+
+
+def safety_limits(arguments) -> SafetyLimits:
+    """The control process's ``SafetyLimits`` from its flags, checked."""
+    _positive(
+        arguments, "status_timeout", "startup_timeout", "max_pose_error",
+        "max_saturation",
+    )  # fmt: skip
+    if not arguments.start_guard >= 0.0:
+        raise ValueError(f"--start-guard must be >= 0 s, got {arguments.start_guard}")
+    position, rotation = arguments.max_pose_error
+    return SafetyLimits(
+        status_timeout=arguments.status_timeout,
+        max_position_error_m=position,
+        max_rotation_error_rad=rotation,
+        max_saturation_s=arguments.max_saturation,
+    )
 
 
 def run_control_command(arguments, stop=NEVER) -> int:
     """``coopdrake control``; the exit code."""
     scenario = lcm_scenario(arguments)
-    _positive(arguments, "status_timeout", "startup_timeout")
-    if not arguments.start_guard >= 0.0:
-        raise ValueError(f"--start-guard must be >= 0 s, got {arguments.start_guard}")
+    limits = safety_limits(arguments)
     out = arguments.out
     check_writable(out)
+    bus = Bus(arguments.lcm_url)
     with output_lock(out, "control"):
-        out.mkdir(parents=True, exist_ok=True)
-        remove_previous_outputs(out)
-        lcm = DrakeLcm(arguments.lcm_url)
-        loop = ControlLoop(scenario, lcm, dry_run=arguments.dry_run)
-        try:
-            with gc_paused():
-                start, stopped, interruption = _command(
-                    loop, lcm, scenario, arguments, stop
-                )
-        except StartupTimeoutError as error:
-            print(f"coopdrake: error: {error}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+        loop = ControlLoop(scenario, bus, limits=limits, dry_run=arguments.dry_run)
+        failure = _start(loop, arguments, stop)
+        if failure is not None:
+            return failure
+        remove_previous_outputs(out)  # commanding starts: this run's folder
+        with gc_paused():
+            start, stopped, interruption = _command(loop, scenario, arguments, stop)
         wall = time.perf_counter() - start
         summary = _control_summary(loop, scenario, wall, arguments, stopped)
         run = record_run(
@@ -213,23 +247,36 @@ def run_control_command(arguments, stop=NEVER) -> int:
     return _report_control(run, summary, out, stopped, interruption)
 
 
-def _command(loop, lcm, scenario, arguments, stop):
-    """Waits for the arms, then commands them until the duration, a safety
-    stop or a signal; (start time, the stop's message or None, the signal's
-    name or None)."""
-    wait_for_arms(loop, lcm, arguments.startup_timeout, arguments.start_guard)
+def _start(loop, arguments, stop) -> int | None:
+    """Waits for the arms and the start guard; the exit code when
+    commanding cannot start (nothing written then), else None."""
+    print(f"waiting for {len(loop.channels)} arms on {loop.bus.url}", flush=True)
+    try:
+        wait_for_arms(loop, arguments.startup_timeout, arguments.start_guard, stop=stop)
+    except (StartupTimeoutError, AnotherControllerError) as error:
+        print(f"coopdrake: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BusLostError as error:
+        print(f"coopdrake: {error} (before commanding)", file=sys.stderr)
+        return EXIT_FAILED
+    except Interrupted as interruption:
+        print(
+            f"coopdrake: interrupted ({interruption.signal}) before commanding",
+            file=sys.stderr,
+        )
+        return INTERRUPTED_EXIT_CODES[interruption.signal]
+    return None
+
+
+def _command(loop, scenario, arguments, stop):
+    """Commands the arms until the duration, a safety stop or a signal;
+    (start time, the stop's message or None, the signal's name or None)."""
     dry = " (dry run: publishing nothing)" if arguments.dry_run else ""
     print(f"commanding {len(loop.channels)} arms{dry}", flush=True)
     start = time.perf_counter()
     try:
-        command_until(
-            loop,
-            lcm,
-            scenario.duration,
-            arguments.status_timeout,
-            lambda: stop.requested is not None,
-        )
-    except CommandingStoppedError as error:
+        command_until(loop, scenario.duration, stop)
+    except (CommandingStoppedError, BusLostError) as error:
         return start, str(error), stop.requested
     return start, None, stop.requested
 
@@ -243,6 +290,8 @@ def _control_summary(loop, scenario, wall, arguments, stopped) -> dict:
     summary["dry_run"] = arguments.dry_run
     summary["commands_sent"] = loop.commands_sent
     summary["cycle"] = loop.cycle_times.stats()
+    summary["safety_limits"] = loop.limits.to_json()
+    summary["rejected_messages"] = loop.rejected_messages()
     summary["stopped"] = stopped
     if stopped:
         summary["passed"] = False
@@ -277,23 +326,17 @@ def run_robots_command(arguments, stop=NEVER) -> int:
     scenario = lcm_scenario(arguments)
     _positive(arguments, "command_timeout")
     out = arguments.out
+    bus = Bus(arguments.lcm_url)  # an unreachable hub: exit 2, no folder made
     check_writable(out)
     with output_lock(out, "robots"):
-        out.mkdir(parents=True, exist_ok=True)
-        remove_previous_outputs(out)
         meshcat = None if arguments.no_html else start_meshcat()
-        lcm = DrakeLcm(arguments.lcm_url)
         loop = RobotsLoop(
-            scenario, lcm, command_timeout=arguments.command_timeout, meshcat=meshcat
+            scenario, bus, command_timeout=arguments.command_timeout, meshcat=meshcat
         )
+        remove_previous_outputs(out)  # the plant is built: this run's folder
         print(f"simulating {len(loop.channels)} arms", flush=True)
         start = time.perf_counter()
-        run_robots(
-            loop,
-            scenario.duration,
-            realtime=arguments.realtime,
-            stop=lambda: stop.requested is not None,
-        )
+        run_robots(loop, scenario.duration, realtime=arguments.realtime, stop=stop)
         interruption = stop.requested
         wall = time.perf_counter() - start
         summary = _write_robots(loop, scenario, out, meshcat, wall, interruption)
@@ -301,6 +344,13 @@ def run_robots_command(arguments, stop=NEVER) -> int:
     if interruption is not None:
         print(f"coopdrake: interrupted ({interruption})", file=sys.stderr)
         return INTERRUPTED_EXIT_CODES[interruption]
+    if loop.bus_lost is not None:
+        lost_at, why = loop.bus_lost
+        print(
+            f"coopdrake: {why} at t = {lost_at:.3f} s; the arms held from then",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
     for line in failed_checks(summary):
         print(f"coopdrake: {line}", file=sys.stderr)
     return EXIT_PASSED if summary["passed"] else EXIT_FAILED
@@ -332,7 +382,7 @@ def _write_robots(loop, scenario, out: Path, meshcat, wall, interruption) -> dic
     summary = {
         "command": "robots",
         "versions": versions(),
-        "passed": case["passed"] and interruption is None,
+        "passed": case["passed"] and interruption is None and not loop.bus_lost,
         "complete": interruption is None,
         "interrupted": interruption is not None,
         "signal": interruption,

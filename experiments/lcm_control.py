@@ -5,27 +5,29 @@ The control side is built from the arms' and the object's own models
 starts when every arm has sent a new status: the statuses (q, v) and the
 newest wrist F/T readings go into the control diagram
 (``diagrams/control_diagram.py``; the first cycle's q are the postures the
-controllers hold), the diagram is advanced to the arms' time, and each arm
-is sent its torque command (``DriverTorqueCommand``:
-clipped to the effort limits, plus the believed gravity torque for drivers
-that compensate gravity themselves). The control clock is the drivers': t
-= the newest status ``utime`` less the first one seen, so the trajectory
-starts with the first cycle.
+controllers hold), the diagram is advanced to the arms' time in steps of at
+most one control period, and each arm is sent its torque command
+(``DriverTorqueCommand``: clipped to the effort limits, plus the believed
+gravity torque for drivers that compensate gravity themselves). The control
+clock is the drivers': t = the newest status ``utime`` less the first one
+seen, each arm's steps checked (``lcm_safety.StatusClock``), so the
+trajectory starts with the first cycle.
 
-Safety: nothing is sent until every arm has reported a status and an F/T
-reading (``StartupTimeoutError`` after ``startup_timeout`` s: exit 2, naming the
-silent arms); when an arm's newest status is older than
-``status_timeout`` s (wall clock), or a command cannot be computed or is
-not finite (a status with NaN, say), commanding stops and the command
-exits 1 (the drivers then hold); ``dry_run`` computes every command and
-sends none; Ctrl-C or SIGTERM ends the loop after its last command (exit
-130/143).
+Safety (``lcm_safety``): nothing is sent until every arm has reported a
+status and an F/T reading, and for the start guard after that, while no
+other controller commands the arms' channels; commanding stops (exit 1, the
+log written, the drivers hold) on a stale status, a status clock fault, a
+command that this process did not send, a pose off its command, an arm
+clipped too long, a status or command that is not finite, or the bus lost.
+``dry_run`` computes every command and sends none; Ctrl-C or SIGTERM ends
+the loop after its last command (exit 130/143).
 
 The cycle time (status received -> command sent, s) of every cycle is kept
 and summarized (``CycleTimes.stats``).
 """
 
 import contextlib
+import functools
 import gc
 import time
 from dataclasses import dataclass, field
@@ -44,33 +46,32 @@ from coopdrake.diagrams.cooperative_stack import ControlSideViews
 from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.stack import finish_stack, logged_signals
 from coopdrake.experiments.lcm_messages import (
+    DROP,
     Inbox,
     arm_channels,
     decode_status,
     decode_wrench,
     encode_command,
-    handle_messages,
+)
+from coopdrake.experiments.lcm_safety import (
+    AnotherControllerError,
+    ForeignCommandError,
+    SafetyLimits,
+    SentCommands,
+    StaleStatusError,
+    StartupTimeoutError,
+    StatusClock,
+    Tracking,
+    UnsafeCommandError,
+    quaternion_angle,
 )
 from coopdrake.systems.driver_torque_command import DriverTorqueCommand
 
-#: The drivers expect a command every millisecond.
+#: The safety stops unless the command line says otherwise.
+DEFAULT_LIMITS = SafetyLimits()
+#: The drivers expect a command every millisecond; no AdvanceTo of the
+#: control diagram covers more than this (s).
 DRIVER_CYCLE_S = 1e-3
-
-
-class StartupTimeoutError(Exception):
-    """Some arm sent nothing before the start-up timeout (bad set-up)."""
-
-
-class CommandingStoppedError(Exception):
-    """Commanding stopped for safety (the drivers then hold)."""
-
-
-class StaleStatusError(CommandingStoppedError):
-    """An arm's status stopped arriving while commanding."""
-
-
-class UnsafeCommandError(CommandingStoppedError):
-    """A command could not be computed, or came out non-finite."""
 
 
 @dataclass
@@ -162,50 +163,61 @@ class ControlLoop:
 
     Args:
         scenario: the resolved scenario.
-        lcm: a ``DrakeLcm``; its subscriptions are handled by the caller.
+        bus: an ``lcm_bus.Bus``; its messages are handled by the caller.
+        limits: the ``SafetyLimits``.
         dry_run: compute every command, publish none.
         clock: wall clock (s), ``time.perf_counter``.
     """
 
     def __init__(
-        self, scenario, lcm, *, dry_run: bool = False, clock=time.perf_counter
-    ):
+        self, scenario, bus, *, limits=DEFAULT_LIMITS, dry_run: bool = False,
+        clock=time.perf_counter,
+    ):  # fmt: skip
         self.stack = build_control_stack(scenario)
         self.channels = arm_channels(scenario)
-        self._lcm, self._dry_run, self._clock = lcm, dry_run, clock
-        self.inbox = Inbox(
-            lcm,
-            [c.status for c in self.channels] + [c.wrench for c in self.channels],
-            clock,
+        self.bus, self.limits = bus, limits
+        self._dry_run, self._clock = dry_run, clock
+        arms = [c.arm for c in self.channels]
+        self._status_clock = StatusClock(
+            arms, [c.status_period for c in self.channels], limits.status_timeout
         )
+        decoders = {c.status: functools.partial(self._decode_status, index)
+                    for index, c in enumerate(self.channels)}  # fmt: skip
+        decoders |= {c.wrench: decode_wrench for c in self.channels}
+        self.inbox = Inbox(bus, decoders, clock)
+        self.commands = SentCommands(bus, self.channels)
+        self._tracking = Tracking(limits, arms)
         self._simulator = Simulator(self.stack.diagram)
         ApplySimulatorConfig(scenario.simulator_config, self._simulator)
         self._context = self._simulator.get_mutable_context()
-        diagram = self.stack.diagram
-        self._state_ports = [
-            diagram.GetInputPort(per_arm(c.arm, signals.ARM_STATE_INPUT))
-            for c in self.channels
-        ]
-        self._wrench_ports = [
-            diagram.GetInputPort(per_arm(c.arm, signals.WRIST_WRENCH_INPUT))
-            for c in self.channels
-        ]
-        # Each input is fixed once and then written in place every cycle.
-        self._fixed = [
-            port.FixValue(self._context, np.zeros(port.size()))
-            for pair in zip(self._state_ports, self._wrench_ports, strict=True)
-            for port in pair
-        ]
-        self._inputs = [
-            fixed.GetMutableData().get_mutable_value() for fixed in self._fixed
-        ]
-        self._command_ports = [
-            diagram.GetOutputPort(f"{c.arm}.torque_command") for c in self.channels
-        ]
+        self._connect_inputs()
         self._used = {c.status: 0 for c in self.channels}
         self._first_utime: list | None = None
         self.cycle_times = CycleTimes()
         self.commands_sent = 0
+
+    def _connect_inputs(self) -> None:
+        """Fixes each arm's state and wrench input once (then written in
+        place every cycle) and finds the command outputs."""
+        diagram = self.stack.diagram
+        ports = [
+            diagram.GetInputPort(per_arm(c.arm, name))
+            for c in self.channels
+            for name in (signals.ARM_STATE_INPUT, signals.WRIST_WRENCH_INPUT)
+        ]
+        self._fixed = [port.FixValue(self._context, np.zeros(port.size()))
+                       for port in ports]  # fmt: skip
+        self._inputs = [fixed.GetMutableData().get_mutable_value()
+                        for fixed in self._fixed]  # fmt: skip
+        self._command_ports = [
+            diagram.GetOutputPort(f"{c.arm}.torque_command") for c in self.channels
+        ]
+
+    def _decode_status(self, index: int, data: bytes):
+        """Arm ``index``'s status, or DROP when its clock does not step
+        forward (``StatusClock``)."""
+        status = decode_status(self.channels[index].messages, data)
+        return status if self._status_clock.receive(index, status[0]) else DROP
 
     @property
     def time(self) -> float:
@@ -226,53 +238,111 @@ class ControlLoop:
         ages = [(c.arm, now - self.inbox.arrival[c.status]) for c in self.channels]
         return [(arm, age) for arm, age in ages if age > timeout]
 
+    def check_messages(self) -> None:
+        """Raises what the messages handled so far showed: a status clock
+        fault (StatusClockError), or a command this process did not send on
+        one of its channels (ForeignCommandError)."""
+        if self._status_clock.fault is not None:
+            raise self._status_clock.fault
+        if self.commands.foreign:
+            channel, count = next(iter(self.commands.foreign.items()))
+            raise ForeignCommandError(
+                f"{count} command(s) on {channel} that this process did not send"
+                " (another controller?): stopped commanding"
+            )
+
+    def rejected_messages(self) -> dict:
+        """Messages that did not decode, per channel."""
+        return {**self.inbox.rejected, **self.commands.rejected}
+
     def cycle(self) -> bool:
         """One control cycle if every arm has a new status; whether it ran."""
-        inbox = self.inbox
-        if any(inbox.count[c.status] == self._used[c.status] for c in self.channels):
+        statuses = self._new_statuses()
+        if statuses is None:
             return False
-        statuses = [
-            decode_status(c.messages, inbox.data[c.status]) for c in self.channels
-        ]
         utimes = [status[0] for status in statuses]
         if self._first_utime is None:
             self._first_utime = utimes
-        t = max(u - u0 for u, u0 in zip(utimes, self._first_utime, strict=True)) * 1e-6
-        if self.cycle_times.seconds and t > self.time:
-            self._simulator.AdvanceTo(t)
-        for index, (c, (_, q, v)) in enumerate(
-            zip(self.channels, statuses, strict=True)
-        ):
-            x, wrench = self._checked_inputs(index, q, v)
-            self._inputs[2 * index].SetFromVector(x)
-            self._inputs[2 * index + 1].SetFromVector(wrench)
-            self._used[c.status] = inbox.count[c.status]
-        for fixed in self._fixed:
-            fixed.GetMutableData()  # tells the dependents the values changed
-        if not self.cycle_times.seconds:
+        first = not self.cycle_times.seconds
+        if not first:
+            self._advance_to(
+                max(u - u0 for u, u0 in zip(utimes, self._first_utime, strict=True))
+                * 1e-6
+            )
+        self._write_inputs(statuses)
+        if first:
             # The arms' configurations when commanding starts are the
             # postures the controllers hold in their null space.
             self.stack.control.set_postures(self._context, [q for _, q, _ in statuses])
             self._simulator.Initialize()
+        self._check_tracking()
         torques = [self._checked_command(index) for index in range(len(statuses))]
+        self._send(torques, utimes, statuses)
+        received = max(self.inbox.arrival[c.status] for c in self.channels)
+        self.cycle_times.seconds.append(self._clock() - received)
+        return True
+
+    def _new_statuses(self):
+        """Every arm's newest status once each has a new one, else None."""
+        inbox, channels = self.inbox, self.channels
+        if any(inbox.count[c.status] == self._used[c.status] for c in channels):
+            return None
+        statuses = [inbox.value[c.status] for c in channels]
+        for c in channels:
+            self._used[c.status] = inbox.count[c.status]
+        return statuses
+
+    def _advance_to(self, t: float) -> None:
+        """Advances the control diagram to ``t``, at most one control period
+        per AdvanceTo (the status clock bounds how far)."""
+        while self.time < t - 1e-12:
+            self._simulator.AdvanceTo(min(t, self.time + DRIVER_CYCLE_S))
+
+    def _write_inputs(self, statuses) -> None:
+        for index, (_, q, v) in enumerate(statuses):
+            x, wrench = self._checked_inputs(index, q, v)
+            self._inputs[2 * index].SetFromVector(x)
+            self._inputs[2 * index + 1].SetFromVector(wrench)
+        for fixed in self._fixed:
+            fixed.GetMutableData()  # tells the dependents the values changed
+
+    def _check_tracking(self) -> None:
+        """The tracking stops (``lcm_safety.Tracking``), on this cycle's
+        inputs, before any command computed from them is sent."""
+        context, diagram = self._context, self.stack.diagram
+        for index, (c, controller) in enumerate(
+            zip(self.channels, self.stack.control.controllers, strict=True)
+        ):
+            own = controller.GetMyContextFromRoot(context)
+            position, rotation = controller.get_output_port_tool_pose_error().Eval(own)
+            self._tracking.check_pose(f"{c.arm}'s tool", position, rotation)
+            clipped = controller.get_output_port_torque_saturated().Eval(own).any()
+            self._tracking.check_clipping(index, bool(clipped), self.time)
+        state = diagram.GetOutputPort(signals.OBJECT_STATE).Eval(context)
+        desired = diagram.GetOutputPort(signals.OBJECT_DESIRED_POSE).Eval(context)
+        self._tracking.check_pose(
+            "the estimated object",
+            float(np.linalg.norm(state[4:7] - desired[4:7])),
+            quaternion_angle(state[:4], desired[:4]),
+        )
+
+    def _send(self, torques, utimes, statuses) -> None:
+        if self._dry_run:
+            return
         for c, torque, utime, (_, q, _) in zip(
             self.channels, torques, utimes, statuses, strict=True
         ):
-            if not self._dry_run:
-                self._lcm.Publish(
-                    c.command, encode_command(c.messages, utime, torque, q)
-                )
-        self.commands_sent += 0 if self._dry_run else len(self.channels)
-        received = max(inbox.arrival[c.status] for c in self.channels)
-        self.cycle_times.seconds.append(self._clock() - received)
-        return True
+            data = encode_command(c.messages, utime, torque, q)
+            self.commands.sent(data)
+            self.bus.publish(c.command, data)
+        self.commands_sent += len(self.channels)
 
     def _checked_inputs(self, index: int, q, v):
         """Arm ``index``'s (q; v) and F/T reading, or UnsafeCommandError when
         they are not finite or not of the arm's size."""
         c = self.channels[index]
         x = np.concatenate((q, v))
-        wrench = decode_wrench(self.inbox.data[c.wrench])
+        wrench = self.inbox.value[c.wrench]
         if x.size != self._inputs[2 * index].size() or not (
             np.isfinite(x).all() and np.isfinite(wrench).all()
         ):
@@ -302,15 +372,28 @@ class ControlLoop:
 
 
 def wait_for_arms(
-    loop: ControlLoop, lcm, timeout: float, guard: float = 0.0, clock=time.perf_counter
-):
+    loop: ControlLoop, timeout: float, guard: float = 0.0, *, stop,
+    clock=time.perf_counter,
+):  # fmt: skip
     """Handles messages until every arm has reported, and then until each
     has reported for ``guard`` s (kuka_driver aborts on a command within
-    0.25 s of its first status); StartupTimeoutError naming the silent arms
-    after ``timeout`` s."""
+    0.25 s of its first status), listening on the command channels.
+
+    Raises:
+        StartupTimeoutError: naming the silent arms after ``timeout`` s.
+        AnotherControllerError: when a command arrives meanwhile.
+        Interrupted: on a stop request (``stop.check``).
+    """
     deadline = clock() + timeout
     statuses = [c.status for c in loop.channels]
     while True:
+        stop.check()
+        if loop.commands.foreign:
+            channel = next(iter(loop.commands.foreign))
+            raise AnotherControllerError(
+                f"commands already arrive on {channel}: another controller is"
+                " commanding these arms (nothing was sent)"
+            )
         silent = loop.silent_arms()
         if not silent:
             heard_since = max(loop.inbox.first[status] for status in statuses)
@@ -323,7 +406,7 @@ def wait_for_arms(
                 if c.arm in silent
             )
             raise StartupTimeoutError(f"no status within {timeout:g} s from {names}")
-        handle_messages(lcm, 10)
+        loop.bus.handle(10)
 
 
 @contextlib.contextmanager
@@ -341,17 +424,19 @@ def gc_paused():
         gc.unfreeze()
 
 
-def command_until(loop: ControlLoop, lcm, duration: float, status_timeout: float, stop):
-    """Cycles until the control clock reaches ``duration`` s or ``stop()``;
-    StaleStatusError when an arm's status is older than ``status_timeout``
-    s."""
-    while loop.time < duration and not stop():
-        handle_messages(lcm, 1)
+def command_until(loop: ControlLoop, duration: float, stop) -> None:
+    """Cycles until the control clock reaches ``duration`` s or a stop is
+    requested (``stop.requested``); raises a ``CommandingStoppedError`` (or
+    ``lcm_bus.BusLostError``) when commanding must stop."""
+    timeout = loop.limits.status_timeout
+    while loop.time < duration and stop.requested is None:
+        loop.bus.handle(1)
+        loop.check_messages()
         loop.cycle()
-        stale = loop.stale_arms(status_timeout)
+        stale = loop.stale_arms(timeout)
         if stale:
             arm, age = stale[0]
             raise StaleStatusError(
-                f"{arm}: newest status {age:.3f} s old (limit"
-                f" {status_timeout:g} s): stopped commanding"
+                f"{arm}: newest status {age:.3f} s old (limit {timeout:g} s):"
+                " stopped commanding"
             )

@@ -185,32 +185,42 @@ def decode_wrench(data: bytes) -> np.ndarray:
     return np.array([m.fx, m.fy, m.fz, m.tx, m.ty, m.tz])
 
 
+#: What a decoder of an ``Inbox`` returns for a message it leaves out.
+DROP = object()
+
+
 class Inbox:
-    """The newest message on each of some channels, with its arrival time
-    (``clock()``, s), the first one's and a count, filled by ``DrakeLcm``
-    callbacks."""
+    """The newest decoded message on each of some channels, with its
+    arrival time (``clock()``, s), the first one's and a count; a message
+    that does not decode is counted in ``rejected`` and dropped (a handler
+    that raised would end the process's loop).
 
-    def __init__(self, lcm, channels, clock):
-        self.data, self.arrival, self.first = {}, {}, {}
-        self.count = dict.fromkeys(channels, 0)
-        for channel in channels:
-            lcm.Subscribe(channel, self._receiver(channel, clock))
+    Args:
+        bus: an ``lcm_bus.Bus``.
+        decoders: channel -> a function of the message bytes (ValueError,
+            or any error of the decoder, for bytes that are not a message;
+            ``DROP`` for a message to leave out).
+    """
 
-    def _receiver(self, channel, clock):
+    def __init__(self, bus, decoders: dict, clock):
+        self.value, self.arrival, self.first = {}, {}, {}
+        self.count = dict.fromkeys(decoders, 0)
+        self.rejected = dict.fromkeys(decoders, 0)
+        for channel, decode in decoders.items():
+            bus.subscribe(channel, self._receiver(channel, decode, clock))
+
+    def _receiver(self, channel, decode, clock):
         def receive(data: bytes) -> None:
-            self.data[channel] = data
+            try:
+                value = decode(data)
+            except Exception:  # noqa: BLE001 - any bytes may arrive: counted
+                self.rejected[channel] += 1
+                return
+            if value is DROP:
+                return
+            self.value[channel] = value
             self.arrival[channel] = clock()
             self.first.setdefault(channel, self.arrival[channel])
             self.count[channel] += 1
 
         return receive
-
-
-def handle_messages(lcm, timeout_ms: int = 0) -> int:
-    """Waits up to ``timeout_ms`` for a message, then handles every one
-    pending (a ``HandleSubscriptions`` call may handle only one); returns
-    how many were handled."""
-    handled = lcm.HandleSubscriptions(timeout_ms)
-    while handled and (more := lcm.HandleSubscriptions(0)):
-        handled += more
-    return handled

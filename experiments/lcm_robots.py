@@ -11,8 +11,16 @@ per joint), and the driver holds the arm (a joint hold
 about where commands stopped; before the first command, about q0 with the
 C++ baseline's feedforward, so the object does not fall). Paced at the wall
 clock with ``realtime``; else as fast as it runs.
+
+A command is refused (counted; the driver holds) when its torques are not
+finite, not one per joint, or, with the driver's own gravity compensation,
+beyond the model's effort limits: real drivers fault on those. A message
+that does not decode is counted per channel and dropped. When the bus is
+lost (``lcm_bus.BusLostError``) the arms hold and the run ends one command
+timeout later: the command then exits 1, its log written.
 """
 
+import functools
 import time
 
 import numpy as np
@@ -32,18 +40,22 @@ from coopdrake.diagrams.stack import (
     object_columns,
     wrench_columns,
 )
+from coopdrake.experiments.lcm_bus import BusLostError
 from coopdrake.experiments.lcm_messages import (
     Inbox,
     arm_channels,
     decode_command,
     encode_status,
     encode_wrench,
-    handle_messages,
 )
+from coopdrake.systems.controller_plant import check_controller_plant
 from coopdrake.systems.simulated_torque_driver import SimulatedTorqueDriver
 
 #: A command older than this (s of simulated time) and the driver holds.
 COMMAND_TIMEOUT_S = 0.01
+#: A command whose torque exceeds an effort limit by more than this
+#: fraction of it is refused (round-off of the controller's own clip passes).
+EFFORT_TOLERANCE = 1e-6
 
 
 class RobotsStack:
@@ -114,15 +126,24 @@ class RobotsStack:
 
 
 class RobotsLoop:
-    """The simulated arms on an LCM bus (module docstring)."""
+    """The simulated arms on an LCM bus (module docstring).
+
+    Args:
+        bus: an ``lcm_bus.Bus``.
+    """
 
     def __init__(
-        self, scenario, lcm, *, command_timeout=COMMAND_TIMEOUT_S, meshcat=None
+        self, scenario, bus, *, command_timeout=COMMAND_TIMEOUT_S, meshcat=None
     ):
         self.stack = RobotsStack(scenario, meshcat=meshcat)
         self.channels = arm_channels(scenario)
-        self._lcm, self._timeout = lcm, command_timeout
-        self.inbox = Inbox(lcm, [c.command for c in self.channels], time.perf_counter)
+        self._bus, self._timeout = bus, command_timeout
+        self.inbox = Inbox(
+            bus,
+            {c.command: functools.partial(decode_command, c.messages)
+             for c in self.channels},
+            time.perf_counter,
+        )  # fmt: skip
         diagram = self.stack.diagram
         context = create_stack_context(diagram, scenario, self.stack.cooperative)
         self._simulator = Simulator(diagram, context)
@@ -133,11 +154,13 @@ class RobotsLoop:
         self._commanded_at = {c.command: -np.inf for c in self.channels}
         self.active_steps = np.zeros(len(self.channels), dtype=int)
         self.rejected = np.zeros(len(self.channels), dtype=int)
-        self._joints = [
-            diagram.GetInputPort(f"{c.arm}.torque_command").size()
-            for c in self.channels
-        ]
+        self._drivers = [
+            (arm.controller_plant, arm.controller_plant.CreateDefaultContext(),
+             check_controller_plant(arm.controller_plant))
+            for arm in self.stack.cooperative.arms
+        ]  # fmt: skip
         self.steps = 0
+        self.bus_lost: tuple[float, str] | None = None
         self._next_status = [0.0] * len(self.channels)
         for c in self.channels:
             n = diagram.GetInputPort(f"{c.arm}.torque_command").size()
@@ -156,38 +179,46 @@ class RobotsLoop:
         return self._context.get_time()
 
     def publish_status(self) -> None:
-        """Each arm's status and F/T reading, where its status period is due."""
-        diagram, context, t = self.stack.diagram, self._context, self.time
-        utime = int(round(t * 1e6))
+        """Each arm's status and F/T reading, where its status period is due
+        (nothing once the bus is lost)."""
+        t = self.time
         for index, c in enumerate(self.channels):
             if t < self._next_status[index] - 1e-9:
                 continue
             self._next_status[index] += c.status_period
-            x = diagram.GetOutputPort(per_arm(c.arm, signals.ARM_STATE)).Eval(context)
-            n = len(x) // 2
-            tau = diagram.GetOutputPort(per_arm(c.arm, signals.JOINT_TORQUES)).Eval(
-                context
-            )
-            self._lcm.Publish(
-                c.status, encode_status(c.messages, utime, x[:n], x[n:], tau)
-            )
-            wrench = diagram.GetOutputPort(per_arm(c.arm, signals.WRIST_WRENCH)).Eval(
-                context
-            )
-            self._lcm.Publish(c.wrench, encode_wrench(utime, wrench))
+            self._on_bus(functools.partial(self._publish_arm, c, int(round(t * 1e6))))
+
+    def _publish_arm(self, c, utime: int) -> None:
+        diagram, context = self.stack.diagram, self._context
+        x = diagram.GetOutputPort(per_arm(c.arm, signals.ARM_STATE)).Eval(context)
+        n = len(x) // 2
+        tau = diagram.GetOutputPort(per_arm(c.arm, signals.JOINT_TORQUES)).Eval(context)
+        wrench = diagram.GetOutputPort(per_arm(c.arm, signals.WRIST_WRENCH)).Eval(
+            context
+        )
+        self._bus.publish(c.status, encode_status(c.messages, utime, x[:n], x[n:], tau))
+        self._bus.publish(c.wrench, encode_wrench(utime, wrench))
+
+    def _on_bus(self, action) -> None:
+        """Runs ``action`` unless the bus is lost; records its loss."""
+        if self.bus_lost is not None:
+            return
+        try:
+            action()
+        except BusLostError as error:
+            self.bus_lost = (self.time, str(error))
 
     def step(self) -> None:
         """Applies the newest commands, advances one plant step and
         publishes what is due."""
-        handle_messages(self._lcm)
+        self._on_bus(self._bus.handle)
         diagram, context, t = self.stack.diagram, self._context, self.time
         for index, c in enumerate(self.channels):
             if self.inbox.count[c.command] != self._used[c.command]:
                 self._used[c.command] = self.inbox.count[c.command]
-                _, torque = decode_command(c.messages, self.inbox.data[c.command])
-                if len(torque) != self._joints[index] or not np.isfinite(torque).all():
-                    # A driver refuses such a command: it holds instead.
-                    self.rejected[index] += 1
+                _, torque = self.inbox.value[c.command]
+                if self._refused(index, torque):
+                    self.rejected[index] += 1  # a driver faults: it holds instead
                 else:
                     diagram.GetInputPort(f"{c.arm}.torque_command").FixValue(
                         context, torque
@@ -202,29 +233,65 @@ class RobotsLoop:
         self._simulator.AdvanceTo(t + self._time_step)
         self.publish_status()
 
+    def _refused(self, index: int, torque) -> bool:
+        """Whether arm ``index``'s driver refuses ``torque`` (module
+        docstring)."""
+        plant, plant_context, effort = self._drivers[index]
+        if len(torque) != len(effort) or not np.isfinite(torque).all():
+            return True
+        applied = np.asarray(torque, dtype=float)
+        if self.channels[index].compensates_gravity:
+            q = self.stack.diagram.GetOutputPort(
+                per_arm(self.channels[index].arm, signals.ARM_STATE)
+            ).Eval(self._context)[: len(effort)]
+            plant.SetPositions(plant_context, q)
+            applied = applied - plant.CalcGravityGeneralizedForces(plant_context)
+        return bool(np.any(np.abs(applied) > effort * (1.0 + EFFORT_TOLERANCE)))
+
+    def held_since_lost(self) -> bool:
+        """Whether the bus is lost and every arm has held for a command
+        timeout since."""
+        return (
+            self.bus_lost is not None
+            and self.time >= self.bus_lost[0] + self._timeout + self._time_step
+        )
+
     def log(self) -> dict:
         return logged_signals(self.stack.logs, self._context)
 
     def summary_fields(self) -> dict:
-        """Per arm, the fraction of steps driven by a command (else held) and
-        the commands refused (non-finite or of the wrong size)."""
+        """Per arm, the fraction of steps driven by a command (else held),
+        the commands refused (non-finite, of the wrong size, beyond the
+        effort limits); per channel the messages that did not decode; the
+        bus's loss (time, s, and why), if it was lost."""
         steps = max(self.steps, 1)
         arms = [c.arm for c in self.channels]
+        lost = self.bus_lost
         return {
             "commanded_fraction": {
                 arm: float(active / steps)
                 for arm, active in zip(arms, self.active_steps, strict=True)
             },
             "rejected_commands": dict(zip(arms, map(int, self.rejected), strict=True)),
+            "rejected_messages": dict(self.inbox.rejected),
+            "bus_lost": None
+            if lost is None
+            else {"simulated_time_s": lost[0], "why": lost[1]},
         }
 
 
 def run_robots(loop: RobotsLoop, duration: float, *, realtime: bool, stop) -> float:
     """Steps ``loop`` to ``duration`` s (paced at the wall clock when
-    ``realtime``) or until ``stop()``; returns the wall seconds taken."""
+    ``realtime``), until a stop is requested (``stop.requested``), or until
+    the arms have held for a command timeout after the bus was lost;
+    returns the wall seconds taken."""
     start = time.perf_counter()
     loop.publish_status()
-    while loop.time < duration - 1e-9 and not stop():
+    while (
+        loop.time < duration - 1e-9
+        and stop.requested is None
+        and not loop.held_since_lost()
+    ):
         loop.step()
         if realtime:
             ahead = start + loop.time - time.perf_counter()

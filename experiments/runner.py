@@ -34,7 +34,7 @@ from coopdrake.diagrams.visualization import (
     write_replay,
 )
 from coopdrake.experiments.case_kinds import CaseKind, case_kind, format_cases
-from coopdrake.experiments.checks import case_windows
+from coopdrake.experiments.checks import MIN_REST_SAMPLES, case_windows
 from coopdrake.experiments.interrupts import (
     INTERRUPTED_EXIT_CODES,
     NEVER,
@@ -110,16 +110,28 @@ def simulate_case(
 
 
 def summarize(kind: CaseKind, stack, log: dict, *, name: str, wall_seconds: float):
-    """The summary of one case (see the module docstring)."""
+    """The summary of one case (see the module docstring). A run stopped
+    before MIN_REST_SAMPLES samples after the plant's first step (an LCM
+    process's safety stop) has no checks and has not passed."""
     scenario = stack.scenario
-    windows = case_windows(scenario, log[signals.TIME])
-    checks, fields = kind.evaluate(stack, log, windows)
+    checks, fields, rest_samples = [], {}, 0
+    times = log[signals.TIME]
+    stepped = int(np.sum(times >= scenario.time_step * (1.0 - 1e-9)))
+    if stepped >= MIN_REST_SAMPLES:
+        windows = case_windows(scenario, times)
+        checks, fields = kind.evaluate(stack, log, windows)
+        rest_samples = int(windows.at_rest.sum())
+    else:
+        fields = {
+            "note": f"no checks: the run ended after {stepped} log samples (they"
+            f" need {MIN_REST_SAMPLES})"
+        }
     return {
         "name": name,
         "stack": kind.name,
-        "passed": all(check.passed for check in checks),
+        "passed": bool(checks) and all(check.passed for check in checks),
         "checks": {check.name: check.to_json() for check in checks},
-        "rest_samples": int(windows.at_rest.sum()),
+        "rest_samples": rest_samples,
         **fields,
         "real_time_factor": scenario.duration / wall_seconds,
         "wall_seconds": wall_seconds,

@@ -23,7 +23,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex
+from pydrake.systems.framework import (
+    BasicVector,
+    LeafSystem,
+    NumericParameterIndex,
+    ValueProducer,
+)
 from scipy.linalg.lapack import dposv
 
 from coopdrake.systems.argument_checks import as_float_array, as_vector, require_finite
@@ -138,6 +143,16 @@ def impedance_torques(
     return J.T @ wrench + torque - task.tau_g
 
 
+@dataclass
+class _LawInputs:
+    """What the law needs at one context besides the desired wrench,
+    computed once per change of the arm state, targets or posture."""
+
+    task: ImpedanceTask
+    posture: Posture
+    R_WO: np.ndarray
+
+
 class CartesianImpedanceController(LeafSystem):
     """Per-arm Cartesian impedance about the grasp with wrench feedforward.
 
@@ -153,6 +168,7 @@ class CartesianImpedanceController(LeafSystem):
         - joint_torques
         - torque_saturated
         - feedforward_torques
+        - tool_pose_error
 
     - ``arm_state`` (2n): (q; v) in the controller plant's order.
     - ``desired_tool_pose``: RigidTransform X_WT_desired (abstract).
@@ -164,6 +180,9 @@ class CartesianImpedanceController(LeafSystem):
     - ``feedforward_torques`` (n): the law at zero desired wrench, before
       clipping, N·m: tau = feedforward + J^T F_W. It does not depend on
       ``desired_wrench``, so an allocation strategy may read it.
+    - ``tool_pose_error`` (2): the tool's distance from its commanded pose:
+      |p_WT_desired - p_WT| (m) and the angle of R_WT_desired R_WT^T (rad),
+      what a safety stop watches.
 
     The nominal posture q_n is a numeric parameter (``set_posture``): a
     process that learns the arm's configuration only from its driver's
@@ -217,6 +236,14 @@ class CartesianImpedanceController(LeafSystem):
             self._desired_velocity.ticket(),
             self.numeric_parameter_ticket(NumericParameterIndex(self._posture)),
         }
+        self._law_inputs = self.DeclareCacheEntry(
+            "law_inputs",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(None), calc=self._calc_law_inputs
+            ),
+            task,
+        )
+        task = {self._law_inputs.ticket()}
         self._joint_torques = self.DeclareVectorOutputPort(
             "joint_torques",
             joints,
@@ -235,6 +262,12 @@ class CartesianImpedanceController(LeafSystem):
             lambda context, output: output.set_value(
                 self._torques(context, self._no_wrench)
             ),
+            prerequisites_of_calc=task,
+        )
+        self._tool_pose_error = self.DeclareVectorOutputPort(
+            "tool_pose_error",
+            2,
+            self._calc_tool_pose_error,
             prerequisites_of_calc=task,
         )
 
@@ -259,6 +292,9 @@ class CartesianImpedanceController(LeafSystem):
     def get_output_port_feedforward_torques(self):
         return self._feedforward_torques
 
+    def get_output_port_tool_pose_error(self):
+        return self._tool_pose_error
+
     def set_posture(self, context, q_nominal) -> None:
         """Sets the nominal posture q_n (n,), rad, in this system's
         ``context``."""
@@ -266,8 +302,7 @@ class CartesianImpedanceController(LeafSystem):
             as_vector(q_nominal, self._joints, "q_nominal")
         )
 
-    def _torques(self, context, desired_wrench_O) -> np.ndarray:
-        """The unclipped law for ``desired_wrench_O`` ((f; t) at T, in O)."""
+    def _calc_law_inputs(self, context, value) -> None:
         plant = self._plant
         plant_context = self._plant_context.Eval(context)
         x = self._arm_state.Eval(context)
@@ -288,23 +323,34 @@ class CartesianImpedanceController(LeafSystem):
         error[:3] = rotation_vector(X_WT_desired[:3, :3] @ R_WT.T)
         error[3:] = X_WT_desired[:3, 3] - X_WT[:3, 3]
         error_rate = self._desired_velocity.Eval(context) - J @ v
-        # The desired wrench from O into W, in Drake's (t; f) order.
-        R_WO = R_WT if self._R_TO is None else R_WT @ self._R_TO
-        F_W = rotated_to_drake_order(R_WO, desired_wrench_O)
         posture = context.get_numeric_parameter(self._posture).value()
-        return impedance_torques(
-            ImpedanceTask(
-                J, plant.CalcGravityGeneralizedForces(plant_context), error, error_rate
-            ),
-            F_W,
-            Posture(q, v, posture),
-            self._gains,
-        )
+        value.set_value(
+            _LawInputs(
+                ImpedanceTask(
+                    J, plant.CalcGravityGeneralizedForces(plant_context), error,
+                    error_rate,
+                ),
+                Posture(q, v, posture),
+                # O's orientation in W: the desired wrench's frame.
+                R_WT if self._R_TO is None else R_WT @ self._R_TO,
+            )
+        )  # fmt: skip
+
+    def _torques(self, context, desired_wrench_O) -> np.ndarray:
+        """The unclipped law for ``desired_wrench_O`` ((f; t) at T, in O)."""
+        inputs = self._law_inputs.Eval(context)
+        # The desired wrench from O into W, in Drake's (t; f) order.
+        F_W = rotated_to_drake_order(inputs.R_WO, desired_wrench_O)
+        return impedance_torques(inputs.task, F_W, inputs.posture, self._gains)
 
     def calc_joint_torques(self, context, output: BasicVector):
         tau = self._torques(context, self._desired_wrench.Eval(context))
         np.maximum(tau, self._lower_effort_limit, out=tau)
         output.set_value(np.minimum(tau, self._effort_limit, out=tau))
+
+    def _calc_tool_pose_error(self, context, output: BasicVector):
+        error = self._law_inputs.Eval(context).task.error  # (rotation; translation)
+        output.set_value([np.linalg.norm(error[3:]), np.linalg.norm(error[:3])])
 
     def _calc_torque_saturated(self, context, output: BasicVector):
         # A clipped torque sits exactly at its limit.

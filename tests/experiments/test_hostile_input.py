@@ -8,6 +8,7 @@ import re
 import shutil
 import socket
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -267,13 +268,42 @@ def test_a_local_cluster_keeps_its_scratch_space_private_and_removes_it(tmp_path
         "command: hold\noverrides: {duration: 0.2}\n"
         "grid: {impedance.nullspace_stiffness: [5.0, 10.0]}\n"
     )
-    temporary = tmp_path / "tmp"
-    temporary.mkdir()
+    # Short: the fork server's socket lives in TMPDIR (a pytest tmp_path
+    # can be too long for a Unix socket, the next test's subject).
+    temporary = Path(tempfile.mkdtemp(prefix="cd-", dir="/tmp"))
     environment = dict(os.environ, TMPDIR=str(temporary))
-    result = subprocess.run(
-        [COOPDRAKE, "sweep", sweep, "--workers", "2", "--no-plots", "--out",
-         tmp_path / "out"],
-        capture_output=True, text=True, env=environment, timeout=300,
-    )  # fmt: skip
-    assert result.returncode == 0, result.stderr
-    assert list(temporary.iterdir()) == []  # no dask-scratch-space, no locks
+    try:
+        result = subprocess.run(
+            [COOPDRAKE, "sweep", sweep, "--workers", "2", "--no-plots", "--out",
+             tmp_path / "out"],
+            capture_output=True, text=True, env=environment, timeout=300,
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        assert list(temporary.iterdir()) == []  # no dask-scratch-space, no locks
+    finally:
+        shutil.rmtree(temporary, ignore_errors=True)
+
+
+@pytest.mark.parametrize("extra", [0, 1])
+def test_a_tmpdir_too_long_for_the_fork_server_socket_is_bad_input(
+    extra, tmp_path, monkeypatch
+):
+    from coopdrake.experiments.cluster import check_temporary_directory
+
+    # At the edge: 75 bytes + the socket's 32 + its zero = 108 fits.
+    folder = "/" + "t" * (74 + extra)
+    if extra == 0:
+        check_temporary_directory(folder)
+        return
+    with pytest.raises(OSError, match="TMPDIR must be at most 75 bytes long"):
+        check_temporary_directory(folder)
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text("command: hold\ngrid: {impedance.nullspace_stiffness: [5.0]}\n")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "earlier.json").write_text("{}")
+    monkeypatch.setattr(tempfile, "tempdir", folder)  # what TMPDIR sets
+    result = coopdrake("sweep", sweep, "--workers", "2", "--out", tmp_path / "out")
+    assert result.returncode == 2
+    last_line = result.stderr.strip().splitlines()[-1]
+    assert last_line.startswith("coopdrake: error: TMPDIR must be at most 75 bytes")
+    assert (tmp_path / "out" / "earlier.json").exists()

@@ -2,21 +2,18 @@
 memq://, the control process's safety and its bad input."""
 
 import json
+import re
+import socket
 import time
 
 import numpy as np
 import pytest
-from pydrake.lcm import DrakeLcm
 
 from coopdrake.diagrams.scenario import ArmConfig, WeightedInverse
+from coopdrake.experiments.interrupts import NEVER
+from coopdrake.experiments.lcm_bus import Bus
 from coopdrake.experiments.lcm_commands import run_lockstep
-from coopdrake.experiments.lcm_control import (
-    ControlLoop,
-    StaleStatusError,
-    UnsafeCommandError,
-    command_until,
-    wait_for_arms,
-)
+from coopdrake.experiments.lcm_control import ControlLoop, command_until, wait_for_arms
 from coopdrake.experiments.lcm_messages import (
     PANDA_TORQUE_MODE,
     arm_channels,
@@ -27,9 +24,18 @@ from coopdrake.experiments.lcm_messages import (
     encode_command,
     encode_status,
     encode_wrench,
-    handle_messages,
 )
 from coopdrake.experiments.lcm_robots import RobotsLoop
+from coopdrake.experiments.lcm_safety import (
+    ForeignCommandError,
+    SafetyLimits,
+    StaleStatusError,
+    StatusClockError,
+    Tracking,
+    TrackingError,
+    UnsafeCommandError,
+    quaternion_angle,
+)
 from coopdrake.experiments.runner import simulate_case
 from coopdrake.experiments.settings import CaseScenario, DriverConfig
 from tests.cases import planned
@@ -159,13 +165,24 @@ def test_when_commands_stop_the_robots_hold_where_they_were():
 def after_one_cycle():
     """(bus, robots, control) on memq:// after the controller's first cycle."""
     scenario = hold(1.0)
-    lcm = DrakeLcm("memq://")
-    robots = RobotsLoop(scenario, lcm)
-    control = ControlLoop(scenario, lcm)
+    bus = Bus("memq://")
+    robots = RobotsLoop(scenario, bus)
+    control = ControlLoop(scenario, bus, limits=SafetyLimits(status_timeout=0.05))
     robots.publish_status()
-    handle_messages(lcm)
+    bus.handle()
     assert control.cycle()
-    return lcm, robots, control
+    return bus, robots, control
+
+
+class GiveUp:
+    """A stop request once the wall clock passes ``at`` (s)."""
+
+    def __init__(self, at: float):
+        self._at = at
+
+    @property
+    def requested(self):
+        return "SIGINT" if time.perf_counter() > self._at else None
 
 
 def test_a_status_older_than_the_limit_stops_commanding():
@@ -173,7 +190,7 @@ def test_a_status_older_than_the_limit_stops_commanding():
     sent = control.commands_sent
     with pytest.raises(StaleStatusError, match="arm1: newest status") as stale:
         give_up = time.perf_counter() + 2.0
-        command_until(control, lcm, 1.0, 0.05, lambda: time.perf_counter() > give_up)
+        command_until(control, 1.0, GiveUp(give_up))
     age = float(str(stale.value).split("newest status ")[1].split(" s old")[0])
     assert 0.05 <= age < 1.0  # checked every loop; a loaded machine may lag
     assert control.commands_sent == sent  # nothing sent once stale
@@ -181,17 +198,17 @@ def test_a_status_older_than_the_limit_stops_commanding():
 
 def test_the_first_command_waits_for_the_start_guard():
     scenario = hold(1.0)
-    lcm = DrakeLcm("memq://")
+    bus = Bus("memq://")
     now = [0.0]
 
     def clock():  # 10 ms per reading
         now[0] += 0.01
         return now[0]
 
-    robots = RobotsLoop(scenario, lcm)
-    control = ControlLoop(scenario, lcm, clock=clock)
+    robots = RobotsLoop(scenario, bus)
+    control = ControlLoop(scenario, bus, clock=clock)
     robots.publish_status()
-    wait_for_arms(control, lcm, timeout=5.0, guard=0.3, clock=clock)
+    wait_for_arms(control, timeout=5.0, guard=0.3, stop=NEVER, clock=clock)
     assert 0.3 <= now[0] - min(control.inbox.first.values()) < 0.4
     assert control.commands_sent == 0
 
@@ -269,12 +286,12 @@ def test_robots_alone_write_the_simulated_format(capsys, tmp_path):
 
 def test_the_robots_refuse_a_command_that_is_not_finite_and_hold():
     scenario = hold(0.2)
-    lcm = DrakeLcm("memq://")
-    robots = RobotsLoop(scenario, lcm)
+    bus = Bus("memq://")
+    robots = RobotsLoop(scenario, bus)
     robots.publish_status()
     for step in range(200):
         torques = [np.nan] * 7 if step % 2 else [1.0] * 6  # NaN, or too few
-        lcm.Publish("IIWA_COMMAND_arm1", encode_command("iiwa", step, torques, [0] * 7))
+        bus.publish("IIWA_COMMAND_arm1", encode_command("iiwa", step, torques, [0] * 7))
         robots.step()
     fields = robots.summary_fields()
     assert fields["rejected_commands"] == {"arm1": 200, "arm2": 0}
@@ -303,23 +320,23 @@ def test_robots_whose_log_is_not_finite_exit_1(capsys, tmp_path, monkeypatch):
 
 
 def test_a_status_that_makes_a_command_not_finite_stops_commanding():
-    lcm, robots, control = after_one_cycle()
+    bus, robots, control = after_one_cycle()
     sent = control.commands_sent
     q, v = np.zeros(7), np.full(7, np.nan)  # a driver's broken velocity estimate
     for channel in ("IIWA_STATUS_arm1", "IIWA_STATUS_arm2"):
-        lcm.Publish(channel, encode_status("iiwa", 1000, q, v, np.zeros(7)))
-    handle_messages(lcm)
+        bus.publish(channel, encode_status("iiwa", 1000, q, v, np.zeros(7)))
+    bus.handle()
     with pytest.raises(UnsafeCommandError, match="arm1: status or F/T reading not"):
         control.cycle()
     assert control.commands_sent == sent
 
 
 def test_a_command_that_comes_out_not_finite_is_not_sent(monkeypatch):
-    lcm, robots, control = after_one_cycle()
+    bus, robots, control = after_one_cycle()
     sent = control.commands_sent
     monkeypatch.setattr(control, "_command_ports", [_NanPort()] * 2)
     robots.step()
-    handle_messages(lcm)
+    bus.handle()
     with pytest.raises(UnsafeCommandError, match="arm1: command not finite"):
         control.cycle()
     assert control.commands_sent == sent
@@ -337,14 +354,14 @@ def test_the_control_side_builds_no_plant_and_solves_no_ik(monkeypatch):
         raise AssertionError("the control process built a plant or solved an IK")
 
     scenario = hold(1.0)
-    lcm = DrakeLcm("memq://")
-    robots = RobotsLoop(scenario, lcm)  # the simulated arms: a plant, IK
+    bus = Bus("memq://")
+    robots = RobotsLoop(scenario, bus)  # the simulated arms: a plant, IK
     for name in ("build_cooperative_plant", "solve_grasp_configuration"):
         monkeypatch.setattr(cooperative_plant, name, refuse)
-    control = ControlLoop(scenario, lcm)
+    control = ControlLoop(scenario, bus)
     assert control.stack.cooperative is None
     robots.publish_status()
-    handle_messages(lcm)
+    bus.handle()
     assert control.cycle()
     # The postures the controllers hold are the first statuses' q (the
     # robots' q0, the arms' grasp configurations), not the placeholders.
@@ -352,7 +369,130 @@ def test_the_control_side_builds_no_plant_and_solves_no_ik(monkeypatch):
     for channel, controller in zip(
         control.channels, control.stack.control.controllers, strict=True
     ):
-        _, q, _ = decode_status("iiwa", control.inbox.data[channel.status])
+        _, q, _ = control.inbox.value[channel.status]
         own = controller.GetMyContextFromRoot(context)
         np.testing.assert_array_equal(own.get_numeric_parameter(0).value(), q)
         assert np.abs(q).max() > 0.1
+
+
+def test_garbage_on_every_channel_is_counted_and_dropped():
+    bus, robots, control = after_one_cycle()
+    for channel in ("IIWA_STATUS_arm1", "FT_arm2", "IIWA_COMMAND_arm1"):
+        for _ in range(3):
+            bus.publish(channel, b"\x00not an lcm message")
+    robots.step()
+    bus.handle()
+    control.check_messages()  # nothing raised
+    assert control.cycle()
+    rejected = control.rejected_messages()
+    assert (rejected["IIWA_STATUS_arm1"], rejected["FT_arm2"]) == (3, 3)
+    assert rejected["IIWA_COMMAND_arm1"] == 3 and rejected["IIWA_STATUS_arm2"] == 0
+    assert robots.summary_fields()["rejected_messages"]["IIWA_COMMAND_arm1"] == 3
+
+
+@pytest.mark.parametrize(
+    "step_us, message",
+    [
+        (10**10, "arm1: status clock stepped by 10000 s (allowed: 0 to 0.051 s"),
+        (-1000, "arm1: status clock stepped by -0.001 s"),
+        (51_001, "stepped by 0.051001 s"),
+    ],
+)
+def test_a_status_clock_that_jumps_or_goes_back_stops_commanding(step_us, message):
+    bus, robots, control = after_one_cycle()  # arm1's last status: utime 0
+    q, v = np.zeros(7), np.zeros(7)
+    sent = control.commands_sent
+    bus.publish("IIWA_STATUS_arm1", encode_status("iiwa", step_us, q, v, q))
+    bus.handle()
+    with pytest.raises(StatusClockError, match=re.escape(message)):
+        control.check_messages()
+    assert control.commands_sent == sent
+    assert control.time == 0.0  # no AdvanceTo over the jump
+
+
+def test_a_status_clock_step_at_its_limit_and_a_repeat_are_taken():
+    bus, robots, control = after_one_cycle()
+    status = control.inbox.value["IIWA_STATUS_arm1"]
+    for utime in (0, 51_000):  # a repeat (not new), then period + timeout
+        bus.publish(
+            "IIWA_STATUS_arm1", encode_status("iiwa", utime, *status[1:], status[1])
+        )
+    bus.handle()
+    control.check_messages()
+    assert control.inbox.count["IIWA_STATUS_arm1"] == 2  # the first and 51 ms
+
+
+def test_a_command_this_process_did_not_send_stops_it():
+    bus, robots, control = after_one_cycle()
+    robots.step()
+    bus.handle()
+    control.check_messages()  # its own commands, heard back
+    bus.publish("IIWA_COMMAND_arm2", encode_command("iiwa", 5, [1.0] * 7, [0.0] * 7))
+    bus.handle()
+    with pytest.raises(ForeignCommandError, match="1 command.s. on IIWA_COMMAND_arm2"):
+        control.check_messages()
+
+
+def test_the_robots_refuse_torques_beyond_the_effort_limits_and_hold():
+    scenario = hold(0.2)
+    bus = Bus("memq://")
+    robots = RobotsLoop(scenario, bus)
+    plant = robots.stack.cooperative.arms[0].controller_plant
+    limits = plant.GetEffortUpperLimits()
+    robots.publish_status()
+    for step in range(200):
+        torques = limits * (1.0 + 1e-3) if step % 2 else [1e4] * 7
+        bus.publish("IIWA_COMMAND_arm1", encode_command("iiwa", step, torques, [0] * 7))
+        robots.step()
+    fields = robots.summary_fields()
+    assert fields["rejected_commands"] == {"arm1": 200, "arm2": 0}
+    p_WO = robots.log()["object.state"][:, 4:7]
+    assert np.abs(p_WO - p_WO[0]).max() < 1e-4
+
+
+def test_the_tracking_stops_at_the_edges_of_their_limits():
+    limits = SafetyLimits(max_position_error_m=0.05, max_rotation_error_rad=0.3)
+    tracking = Tracking(limits, ["left", "right"])
+    tracking.check_pose("left's tool", 0.05, 0.3)  # at the limits: goes on
+    for position, rotation in ((0.0501, 0.0), (0.0, 0.3001), (np.nan, 0.0)):
+        with pytest.raises(TrackingError, match="left's tool is"):
+            tracking.check_pose("left's tool", position, rotation)
+    for time_s in (0.0, 0.05, 0.1):  # clipped from 0 s: 0.1 s is allowed
+        tracking.check_clipping(1, True, time_s)
+    tracking.check_clipping(0, True, 0.1)  # the other arm's own clock
+    with pytest.raises(TrackingError, match="right: clipped at its effort limits"):
+        tracking.check_clipping(1, True, 0.1001)
+    tracking.check_clipping(1, False, 0.2)
+    tracking.check_clipping(1, True, 0.25)  # unclipped in between: from 0.25 s
+
+
+def test_quaternion_angle_is_the_rotation_between_two_orientations():
+    half = np.r_[np.cos(0.35), np.sin(0.35), 0.0, 0.0]  # 0.7 rad about x
+    assert quaternion_angle(half, np.r_[1.0, 0, 0, 0]) == pytest.approx(0.7)
+    assert quaternion_angle(half, -half) == pytest.approx(0.0, abs=1e-7)
+
+
+def test_robots_that_cannot_reach_the_bus_exit_2_and_write_nothing(tmp_path):
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]  # nothing listens there once closed
+    for url, message in (
+        (f"tcpq://127.0.0.1:{port}", f"no LCM hub answers at 127.0.0.1:{port}"),
+        ("tcpq://no-such-host.invalid:7700", "cannot resolve 'no-such-host.invalid'"),
+    ):
+        code, _, err = coopdrake("robots", "--lcm-url", url, "--out", tmp_path / "o")
+        assert code == 2 and message in err
+        assert not (tmp_path / "o").exists()
+
+
+def test_control_removes_nothing_of_an_earlier_run_until_it_commands(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text('{"files": ["control.npz"]}\n')
+    (out / "control.npz").write_bytes(b"an earlier run's log")
+    code, out_text, err = coopdrake(
+        "control", "--lcm-url", "memq://", "--startup-timeout", 0.2, "--out", out
+    )
+    assert code == 2 and "no status within 0.2 s" in err
+    assert (out / "control.npz").read_bytes() == b"an earlier run's log"
+    assert "waiting for 2 arms on memq://" in out_text

@@ -4,6 +4,8 @@ LCM's TCP hub (Debian's liblcm-java; .ci/run installs it), on 127.0.0.1."""
 import contextlib
 import json
 import os
+import re
+import select
 import shutil
 import signal
 import socket
@@ -11,8 +13,15 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from coopdrake.experiments.lcm_bus import Bus
+from coopdrake.experiments.lcm_messages import (
+    decode_status,
+    encode_command,
+    encode_status,
+)
 from tests.commands import COOPDRAKE, default_sigint
 
 HUB_JAR = Path("/usr/share/java/lcm.jar")
@@ -39,9 +48,8 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def hub():
-    """The URL of a running TCP hub on a free local port."""
+def start_hub():
+    """(process, URL) of a new TCP hub on a free local port."""
     java = shutil.which("java")
     if java is None or not HUB_JAR.exists():
         pytest.skip(
@@ -62,7 +70,14 @@ def hub():
         except OSError:
             assert time.monotonic() < deadline, "the TCP hub did not start"
             time.sleep(0.1)
-    yield f"tcpq://127.0.0.1:{port}"
+    return process, f"tcpq://127.0.0.1:{port}"
+
+
+@pytest.fixture(scope="module")
+def hub():
+    """The URL of a running TCP hub on a free local port."""
+    process, url = start_hub()
+    yield url
     process.kill()
     process.wait()
 
@@ -114,17 +129,40 @@ def robots_and_control(hub, out: Path, robots_duration: float, *control_argument
                 process.communicate()
 
 
+#: Bytes that are no LCM message of any type.
+GARBAGE = b"\x00garbage\xff" * 3
+#: The channels garbage is sent on: a command, a status and an F/T channel.
+GARBAGE_CHANNELS = ("IIWA_COMMAND_arm1", "IIWA_STATUS_arm2", "FT_arm1")
+
+
 def test_two_processes_hold_the_beam_for_3_s(hub, tmp_path):
     # The robots outlast control's start-up, start guard and 3 s of commands.
+    # Meanwhile garbage arrives on three channels, and a second controller
+    # starts (its start guard longer than the first's).
+    bus = Bus(hub)
     with robots_and_control(hub, tmp_path, 6, "--duration", 3) as (robots, control):
+        second = start(
+            "control", "--lcm-url", hub, "--start-guard", 2, "--out",
+            tmp_path / "second",
+        )  # fmt: skip
+        wait_for_line(control, "commanding 2 arms")
+        for _ in range(5):
+            for channel in GARBAGE_CHANNELS:
+                bus.publish(channel, GARBAGE)
+            time.sleep(0.05)
+        _, second_err = second.communicate(timeout=60)
         out, err = control.communicate(timeout=120)
         assert control.returncode == 0, err
-        assert "commanding 2 arms" in out
         _, robots_err = robots.communicate(timeout=60)
         assert robots.returncode == 0, robots_err
+    assert second.returncode == 2, second_err
+    assert "commands already arrive on IIWA_COMMAND_arm" in second_err
+    assert not (tmp_path / "second" / "summary.json").exists()
     summary = json.loads((tmp_path / "control/summary.json").read_text())
     (case,) = summary["cases"]
     assert case["passed"] and case["object_position_error_m"] < 5e-3
+    assert all(case["rejected_messages"][channel] == 5 for channel in GARBAGE_CHANNELS)
+    assert case["safety_limits"]["max_position_error_m"] == 0.05
     cycle = case["cycle"]
     # 3 s of the robots' 1 ms steps: with prompt ACKs 2450 of 3000 got a
     # cycle here (a loaded machine fewer); with delayed ACKs about 90.
@@ -134,8 +172,143 @@ def test_two_processes_hold_the_beam_for_3_s(hub, tmp_path):
     assert f"{cycle['cycles']} cycles: mean" in out
     robots_case = json.loads((tmp_path / "robots/summary.json").read_text())["cases"][0]
     assert robots_case["commanded_fraction"]["arm1"] > 0.05
+    assert robots_case["rejected_messages"]["IIWA_COMMAND_arm1"] == 5
     for folder, log in (("control", "control.npz"), ("robots", "robots.npz")):
         assert (tmp_path / folder / log).stat().st_size > 1000
+
+
+def test_a_killed_hub_ends_both_processes_with_exit_1_and_their_logs(tmp_path):
+    process, url = start_hub()
+    try:
+        with robots_and_control(url, tmp_path, 60, "--duration", 60) as (
+            robots,
+            control,
+        ):
+            wait_for_line(control, "commanding 2 arms")
+            time.sleep(0.5)
+            process.kill()
+            killed = time.monotonic()
+            _, err = control.communicate(timeout=60)
+            _, robots_err = robots.communicate(timeout=60)
+    finally:
+        process.kill()
+        process.wait()
+    assert control.returncode == 1, err  # not -6 (SIGABRT in LCM's FD_SET)
+    assert robots.returncode == 1, robots_err
+    assert f"the LCM bus {url} is lost" in err
+    assert f"the LCM bus {url} is lost" in robots_err
+    assert "the arms held from then" in robots_err
+    assert time.monotonic() - killed < 20.0
+    control_case = json.loads((tmp_path / "control/summary.json").read_text())
+    assert "is lost" in control_case["cases"][0]["stopped"]
+    robots_case = json.loads((tmp_path / "robots/summary.json").read_text())["cases"][0]
+    assert robots_case["bus_lost"]["why"].startswith(f"the LCM bus {url} is lost")
+    for folder, log in (("control", "control.npz"), ("robots", "robots.npz")):
+        assert (tmp_path / folder / log).stat().st_size > 1000
+
+
+class Listener:
+    """The newest status of arm1, heard by this test process."""
+
+    def __init__(self, bus: Bus):
+        self.newest = None
+        bus.subscribe("IIWA_STATUS_arm1", self._receive)
+
+    def _receive(self, data: bytes) -> None:
+        self.newest = decode_status("iiwa", data)
+
+
+class Relay:
+    """Forwards every status of one channel to another, its joint
+    positions shifted by ``offset`` (rad): a man in the middle."""
+
+    def __init__(self, bus: Bus, source: str, target: str):
+        self._bus, self._target = bus, target
+        self._pending = []
+        self.offset = np.zeros(7)
+        self.spoofed = 0
+        self._lines = []
+        bus.subscribe(source, self._pending.append)
+
+    def forward(self) -> None:
+        self._bus.handle(1)
+        for data in self._pending:
+            utime, q, v = decode_status("iiwa", data)
+            shifted = np.asarray(q) + self.offset
+            self._bus.publish(
+                self._target, encode_status("iiwa", utime, shifted, v, np.zeros(7))
+            )
+            self.spoofed += bool(self.offset.any())
+        self._pending.clear()
+
+    def commanding(self, control) -> bool:
+        """Whether ``control`` has printed that it commands (read without
+        blocking the relay)."""
+        ready, _, _ = select.select([control.stdout], [], [], 0)
+        if ready:
+            line = control.stdout.readline()
+            assert line or control.poll() is None, control.stderr.read()
+            return "commanding 2 arms" in line
+        return False
+
+
+def run_control(hub, out: Path, *arguments):
+    return start("control", "--lcm-url", hub, "--no-plots", "--duration", 60,
+                 "--out", out, *arguments)  # fmt: skip
+
+
+def test_one_robots_process_stops_a_clock_fault_a_foreign_command_and_a_spoof(
+    hub, tmp_path
+):
+    bus = Bus(hub)
+    arm1 = Listener(bus)
+    robots = start("robots", "--lcm-url", hub, "--realtime", "--duration", 120,
+                   "--no-html", "--out", tmp_path / "robots")  # fmt: skip
+    try:
+        # A status from 10^4 s in the future: no AdvanceTo over it.
+        control = run_control(hub, tmp_path / "future")
+        wait_for_line(control, "commanding 2 arms")
+        bus.handle(100)
+        utime, q, v = arm1.newest
+        bus.publish("IIWA_STATUS_arm1", encode_status("iiwa", utime + 10**10, q, v, q))
+        sent = time.monotonic()
+        _, err = control.communicate(timeout=30)
+        assert control.returncode == 1, err
+        assert time.monotonic() - sent < 1.0 + 0.5  # + the process's exit
+        # 10^4 s less the age of the status the listener last saw.
+        step = re.search(r"arm1: status clock stepped by ([\d.]+) s", err)
+        assert step and 10**4 - 1 < float(step[1]) <= 10**4, err
+        assert (tmp_path / "future/control.npz").exists()
+        # 10^4 N·m from this third process: robots refuse it; control stops.
+        control = run_control(hub, tmp_path / "foreign")
+        wait_for_line(control, "commanding 2 arms")
+        for step in range(3):
+            bus.publish("IIWA_COMMAND_arm1", encode_command("iiwa", step, [1e4] * 7, q))
+        _, err = control.communicate(timeout=30)
+        assert control.returncode == 1, err
+        assert "on IIWA_COMMAND_arm1 that this process did not send" in err
+        # arm1's statuses relayed by this process (its scenario names the
+        # relay's channel), then spoofed: +0.3 rad on the second joint.
+        relayed = tmp_path / "relayed.yaml"
+        relayed.write_text("drivers: {arm1: {status_channel: RELAYED_STATUS_arm1}}\n")
+        relay = Relay(bus, "IIWA_STATUS_arm1", "RELAYED_STATUS_arm1")
+        control = run_control(hub, tmp_path / "spoofed", "--scenario", relayed)
+        while not relay.commanding(control):
+            relay.forward()
+        relay.offset = np.r_[0.0, 0.3, np.zeros(5)]
+        deadline = time.monotonic() + 10.0
+        while control.poll() is None and time.monotonic() < deadline:
+            relay.forward()
+        _, err = control.communicate(timeout=30)
+        assert control.returncode == 1, err
+        assert "from its commanded pose (--max-pose-error 0.05 0.3)" in err
+        assert relay.spoofed > 0
+    finally:
+        os.kill(robots.pid, signal.SIGINT)
+        robots.communicate(timeout=60)
+    case = json.loads((tmp_path / "robots/summary.json").read_text())["cases"][0]
+    assert case["rejected_commands"]["arm1"] >= 1  # beyond the effort limits
+    assert case["object_displacement_m"] < 0.01  # 0.71 m when they were applied
 
 
 def test_killing_the_robots_makes_control_exit_1_within_its_status_timeout(
@@ -190,3 +363,16 @@ def test_ctrl_c_stops_control_after_its_last_command_and_keeps_the_log(hub, tmp_
     assert not [name for name in summary["files"] if name.endswith(".png")]
     assert not list((tmp_path / "control").glob("*.png"))
     assert json.loads((tmp_path / "robots/summary.json").read_text())["interrupted"]
+
+
+def test_sigterm_while_control_waits_for_the_arms_exits_143_at_once(hub, tmp_path):
+    control = start(
+        "control", "--lcm-url", hub, "--startup-timeout", 60, "--out", tmp_path,
+    )  # fmt: skip
+    wait_for_line(control, "waiting for 2 arms")
+    sent = time.monotonic()
+    control.send_signal(signal.SIGTERM)
+    out, err = control.communicate(timeout=60)
+    assert control.returncode == 143, err
+    assert time.monotonic() - sent < 2.0  # not the 60 s start-up timeout
+    assert "commanding" not in out and "interrupted (SIGTERM)" in err

@@ -91,6 +91,46 @@ def test_a_full_disk_in_a_sweep_exits_2_without_partial_files(small_disk, tmp_pa
     assert no_partial_files(small_disk)
 
 
+#: Two strategies, two trials each: four cases for two workers.
+STUDY_ON_A_FULL_DISK = """strategies:
+  zero_offset: !WeightedInverse {}
+  moore_penrose: !MoorePenrose {}
+scenarios: {hold: {command: hold, overrides: {duration: 0.3}}}
+trials: 1
+"""
+SWEEP_ON_A_FULL_DISK = """command: hold
+overrides: {duration: 0.3}
+grid: {impedance.nullspace_stiffness: [5.0, 10.0, 15.0, 20.0]}
+"""
+
+
+@pytest.mark.parametrize(
+    "command, text, flags",
+    [
+        ("sweep", SWEEP_ON_A_FULL_DISK, ["--save-logs"]),
+        ("compare", STUDY_ON_A_FULL_DISK, []),
+    ],
+)
+def test_a_full_disk_under_two_workers_exits_2_at_once_keeping_what_finished(
+    small_disk, tmp_path, command, text, flags
+):
+    path = tmp_path / f"{command}.yaml"
+    path.write_text(text)
+    (small_disk / "filler").write_bytes(b"x" * 150_000)  # ~50 KB left
+    begin = time.monotonic()
+    result = subprocess.run(
+        [COOPDRAKE, command, path, "--workers", "2", *flags, "--out", small_disk],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert "no space left on device" in one_line(result.stderr)
+    assert time.monotonic() - begin < 30.0  # it hung for 10 minutes before
+    assert no_partial_files(small_disk)
+    for record in (small_disk / "cases").glob("*.json"):
+        assert json.loads(record.read_text())["case_id"]  # whole, kept
+    assert not (small_disk / LOCK_NAME).exists()
+
+
 def test_a_second_run_into_a_busy_folder_exits_2_naming_the_first(tmp_path):
     first = start("hold-beam", "--duration", "0.3", "--no-html", "--out", tmp_path)
     try:
