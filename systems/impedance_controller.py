@@ -239,7 +239,8 @@ class CartesianImpedanceController(LeafSystem):
         self._law_inputs = self.DeclareCacheEntry(
             "law_inputs",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(None), calc=self._calc_law_inputs
+                allocate=lambda: AbstractValue.Make(_LawInputs(None, None, None)),
+                calc=self._calc_law_inputs,
             ),
             task,
         )
