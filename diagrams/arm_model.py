@@ -118,7 +118,7 @@ def add_arm(plant, parser, arm, X_WA: RigidTransform, *, where: str, rename: boo
         plant.RenameModelInstance(instance, arm.name)
     namer = _Namer(plant, instance, where, model_name)
     for joint_name in arm.weld_joints:
-        _weld_at_default(plant, namer.joint("weld_joints", joint_name))
+        weld_at_default(plant, namer.joint("weld_joints", joint_name))
     plant.WeldFrames(
         plant.world_frame(), namer.frame("base_frame", arm.base_frame), X_WA
     )
@@ -140,7 +140,7 @@ def add_arm(plant, parser, arm, X_WA: RigidTransform, *, where: str, rename: boo
     return ArmModel(instance, tool, sensor, bodies, contact)
 
 
-def _weld_at_default(plant, joint) -> None:
+def weld_at_default(plant, joint) -> None:
     """Replaces ``joint`` by a weld at its default position (first removing
     the constraints that couple joints, which RemoveJoint refuses)."""
     for constraint in plant.GetConstraintIds():

@@ -1,6 +1,7 @@
 """The stack over LCM in one process: messages, the lockstep loop on
 memq://, the control process's safety and its bad input."""
 
+import functools
 import json
 import re
 import socket
@@ -194,23 +195,6 @@ def test_a_status_older_than_the_limit_stops_commanding():
     age = float(str(stale.value).split("newest status ")[1].split(" s old")[0])
     assert 0.05 <= age < 1.0  # checked every loop; a loaded machine may lag
     assert control.commands_sent == sent  # nothing sent once stale
-
-
-def test_the_first_command_waits_for_the_start_guard():
-    scenario = hold(1.0)
-    bus = Bus("memq://")
-    now = [0.0]
-
-    def clock():  # 10 ms per reading
-        now[0] += 0.01
-        return now[0]
-
-    robots = RobotsLoop(scenario, bus)
-    control = ControlLoop(scenario, bus, clock=clock)
-    robots.publish_status()
-    wait_for_arms(control, timeout=5.0, guard=0.3, stop=NEVER, clock=clock)
-    assert 0.3 <= now[0] - min(control.inbox.first.values()) < 0.4
-    assert control.commands_sent == 0
 
 
 def test_control_without_robots_exits_2_naming_the_silent_arms(capsys, tmp_path):
@@ -496,3 +480,174 @@ def test_control_removes_nothing_of_an_earlier_run_until_it_commands(tmp_path):
     assert code == 2 and "no status within 0.2 s" in err
     assert (out / "control.npz").read_bytes() == b"an earlier run's log"
     assert "waiting for 2 arms on memq://" in out_text
+
+
+# The loop's conditions, each at the value where it turns (the issue of
+# tests that can fail: a condition inverted or a constant changed fails one).
+
+
+class ManualClock:
+    """A wall clock that moves only when told (``now``, s)."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def publish_status(bus, control, arm: int, utime: int, *, q=None, v=None, wrench=None):
+    """Arm ``arm`` (0-based) of ``control`` reports: its last q, v and F/T
+    reading unless given, at ``utime`` (us)."""
+    c = control.channels[arm]
+    _, q_last, v_last = control.inbox.value[c.status]
+    q = q_last if q is None else q
+    v = v_last if v is None else v
+    bus.publish(c.status, encode_status(c.messages, utime, q, v, np.zeros(len(q))))
+    wrench = control.inbox.value[c.wrench] if wrench is None else wrench
+    bus.publish(c.wrench, encode_wrench(utime, wrench))
+
+
+def lockstep_start(clock=time.perf_counter):
+    """(bus, control) on memq:// after a first cycle on the robots' first
+    statuses (both arms at utime 0)."""
+    scenario = hold(1.0)
+    bus = Bus("memq://")
+    robots = RobotsLoop(scenario, bus)
+    control = ControlLoop(scenario, bus, limits=SafetyLimits(0.05), clock=clock)
+    robots.publish_status()
+    bus.handle()
+    assert control.cycle()
+    return bus, control
+
+
+def test_a_cycle_waits_for_a_new_status_from_every_arm():
+    bus, control = lockstep_start()
+    sent = control.commands_sent
+    publish_status(bus, control, 1, 1000)  # arm2 only
+    bus.handle()
+    assert not control.cycle() and control.commands_sent == sent
+    publish_status(bus, control, 0, 1000)
+    bus.handle()
+    assert control.cycle() and control.commands_sent == sent + 2
+
+
+def test_the_control_clock_is_the_newest_arm_s_when_the_arms_differ():
+    bus, control = lockstep_start()
+    publish_status(bus, control, 1, 3000)  # arm2 ahead, arriving first
+    publish_status(bus, control, 0, 1000)
+    bus.handle()
+    assert control.cycle()
+    assert control.time == pytest.approx(0.003, abs=1e-12)
+    # Each arm's clock is its own: arm1 at 2 ms (behind arm2) is in order.
+    publish_status(bus, control, 0, 2000)
+    publish_status(bus, control, 1, 4000)
+    bus.handle()
+    control.check_messages()
+    assert control.cycle() and control.time == pytest.approx(0.004, abs=1e-12)
+
+
+def test_statuses_out_of_order_stop_commanding_at_the_older_one():
+    bus, control = lockstep_start()
+    publish_status(bus, control, 1, 2000)
+    publish_status(bus, control, 1, 1000)  # sent before, delivered after
+    bus.handle()
+    with pytest.raises(
+        StatusClockError, match=r"arm2: status clock stepped by -0.001 s"
+    ):
+        control.check_messages()
+
+
+@pytest.mark.parametrize(
+    "field, index",
+    [("q", 6), ("v", 0), ("wrench", 4)],  # one value of one message of arm2
+)
+def test_one_non_finite_value_of_one_arm_stops_that_cycle(field, index):
+    bus, control = lockstep_start()
+    sent = control.commands_sent
+    c = control.channels[1]
+    _, q, v = control.inbox.value[c.status]
+    values = {
+        "q": q.copy(),
+        "v": v.copy(),
+        "wrench": control.inbox.value[c.wrench].copy(),
+    }
+    values[field][index] = np.nan if field != "wrench" else np.inf
+    publish_status(bus, control, 0, 1000)
+    publish_status(bus, control, 1, 1000, **values)
+    bus.handle()
+    with pytest.raises(
+        UnsafeCommandError, match=r"^arm2: status or F/T reading not finite"
+    ):
+        control.cycle()
+    assert control.commands_sent == sent
+
+
+def test_one_arm_late_while_the_other_is_fresh_is_stale_after_the_timeout():
+    clock = ManualClock()
+    bus, control = lockstep_start(clock)  # both arrived at 0 s
+    clock.now = 0.04
+    publish_status(bus, control, 0, 40_000)  # arm1 fresh, arm2 silent
+    bus.handle()
+    clock.now = 0.05
+    assert control.stale_arms(0.05) == []  # arm2 exactly 0.05 s old
+    clock.now = 0.05 + 1e-9
+    assert [arm for arm, _ in control.stale_arms(0.05)] == ["arm2"]
+    with pytest.raises(StaleStatusError, match=r"^arm2: newest status 0.050 s old"):
+        command_until(control, 1.0, NEVER)
+
+
+class ReportLater:
+    """A stop request that never comes; each check moves ``clock`` on by
+    10 ms and, once it passes ``at``, has ``report`` make arm2 report."""
+
+    requested = None
+
+    def __init__(self, report, clock, at: float):
+        self.report, self.clock, self.at = report, clock, at
+        self.reported = False
+
+    def check(self):
+        self.clock.now += 0.01
+        if not self.reported and self.clock.now >= self.at:
+            self.reported = True
+            self.report(1)
+
+
+def test_the_start_guard_counts_from_the_last_arm_to_report():
+    bus, clock = Bus("memq://"), ManualClock()
+    scenario = hold(1.0)
+    control = ControlLoop(scenario, bus, clock=clock)
+    robots_bus, captured = Bus("memq://"), {}  # the robots' first messages
+    for c in control.channels:
+        for channel in (c.status, c.wrench):
+            robots_bus.subscribe(
+                channel, functools.partial(captured.__setitem__, channel)
+            )
+    RobotsLoop(scenario, robots_bus).publish_status()
+    robots_bus.handle()
+
+    def report(arm: int):
+        c = control.channels[arm]
+        bus.publish(c.status, captured[c.status])
+        bus.publish(c.wrench, captured[c.wrench])
+
+    report(0)  # arm1 at once, arm2 0.2 s later
+    wait_for_arms(
+        control, timeout=5.0, guard=0.3, stop=ReportLater(report, clock, 0.2),
+        clock=clock,
+    )  # fmt: skip
+    first = control.inbox.first
+    assert first["IIWA_STATUS_arm2"] - first["IIWA_STATUS_arm1"] > 0.15
+    assert 0.3 <= clock.now - first["IIWA_STATUS_arm2"] < 0.3 + 0.01 + 1e-9
+    assert control.commands_sent == 0
+    assert control.cycle() and control.commands_sent == 2  # a cycle could run
+
+
+def test_the_default_start_guard_outlasts_kuka_driver_s_abort_window():
+    from coopdrake.experiments.cli import make_parser
+
+    arguments = make_parser().parse_args(["control", "--lcm-url", "memq://"])
+    # kuka_driver aborts on a command within 0.25 s of its first status;
+    # docs/hardware.md gives the guard as 0.5 s.
+    assert arguments.start_guard == 0.5 > 0.25

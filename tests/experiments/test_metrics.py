@@ -5,7 +5,9 @@ import math
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
+from coopdrake.diagrams import signals
 from coopdrake.experiments.metrics import (
+    internal_wrench_metrics,
     limit_metrics,
     motion_metrics,
     rotation_angles,
@@ -39,13 +41,53 @@ def test_torque_ratios_peak_per_arm_and_effort_is_the_sum_of_squares():
         "b.joint_torques": np.tile([30.0], (len(TIMES), 1)),
     }
     log["b.joint_torques"][3] = -60.0  # a spike during start-up is skipped
-    after = TIMES >= 0.35
-    rest = TIMES >= 0.75
+    log["b.joint_torques"][4] = 45.0  # after start-up, before rest: a peak
+    log["b.joint_torques"][7] = 20.0  # the first sample at rest
+    after = TIMES >= 0.35  # from sample 4
+    rest = TIMES >= 0.65  # from sample 7
     metrics = torque_metrics(log, ["a", "b"], [[100.0, 40.0], [100.0]], rest, after)
     assert metrics["peak_torque_ratio"] == 0.5
     assert metrics["peak_torque_ratio.a"] == 0.5
-    assert metrics["peak_torque_ratio.b"] == 0.3
-    assert math.isclose(metrics["effort_at_rest"], 0.1**2 + 0.5**2 + 0.3**2)
+    assert metrics["peak_torque_ratio.b"] == 0.45
+    # By hand: samples 7 to 10, arm b at 0.2 once and 0.3 three times.
+    b_squared = (0.2**2 + 3 * 0.3**2) / 4
+    assert math.isclose(metrics["effort_at_rest"], 0.1**2 + 0.5**2 + b_squared)
+
+
+def test_internal_wrench_metrics_take_each_decomposition_in_its_window():
+    count = len(TIMES)
+    zero_offset = np.zeros((count, 12))
+    zero_offset[:, 0], zero_offset[:, 6] = 3.0, -3.0  # 3 N pull per grasp
+    zero_offset[:, 3] = 4.0  # and 4 N·m
+    zero_offset[2, 0] = 50.0  # a start-up spike
+    zero_offset[5, 1] = 20.0  # the peak after start-up, before rest
+    zero_offset[8, 0] = 6.0  # at rest: once |(6, 0, 0) + ...| = 6 N
+    moore_penrose = zero_offset * 0.5  # another decomposition, other numbers
+    moore_penrose[9, 0] = 1.0
+    log = {
+        signals.INTERNAL_WRENCH: zero_offset,
+        signals.INTERNAL_WRENCH_PINV: moore_penrose,
+    }
+    after, rest = TIMES >= 0.25, TIMES >= 0.75  # from samples 3 and 8
+    metrics = internal_wrench_metrics(log, rest, after)
+
+    # Plain loops over the samples, each norm of all forces together.
+    def norms(h, columns):
+        return [math.sqrt(sum(h[k, c] ** 2 for c in columns)) for k in range(count)]
+
+    forces = norms(zero_offset, [0, 1, 2, 6, 7, 8])
+    torques = norms(zero_offset, [3, 4, 5, 9, 10, 11])
+    forces_mp = norms(moore_penrose, [0, 1, 2, 6, 7, 8])
+    at_rest = [k for k in range(count) if TIMES[k] >= 0.75]
+    assert at_rest == [8, 9, 10]
+    mean = lambda values: sum(values[k] for k in at_rest) / len(at_rest)  # noqa: E731
+    assert math.isclose(metrics["internal_force_N"], mean(forces))
+    assert math.isclose(metrics["internal_torque_Nm"], mean(torques))
+    assert math.isclose(metrics["internal_force_mp_N"], mean(forces_mp))
+    assert math.isclose(
+        metrics["internal_force_peak_N"], max(forces[k] for k in range(3, count))
+    )
+    assert metrics["internal_force_peak_N"] < 50.0  # the spike is skipped
 
 
 def test_limit_ratios_settled_peak_and_time_over_one():

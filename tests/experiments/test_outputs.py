@@ -1,5 +1,6 @@
 """Writing files whole or not at all, in a folder one run holds."""
 
+import json
 import os
 
 import pytest
@@ -34,11 +35,37 @@ def test_an_unreadable_lock_is_taken_over_and_a_live_one_named(tmp_path, capsys)
             with output_lock(tmp_path, "sweep"):
                 pass
     assert not (tmp_path / LOCK_NAME).exists()
-    # pid 1 belongs to another user on most systems: alive, not ours.
-    (tmp_path / LOCK_NAME).write_text('{"pid": 1, "command": "x", "started": "y"}')
-    with pytest.raises(ValueError, match="in use by pid 1"):
-        with output_lock(tmp_path, "hold"):
+
+
+@pytest.mark.parametrize(
+    "answer, alive",
+    [(None, True), (PermissionError, True), (ProcessLookupError, False)],
+    ids=["ours", "another user's", "gone"],
+)
+def test_a_lock_of_another_user_s_live_pid_is_not_taken_over(
+    answer, alive, tmp_path, monkeypatch
+):
+    from coopdrake.experiments import outputs
+
+    # As root, every os.kill(pid, 0) succeeds: the answer of a process of
+    # another user to an unprivileged run (EPERM) is made here.
+    def kill(pid, signal):
+        assert (pid, signal) == (4242, 0)
+        if answer is not None:
+            raise answer
+
+    monkeypatch.setattr(outputs.os, "kill", kill)
+    holder = {"pid": 4242, "command": "x", "started": "y"}
+    holder["host"] = outputs.socket.gethostname()
+    (tmp_path / outputs.LOCK_NAME).write_text(json.dumps(holder))
+    if alive:
+        with pytest.raises(ValueError, match="in use by pid 4242"):
+            with outputs.output_lock(tmp_path, "hold"):
+                pass
+    else:
+        with outputs.output_lock(tmp_path, "hold"):
             pass
+        assert not (tmp_path / outputs.LOCK_NAME).exists()
 
 
 def test_a_write_interrupted_by_ctrl_c_leaves_no_temporary_file(tmp_path):

@@ -120,3 +120,43 @@ def test_the_system_outputs_the_functions():
         dut.get_output_port_internal_wrench_norms().Eval(context),
         force_torque_norms(h_int),
     )
+
+
+def test_the_system_s_decompositions_against_plain_formulas_off_center():
+    # Three grasps around an off-center O (z = 0 plane), a wrench with every
+    # component: each output against a formula written out here.
+    p = np.array([[0.5, 0.1, 0.0], [-0.2, 0.35, 0.0], [-0.15, -0.3, 0.0]])
+    h = np.array(
+        [1.0, -2.0, 12.0, 0.3, -0.4, 0.1, -0.5, 1.5, 9.0, 0.2, 0.6, -0.3,
+         2.5, 0.7, 8.0, -0.1, 0.05, 0.4]
+    )  # fmt: skip
+    G = np.zeros((6, 18))
+    for i, p_i in enumerate(p):
+        G[:3, 6 * i : 6 * i + 3] = np.eye(3)
+        G[3:, 6 * i : 6 * i + 3] = np.cross(p_i, np.eye(3)).T  # t += p_i x f_i
+        G[3:, 6 * i + 3 : 6 * i + 6] = np.eye(3)
+    h_o = G @ h
+    # Moore-Penrose: the orthogonal projection onto G's null space.
+    expected_pinv = h - G.T @ np.linalg.solve(G @ G.T, h_o)
+    # Zero offset: the shares with sum beta_i p_i = 0 (barycentric here),
+    # and eq. (6)'s weighted inverse G^+(beta) = W G^T (G W G^T)^-1, W the
+    # block diagonal of beta_i I_6.
+    beta = np.linalg.solve(np.vstack([p[:, :2].T, np.ones(3)]), [0.0, 0.0, 1.0])
+    assert (beta > 0).all() and not np.allclose(beta, 1 / 3)
+    W = np.kron(np.diag(beta), np.eye(6))
+    expected = h - W @ G.T @ np.linalg.solve(G @ W @ G.T, h_o)
+
+    monitor = InternalWrenchMonitor(p)
+    context = monitor.CreateDefaultContext()
+    monitor.get_input_port_arm_wrenches().FixValue(context, h)
+    internal = monitor.get_output_port_internal_wrench().Eval(context)
+    internal_pinv = monitor.get_output_port_internal_wrench_pinv().Eval(context)
+    np.testing.assert_allclose(internal, expected, atol=1e-12)
+    np.testing.assert_allclose(internal_pinv, expected_pinv, atol=1e-12)
+    assert np.abs(internal - internal_pinv).max() > 0.1  # they differ here
+    forces = np.linalg.norm(expected.reshape(3, 2, 3)[:, 0].ravel())
+    torques = np.linalg.norm(expected.reshape(3, 2, 3)[:, 1].ravel())
+    np.testing.assert_allclose(
+        monitor.get_output_port_internal_wrench_norms().Eval(context),
+        [forces, torques], rtol=1e-12,
+    )  # fmt: skip

@@ -65,6 +65,23 @@ def test_a_bad_max_rate_is_named(rate, message):
         check_max_rate(rate, 2)
 
 
+def test_max_rate_at_the_edges_of_its_rule():
+    # 6 values are every arm's, in (f; t) order, arm after arm (not each
+    # entry repeated per arm); 6N values are taken as they are.
+    six = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    np.testing.assert_array_equal(check_max_rate(six, 3), six * 3)
+    twelve = list(range(1, 13))
+    np.testing.assert_array_equal(check_max_rate(twelve, 2), twelve)
+    assert check_max_rate([], 2) is None and check_max_rate(None, 2) is None
+    # > 0: the smallest positive float is a rate, zero is not.
+    smallest = np.nextafter(0.0, 1.0)
+    assert check_max_rate([smallest] * 6, 2).min() == smallest
+    with pytest.raises(ValueError, match="finite and > 0"):
+        check_max_rate([1.0] * 5 + [0.0], 2)
+    with pytest.raises(ValueError, match="6 entries .every arm. or 12, got 18"):
+        check_max_rate([1.0] * 18, 2)
+
+
 def test_the_system_starts_at_the_reference_and_moves_inside_the_limits():
     builder = DiagramBuilder()
     dut = builder.AddSystem(LimitQPAllocator(P_OGS_O, [0.5, 0.5]))

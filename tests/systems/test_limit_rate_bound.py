@@ -44,6 +44,28 @@ def test_the_coefficients_are_those_of_the_flow():
     assert -(M @ g)[8] == pytest.approx(-(M_kk * g[8] + c))
 
 
+def test_the_coupling_takes_the_sign_of_the_limited_entry():
+    # Mixed signs and every entry nonzero; a plain loop as the oracle.
+    h = H + np.array([1.5, -2.0, 0.0, 0.7, -0.3, 0.2, -1.1, 0.4, 0.0, -0.5, 0.6, -0.1])
+    for k in (2, 8, 4, 10):  # f_z of each arm (> 0), and a t_y (< 0 on arm 2)
+        for flipped in (h, -h):
+            M_kk, c, rho0 = ramp_coefficients(flipped, LIMITS, k, G_PERP, 100.0, EPS)
+            M = 100.0 * G_PERP @ G_PERP.T
+            rho = np.abs(flipped) / LIMITS
+            g = [  # U(h) h, eqs. (18)-(19), entry by entry
+                flipped[j] / ((1 + EPS) * LIMITS[j] - min(abs(flipped[j]), LIMITS[j]))
+                for j in range(12)
+            ]
+            coupling = sum(M[k, j] * g[j] for j in range(12) if j != k)
+            assert c == pytest.approx(np.sign(flipped[k]) * coupling, rel=1e-12)
+            assert M_kk == pytest.approx(M[k, k]) and rho0 == pytest.approx(rho[k])
+        # The model is even in h: flipping every entry changes nothing.
+        assert ramp_coefficients(-h, LIMITS, k, G_PERP, 100.0, EPS) == pytest.approx(
+            ramp_coefficients(h, LIMITS, k, G_PERP, 100.0, EPS)
+        )
+    assert ramp_coefficients(h, LIMITS, 10, G_PERP, 100.0, EPS)[1] != 0.0
+
+
 def test_an_endless_ramp_is_followed_just_below_its_rate_and_not_above():
     M_kk, c, rho0 = ramp_coefficients(H, LIMITS, 8, G_PERP, 100.0, EPS)
     rate = endless_ramp_rate(M_kk, c, EPS)

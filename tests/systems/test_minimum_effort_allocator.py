@@ -1,8 +1,17 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import MultibodyForces
 
+import coopdrake.models
 from coopdrake.experiments.runner import simulate_case
 from coopdrake.systems.grasp import grasp_matrix, grasp_null_space
 from coopdrake.systems.minimum_effort_allocator import (
@@ -13,6 +22,8 @@ from coopdrake.systems.minimum_effort_allocator import (
 from coopdrake.systems.static_allocation import allocate_wrench
 from tests.cases import planned
 from tests.strategies import grasps, wrenches
+
+MODELS = Path(coopdrake.models.__file__).parent
 
 
 def by_null_space(G, B_blocks, tau_g, tau_max, h_o):
@@ -82,3 +93,86 @@ def test_on_the_sec_v_beam_it_spends_less_effort_than_the_static_shares():
     for beta in ([0.5, 0.5], [0.7, 0.3], [0.3, 0.7]):
         shares = allocate_wrench(h_o, stack.cooperative.p_OGs_O, beta)
         assert least <= effort(B, tau_g, tau_max, shares) * (1 + 1e-6)
+
+
+# Graded by terms it does not compute: each arm's torque from Drake's inverse
+# dynamics with the grasp wrench pushing back on its tool, the object's
+# orientation from RigidTransform algebra, two different arms in different
+# configurations, tool frames turned against O about skew axes.
+
+
+def skew_rotation(angle: float, axis) -> RotationMatrix:
+    """A rotation that is not its own inverse and aligns no axes."""
+    return RotationMatrix(AngleAxis(angle, np.asarray(axis) / np.linalg.norm(axis)))
+
+
+def controller_arm(model: str, X_WA: RigidTransform):
+    """(finalized plant, tool frame) of one of the models/ arms alone."""
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(MODELS / model))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("link0"), X_WA)
+    plant.Finalize()
+    return plant, plant.GetFrameByName("tool")
+
+
+def inverse_dynamics_torques(plant, tool, q, R_OT: RotationMatrix, h_i) -> np.ndarray:
+    """The joint torques (N·m) that hold arm ``q`` at rest while its tool
+    applies h_i = (f; t) (in O, at T's origin) to the object."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    X_WT = tool.CalcPoseInWorld(context)
+    R_WO = (X_WT @ RigidTransform(R_OT, np.zeros(3)).inverse()).rotation()
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(context, forces)  # gravity
+    body = tool.body()
+    p_BoTo_W = body.EvalPoseInWorld(context).rotation() @ (
+        tool.GetFixedPoseInBodyFrame().translation()
+    )
+    reaction = SpatialForce(-(R_WO @ h_i[3:]), -(R_WO @ h_i[:3]))  # (t; f)
+    body.AddInForce(context, p_BoTo_W, reaction, plant.world_frame(), forces)
+    return plant.CalcInverseDynamics(context, np.zeros(plant.num_velocities()), forces)
+
+
+def test_its_minimum_is_the_minimum_of_the_arms_inverse_dynamics_torques():
+    X_WA1 = RigidTransform(skew_rotation(0.3, [0, 0, 1]), [0.1, -0.6, 0.0])
+    X_WA2 = RigidTransform(skew_rotation(-2.2, [0.1, 0.2, 1]), [-0.05, 0.7, 0.02])
+    arms = [controller_arm("arm7.sdf", X_WA1), controller_arm("arm7_light.sdf", X_WA2)]
+    R_OTs = [skew_rotation(0.7, [1, 2, 3]), skew_rotation(-1.1, [-2, 0.5, 1])]
+    qs = [
+        np.array([0.4, 0.7, -0.3, -1.4, 0.2, 0.9, -0.5]),
+        np.array([-0.6, 0.5, 0.8, -1.0, -0.7, 1.2, 0.3]),
+    ]
+    p_OGs_O = np.array([[0.05, -0.4, 0.02], [-0.03, 0.45, -0.01]])
+    h_o = np.array([1.3, -2.1, 33.4, 0.4, -0.6, 0.25])
+    dut = MinimumEffortAllocator(p_OGs_O, arms, [R_OT.matrix() for R_OT in R_OTs])
+    context = dut.CreateDefaultContext()
+    velocities = [np.full(7, 0.3), np.linspace(-0.5, 0.5, 7)]  # ignored: at rest
+    states = np.concatenate([np.r_[q, v] for q, v in zip(qs, velocities, strict=True)])
+    dut.get_input_port_arm_states().FixValue(context, states)
+    dut.get_input_port_object_wrench().FixValue(context, h_o)
+    h = dut.get_output_port_grasp_wrenches().Eval(context)
+
+    # The oracle's torque maps tau_i = A_i h_i + b_i, probed with unit wrenches.
+    A, b = [], []
+    for (plant, tool), q, R_OT in zip(arms, qs, R_OTs, strict=True):
+        b_i = inverse_dynamics_torques(plant, tool, q, R_OT, np.zeros(6))
+        columns = [
+            inverse_dynamics_torques(plant, tool, q, R_OT, unit) - b_i
+            for unit in np.eye(6)
+        ]
+        A.append(np.column_stack(columns))
+        b.append(b_i)
+    tau_max = [plant.GetEffortUpperLimits() for plant, _ in arms]
+    assert not np.allclose(tau_max[0], tau_max[1])  # two different arms
+    G = grasp_matrix(p_OGs_O)
+    expected = by_null_space(G, A, [-b_i for b_i in b], tau_max, h_o)
+    np.testing.assert_allclose(G @ h, h_o, atol=1e-9 * np.abs(h_o).max())
+    np.testing.assert_allclose(h, expected, rtol=1e-7, atol=1e-7 * np.abs(h_o).max())
+    # Per arm: the torques its wrench costs, as the plant computes them.
+    for (plant, tool), q, R_OT, h_i, (B_i, g_i, _) in zip(
+        arms, qs, R_OTs, h.reshape(-1, 6), dut.arm_terms(context), strict=True
+    ):
+        np.testing.assert_allclose(
+            B_i @ h_i - g_i, inverse_dynamics_torques(plant, tool, q, R_OT, h_i),
+            atol=1e-9,
+        )  # fmt: skip

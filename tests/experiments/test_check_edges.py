@@ -1,0 +1,106 @@
+"""The checks' windows, rules and thresholds at the values where they turn:
+just inside, at the edge, just outside (each edge as documented)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from coopdrake.diagrams import signals
+from coopdrake.experiments.checks import (
+    MIN_REST_SAMPLES,
+    WEAKENING_RATIO,
+    Check,
+    check_sampling,
+    f_z_shares,
+    lyapunov_max_rise,
+    sample_windows,
+    weakening_arm,
+)
+from coopdrake.experiments.settings import CaseScenario
+
+
+def test_a_check_passes_at_its_limit_and_fails_just_past_it_or_on_nan():
+    assert Check("x", 0.25, 0.25).passed
+    assert not Check("x", math.nextafter(0.25, 1.0), 0.25).passed
+    assert not Check("x", math.nan, 0.25).passed
+    assert Check("x", math.nan, 0.25).to_json()["value"] == "nan"
+
+
+def test_the_windows_at_their_edges():
+    step, end, window = 1e-3, 0.5, 0.2
+    edge = step * (1.0 - 1e-9)  # the first step's time, to round-off
+    times = np.array([0.0, 0.999e-3, edge, 0.3, 0.49, 0.5, 0.8, 0.9, 1.0])
+    windows = sample_windows(times, time_step=step, motion_end=end, window=window)
+    # Stepped from the first step's time on (to 1e-9 relative), not before.
+    assert windows.stepped.tolist() == [False, False] + [True] * 7
+    # At rest: after the motion (its end included) and within the last
+    # window (its start, 1.0 - 0.2 = 0.8 s, included).
+    assert windows.at_rest.tolist() == [False] * 6 + [True, True, True]
+    # A run that ends while moving: the last window, moving or not.
+    moving = sample_windows(times, time_step=step, motion_end=2.0, window=window)
+    assert moving.at_rest.tolist() == [False] * 6 + [True, True, True]
+    longer = sample_windows(times, time_step=step, motion_end=end, window=0.6)
+    assert longer.at_rest.tolist() == [False] * 5 + [True] * 4  # from 0.5 s
+
+
+def sampled(period: float, window: float, duration: float = 2.0) -> CaseScenario:
+    scenario = CaseScenario(duration=duration, log_period=period)
+    return dataclasses.replace(
+        scenario,
+        checks=dataclasses.replace(scenario.checks, averaging_window_s=window),
+    )
+
+
+def test_the_averaging_window_needs_its_samples_exactly():
+    window = (MIN_REST_SAMPLES - 1) * 0.01  # 10 samples at 0.01 s, both ends
+    check_sampling(sampled(0.01, window))
+    with pytest.raises(ValueError, match=f"leaves {MIN_REST_SAMPLES - 1} samples"):
+        check_sampling(sampled(0.01 * (1 + 1e-6), window))
+    step = CaseScenario().time_step
+    check_sampling(sampled(step, 0.5))  # the log period at the plant's step
+    with pytest.raises(ValueError, match="must be at least the time_step"):
+        check_sampling(sampled(step * (1 - 1e-6), 0.5))
+
+
+@pytest.mark.parametrize(
+    "final, weakening",
+    [(WEAKENING_RATIO * 40.0, 1), (WEAKENING_RATIO * 40.0 + 1e-6, None)],
+)
+def test_an_arm_weakens_when_its_limit_ends_at_the_ratio_or_below(final, weakening):
+    limits = np.tile([50.0, 50.0, 40.0, 10.0, 10.0, 10.0] * 2, (3, 1))
+    limits[:, 8] = [40.0, 39.0, final]  # arm 2's f_z
+    limits[:, 2] = [40.0, 45.0, 44.0]  # arm 1's rises
+    log = {signals.WRENCH_LIMITS: limits}
+    assert weakening_arm(log, np.ones(3, dtype=bool)) == weakening
+
+
+def test_shares_are_nan_only_where_the_arms_carry_no_f_z():
+    h = np.zeros((3, 12))
+    h[0, [2, 8]] = [30.0, 10.0]
+    h[1, [2, 8]] = [1e-9, 0.0]  # at the threshold: no f_z
+    h[2, [2, 8]] = [2e-9, 0.0]  # just above it
+    shares = f_z_shares({signals.ARM_WRENCHES: h}, np.ones(3, dtype=bool))
+    np.testing.assert_allclose(shares[0], [0.75, 0.25])
+    assert np.isnan(shares[1]).all()
+    np.testing.assert_allclose(shares[2], [1.0, 0.0])
+
+
+def test_phi_rises_count_only_where_limits_and_wrench_hold_still():
+    samples = 5
+    phi = np.array([1.0, 0.9, 0.92, 0.99, 1.2])[:, None]  # rises 0.02, 0.07, 0.21
+    limits = np.full((samples, 12), 40.0)
+    limits[3:, 2] = 40.0 * (1 + 1e-6)  # a relative 1e-6 step: still unchanged
+    limits[4:, 2] = 39.0  # a change: the 0.21 rise does not count
+    wrench = np.tile([0.0, 0.0, 33.4, 0.0, 0.0, 0.0], (samples, 1))
+    log = {
+        signals.ALLOCATOR_LYAPUNOV_VALUE: phi,
+        signals.WRENCH_LIMITS: limits,
+        signals.DESIRED_OBJECT_WRENCH: wrench,
+    }
+    assert lyapunov_max_rise(log) == pytest.approx(0.07)
+    limits[3:4, 2] = 40.0 * (1 + 3e-6)  # beyond it: the 0.07 no longer counts
+    assert lyapunov_max_rise(log) == pytest.approx(0.02)
+    wrench[2:, 2] = 33.5  # and the 0.02 happens while the wrench steps
+    assert lyapunov_max_rise(log) == 0.0
