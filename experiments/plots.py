@@ -116,12 +116,14 @@ def plot_case(result, path: Path, arm_names, time_step: float) -> None:
     _plot_wrench_panels(axes, log, arm_names, stepped)
     _plot_internal_panels(axes, log, arm_names, stepped)
     summary = result.summary
-    if summary["beta"]:
+    if summary.get("beta"):
         lam = ", ".join(f"{value:g}" for value in summary["lam"])
         beta = ", ".join(f"{value:.3g}" for value in summary["beta"])
         figure.suptitle(f"{result.name}: beta = ({beta}), lambda = ({lam})")
-    else:
+    elif "allocation" in summary:
         figure.suptitle(f"{result.name}: {summary['allocation']} allocation")
+    else:  # a run stopped before its checks could be evaluated
+        figure.suptitle(f"{result.name}: {summary.get('note', 'not checked')}")
     write_figure(plt, figure, path, dpi=110)
 
 

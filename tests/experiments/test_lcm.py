@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from coopdrake.diagrams.scenario import ArmConfig, WeightedInverse
+from coopdrake.experiments.case_kinds import WELDED
 from coopdrake.experiments.interrupts import NEVER
 from coopdrake.experiments.lcm_bus import Bus
 from coopdrake.experiments.lcm_commands import run_lockstep
@@ -37,7 +38,12 @@ from coopdrake.experiments.lcm_safety import (
     UnsafeCommandError,
     quaternion_angle,
 )
-from coopdrake.experiments.runner import simulate_case
+from coopdrake.experiments.runner import (
+    CaseResult,
+    record_run,
+    simulate_case,
+    summarize,
+)
 from coopdrake.experiments.settings import CaseScenario, DriverConfig
 from tests.cases import planned
 from tests.commands import coopdrake
@@ -651,3 +657,23 @@ def test_the_default_start_guard_outlasts_kuka_driver_s_abort_window():
     # kuka_driver aborts on a command within 0.25 s of its first status;
     # docs/hardware.md gives the guard as 0.5 s.
     assert arguments.start_guard == 0.5 > 0.25
+
+
+def test_a_control_stopped_after_a_few_cycles_writes_its_log_plot_and_a_note(
+    tmp_path,
+):
+    # On a loaded machine a safety stop can come after only a few cycles:
+    # the summary then has no checks, and the plot must not need them.
+    bus, control = lockstep_start()
+    for utime in (1000, 2000):
+        publish_status(bus, control, 0, utime)
+        publish_status(bus, control, 1, utime)
+        bus.handle()
+        assert control.cycle()
+    log = control.log()
+    summary = summarize(WELDED, control.stack, log, name="control", wall_seconds=0.01)
+    assert summary["checks"] == {} and not summary["passed"]
+    assert summary["note"].startswith("no checks: the run ended after")
+    record_run("control", control.stack, CaseResult("control", summary, log), tmp_path)
+    assert (tmp_path / "control.png").stat().st_size > 1000
+    assert (tmp_path / "control.npz").exists()
