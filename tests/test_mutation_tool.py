@@ -1,0 +1,49 @@
+"""tests/mutation.py's own logic: which tests cover a module, how a
+cosmic-ray session is scored (no mutant is run here)."""
+
+import json
+from pathlib import Path
+
+from tests import mutation
+
+
+def test_a_module_s_covering_tests_are_its_layer_s_importers_its_own_first():
+    tests = mutation.covering_tests(Path("systems/wrench_convention.py"))
+    assert tests[0] == Path("tests/systems/test_wrench_convention.py")
+    assert all(test.parts[1] == "systems" for test in tests)
+    wider = mutation.covering_tests(
+        Path("systems/wrench_convention.py"), every_layer=True
+    )
+    assert set(tests) < set(wider)
+    assert Path("tests/diagrams/test_cooperative_plant.py") in wider
+
+
+def dump_row(operator: str, line: int, outcome: str | None) -> str:
+    job = {"mutations": [{"operator_name": operator, "occurrence": 0,
+                          "start_pos": [line, 0]}]}  # fmt: skip
+    result = None if outcome is None else {"test_outcome": outcome}
+    return json.dumps([job, result])
+
+
+def test_a_session_is_scored_without_its_equivalent_mutants(monkeypatch):
+    source = "a = 1\nb = -a\nc = 3\n"
+    monkeypatch.setattr(
+        mutation, "equivalent_lines",
+        lambda: {("m.py", "core/NumberReplacer", "c = 3"): "never read"},
+    )  # fmt: skip
+    dump = "\n".join(
+        [
+            dump_row("core/NumberReplacer", 1, "killed"),
+            dump_row("core/ReplaceUnaryOperator_Delete_USub", 2, "survived"),
+            dump_row("core/NumberReplacer", 3, "survived"),  # equivalent
+            dump_row("core/NumberReplacer", 3, "incompetent"),  # equivalent
+            dump_row("core/NumberReplacer", 1, "incompetent"),
+        ]
+    )
+    record = mutation.session_record(Path("m.py"), [], dump, source, 1.0)
+    assert record["outcomes"] == {"killed": 1, "survived": 1, "incompetent": 1}
+    assert record["killed_fraction"] == 0.5
+    assert [s["line"] for s in record["survivors"]] == ["a = 1", "b = -a"]
+    assert [e["reason"] for e in record["equivalent"]] == ["never read"] * 2
+    line = mutation.summary_line("m.py", record["outcomes"], 1.0)
+    assert line == "m.py: 50.0 % killed (1 of 2, 1 incompetent or not run, 1 s)"
