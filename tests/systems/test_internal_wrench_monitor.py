@@ -9,6 +9,7 @@ from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.internal_wrench_monitor import (
     InternalWrenchMonitor,
     force_torque_norms,
+    grasp_line_directions,
     grasp_pairs,
     internal_projector,
     internal_wrench,
@@ -160,3 +161,32 @@ def test_the_system_s_decompositions_against_plain_formulas_off_center():
         monitor.get_output_port_internal_wrench_norms().Eval(context),
         [forces, torques], rtol=1e-12,
     )  # fmt: skip
+
+
+def test_four_grasps_make_a_24_wide_monitor_with_the_moore_penrose_split():
+    # N = 4: no count of grasps that equals the 3 coordinates of a point.
+    p = np.array(
+        [[0.5, 0.1, -0.1], [-0.2, 0.35, -0.1], [-0.15, -0.3, -0.1], [0.05, -0.1, 0.3]]
+    )  # fmt: skip (a tetrahedron about O)
+    h = np.linspace(-2.0, 3.0, 24)
+    monitor = InternalWrenchMonitor(p)
+    assert monitor.get_input_port_arm_wrenches().size() == 24
+    context = monitor.CreateDefaultContext()
+    monitor.get_input_port_arm_wrenches().FixValue(context, h)
+    G = grasp_matrix(p)
+    expected = h - G.T @ np.linalg.solve(G @ G.T, G @ h)
+    np.testing.assert_allclose(
+        monitor.get_output_port_internal_wrench_pinv().Eval(context), expected,
+        atol=1e-12,
+    )  # fmt: skip
+    assert monitor.get_output_port_grasp_line_tensions().size() == 6  # 4 choose 2
+
+
+@pytest.mark.parametrize("apart", [0.0, 1e-6])
+def test_coincident_grasp_points_have_no_grasp_line(apart):
+    p = [[0.3, 0.0, 0.0], [0.3 + apart, 0.0, 0.0], [-0.3, 0.1, 0.0], [-0.3, -0.1, 0.0]]
+    if apart == 0.0:
+        with pytest.raises(ValueError, match="two grasp points coincide"):
+            grasp_line_directions(p)
+    else:  # 1 um apart: a line, along +x
+        np.testing.assert_allclose(grasp_line_directions(p)[0], [1.0, 0.0, 0.0])
