@@ -26,12 +26,13 @@ from coopdrake.experiments.pipeline import plan
 from coopdrake.experiments.runner import simulate_case
 from coopdrake.experiments.settings import load_case_scenario
 from coopdrake.systems.dynamic_allocator import DynamicAllocator
-from coopdrake.systems.grasp import grasp_matrix
+from coopdrake.systems.grasp import grasp_matrix, grasp_null_space
 from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator, effort
 from coopdrake.systems.moore_penrose_allocator import moore_penrose_matrix
 from coopdrake.systems.payload_limits import scripted_wrench_limits
 from coopdrake.systems.static_allocation import allocate_wrench, zero_offset_weights
 from tests.commands import coopdrake
+from tests.oracles import effort_by_inverse_dynamics
 
 ROOT = Path(__file__).resolve().parents[2]
 F_O = np.array([0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0])
@@ -249,8 +250,19 @@ def test_minimum_effort_spends_the_least_effort_at_rest(scenario_file):
     dut.get_input_port_arm_states().FixValue(context, states)
     h_o = np.r_[-cooperative.object_mass * cooperative.gravity_W, np.zeros(3)]
     dut.get_input_port_object_wrench().FixValue(context, h_o)
+    # Graded by Drake's inverse dynamics of each arm, not the allocator's
+    # own Jacobians and gravity terms.
+    arms_alone = [(arm.controller_plant, arm.controller_tool_frame) for arm in arms]
+    R_OTs = [X_OG.rotation() for X_OG in cooperative.X_OGs]
+    qs = [arm.q0 for arm in arms]
+
+    def oracle(h):
+        return effort_by_inverse_dynamics(arms_alone, qs, R_OTs, h)
+
+    h_least = dut.get_output_port_grasp_wrenches().Eval(context)
+    least = oracle(h_least)
     terms = list(zip(*dut.arm_terms(context), strict=True))
-    least = effort(*terms, dut.get_output_port_grasp_wrenches().Eval(context))
+    assert effort(*terms, h_least) == pytest.approx(least, rel=1e-9)
     p = cooperative.p_OGs_O
     others = {
         "WeightedInverse": allocate_wrench(h_o, p, zero_offset_weights(p)),
@@ -258,7 +270,12 @@ def test_minimum_effort_spends_the_least_effort_at_rest(scenario_file):
         "MoorePenrose 0.1 m": moore_penrose_matrix(p, 0.1) @ h_o,
     }
     for name, h in others.items():
-        assert least <= effort(*terms, h) * (1 + 1e-6), name
+        assert least <= oracle(h) * (1 + 1e-6), name
+    # And no step along G's null space lowers it (a minimum, not a bound).
+    Z = grasp_null_space(grasp_matrix(p))
+    for column in range(0, Z.shape[1], 3):
+        for step in (1e-3, -1e-3):
+            assert least <= oracle(h_least + step * Z[:, column]) + 1e-12
 
 
 BEAM_P_OGS_O = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])

@@ -4,12 +4,9 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from pydrake.common.eigen_geometry import AngleAxis
-from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.math import SpatialForce
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import MultibodyForces
 
 import coopdrake.models
 from coopdrake.experiments.runner import simulate_case
@@ -21,6 +18,7 @@ from coopdrake.systems.minimum_effort_allocator import (
 )
 from coopdrake.systems.static_allocation import allocate_wrench
 from tests.cases import planned
+from tests.oracles import inverse_dynamics_torques, skew_rotation
 from tests.strategies import grasps, wrenches
 
 MODELS = Path(coopdrake.models.__file__).parent
@@ -101,11 +99,6 @@ def test_on_the_sec_v_beam_it_spends_less_effort_than_the_static_shares():
 # configurations, tool frames turned against O about skew axes.
 
 
-def skew_rotation(angle: float, axis) -> RotationMatrix:
-    """A rotation that is not its own inverse and aligns no axes."""
-    return RotationMatrix(AngleAxis(angle, np.asarray(axis) / np.linalg.norm(axis)))
-
-
 def controller_arm(model: str, X_WA: RigidTransform):
     """(finalized plant, tool frame) of one of the models/ arms alone."""
     plant = MultibodyPlant(0.0)
@@ -113,24 +106,6 @@ def controller_arm(model: str, X_WA: RigidTransform):
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("link0"), X_WA)
     plant.Finalize()
     return plant, plant.GetFrameByName("tool")
-
-
-def inverse_dynamics_torques(plant, tool, q, R_OT: RotationMatrix, h_i) -> np.ndarray:
-    """The joint torques (N·m) that hold arm ``q`` at rest while its tool
-    applies h_i = (f; t) (in O, at T's origin) to the object."""
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q)
-    X_WT = tool.CalcPoseInWorld(context)
-    R_WO = (X_WT @ RigidTransform(R_OT, np.zeros(3)).inverse()).rotation()
-    forces = MultibodyForces(plant)
-    plant.CalcForceElementsContribution(context, forces)  # gravity
-    body = tool.body()
-    p_BoTo_W = body.EvalPoseInWorld(context).rotation() @ (
-        tool.GetFixedPoseInBodyFrame().translation()
-    )
-    reaction = SpatialForce(-(R_WO @ h_i[3:]), -(R_WO @ h_i[:3]))  # (t; f)
-    body.AddInForce(context, p_BoTo_W, reaction, plant.world_frame(), forces)
-    return plant.CalcInverseDynamics(context, np.zeros(plant.num_velocities()), forces)
 
 
 def test_its_minimum_is_the_minimum_of_the_arms_inverse_dynamics_torques():

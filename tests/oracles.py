@@ -1,0 +1,47 @@
+"""Independent oracles for the tests: terms computed by Drake's own
+multibody algorithms, never by the code under test."""
+
+import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import MultibodyForces
+
+
+def skew_rotation(angle: float, axis) -> RotationMatrix:
+    """A rotation that is not its own inverse and aligns no axes."""
+    axis = np.asarray(axis, dtype=float)
+    return RotationMatrix(AngleAxis(angle, axis / np.linalg.norm(axis)))
+
+
+def inverse_dynamics_torques(plant, tool, q, R_OT: RotationMatrix, h_i) -> np.ndarray:
+    """The joint torques (N·m) that hold an arm (``plant``, finalized, alone)
+    at rest at ``q`` while its tool T applies h_i = (f; t) (N, N·m; in O, at
+    T's origin) to the object, R_OT being T's orientation in O: Drake's
+    inverse dynamics with gravity and the wrench pushing back on the tool."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    X_WT = tool.CalcPoseInWorld(context)
+    R_WO = (X_WT @ RigidTransform(R_OT, np.zeros(3)).inverse()).rotation()
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(context, forces)  # gravity
+    body = tool.body()
+    p_BoTo_W = body.EvalPoseInWorld(context).rotation() @ (
+        tool.GetFixedPoseInBodyFrame().translation()
+    )
+    h_i = np.asarray(h_i, dtype=float)
+    reaction = SpatialForce(-(R_WO @ h_i[3:]), -(R_WO @ h_i[:3]))  # (t; f)
+    body.AddInForce(context, p_BoTo_W, reaction, plant.world_frame(), forces)
+    return plant.CalcInverseDynamics(context, np.zeros(plant.num_velocities()), forces)
+
+
+def effort_by_inverse_dynamics(arms, qs, R_OTs, h) -> float:
+    """sum_i |tau_i / tau_max,i|^2 with tau_i from ``inverse_dynamics_torques``
+    (``arms``: each arm's (plant, tool frame))."""
+    total = 0.0
+    for (plant, tool), q, R_OT, h_i in zip(
+        arms, qs, R_OTs, np.asarray(h).reshape(-1, 6), strict=True
+    ):
+        tau = inverse_dynamics_torques(plant, tool, q, R_OT, h_i)
+        total += float(np.sum((tau / plant.GetEffortUpperLimits()) ** 2))
+    return total
