@@ -76,7 +76,7 @@ class DriverTorqueCommand(LeafSystem):
         return self.get_output_port(0)
 
     def _calc_command(self, context, output: BasicVector):
-        tau_g = 0.0
+        tau_g = None  # read only by a driver that compensates gravity
         if self._compensates_gravity:
             tau_g = self._plant.CalcGravityGeneralizedForces(
                 self._plant_context.Eval(context)

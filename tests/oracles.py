@@ -1,11 +1,30 @@
 """Independent oracles for the tests: terms computed by Drake's own
 multibody algorithms, never by the code under test."""
 
+from pathlib import Path
+
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import MultibodyForces
+
+import coopdrake.models
+
+MODELS = Path(coopdrake.models.__file__).parent
+
+
+def arm_alone(model: str, X_WA: RigidTransform | None = None):
+    """(finalized plant, tool frame) of one of models/'s arms alone, its
+    base frame link0 welded at X_WA (None: the identity)."""
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(MODELS / model))
+    X_WA = RigidTransform() if X_WA is None else X_WA
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("link0"), X_WA)
+    plant.Finalize()
+    return plant, plant.GetFrameByName("tool")
 
 
 def skew_rotation(angle: float, axis) -> RotationMatrix:

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from coopdrake.systems.driver_torque_command import DriverTorqueCommand, driver_command
+from tests.oracles import arm_alone
 from tests.systems.planar_arm import gravity_forces, planar_arm
 from tests.systems.test_payload_limits import TAU_MAX
 
@@ -33,3 +34,23 @@ def test_driver_command_is_the_clip_plus_the_gravity_torque(compensates):
     tau_g = np.array([1.0, 2.0])
     sent = driver_command([12.0, 0.5], tau_g, TAU_MAX, compensates)
     np.testing.assert_allclose(sent, np.array([10.0, 0.5]) + compensates * tau_g)
+
+
+def test_a_seven_joint_arm_compensates_by_default_with_its_own_gravity():
+    # Seven joints (a state of 14, not the planar arm's 2 + 2 = 2 * 2 = 4),
+    # and the default driver: one that compensates gravity.
+    plant, _ = arm_alone("arm7.sdf")
+    system = DriverTorqueCommand(plant)
+    assert system.get_input_port_arm_state().size() == 14
+    context = system.CreateDefaultContext()
+    q = np.array([0.3, 0.8, -0.4, -1.2, 0.5, 0.9, -0.2])
+    system.get_input_port_arm_state().FixValue(context, np.r_[q, np.zeros(7)])
+    tau = np.linspace(-5.0, 5.0, 7)
+    system.get_input_port_joint_torques().FixValue(context, tau)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, q)
+    tau_g = plant.CalcGravityGeneralizedForces(plant_context)
+    assert np.abs(tau_g).max() > 1.0
+    np.testing.assert_allclose(
+        system.get_output_port_torque_command().Eval(context), tau + tau_g, atol=1e-12
+    )

@@ -5,8 +5,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
 
 import coopdrake.models
 from coopdrake.experiments.runner import simulate_case
@@ -18,7 +16,7 @@ from coopdrake.systems.minimum_effort_allocator import (
 )
 from coopdrake.systems.static_allocation import allocate_wrench
 from tests.cases import planned
-from tests.oracles import inverse_dynamics_torques, skew_rotation
+from tests.oracles import arm_alone, inverse_dynamics_torques, skew_rotation
 from tests.strategies import grasps, wrenches
 
 MODELS = Path(coopdrake.models.__file__).parent
@@ -99,19 +97,10 @@ def test_on_the_sec_v_beam_it_spends_less_effort_than_the_static_shares():
 # configurations, tool frames turned against O about skew axes.
 
 
-def controller_arm(model: str, X_WA: RigidTransform):
-    """(finalized plant, tool frame) of one of the models/ arms alone."""
-    plant = MultibodyPlant(0.0)
-    Parser(plant).AddModels(str(MODELS / model))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("link0"), X_WA)
-    plant.Finalize()
-    return plant, plant.GetFrameByName("tool")
-
-
 def test_its_minimum_is_the_minimum_of_the_arms_inverse_dynamics_torques():
     X_WA1 = RigidTransform(skew_rotation(0.3, [0, 0, 1]), [0.1, -0.6, 0.0])
     X_WA2 = RigidTransform(skew_rotation(-2.2, [0.1, 0.2, 1]), [-0.05, 0.7, 0.02])
-    arms = [controller_arm("arm7.sdf", X_WA1), controller_arm("arm7_light.sdf", X_WA2)]
+    arms = [arm_alone("arm7.sdf", X_WA1), arm_alone("arm7_light.sdf", X_WA2)]
     R_OTs = [skew_rotation(0.7, [1, 2, 3]), skew_rotation(-1.1, [-2, 0.5, 1])]
     qs = [
         np.array([0.4, 0.7, -0.3, -1.4, 0.2, 0.9, -0.5]),
