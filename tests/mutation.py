@@ -9,7 +9,8 @@ that import it by name (``coopdrake.systems.grasp``); cosmic-ray applies
 each mutant to the file in place, runs those tests serially (``-x``, no
 xdist, no notebooks), and restores the file. Scores exclude the mutants
 that ``tests/data/equivalent_mutants.json`` lists as equivalent (matched
-by module, operator and the mutated line's text), each with its reason.
+by module, operator and the mutated line's text, when they survive), each
+with its reason.
 
 Results go to ``.mutation/<module>.json`` (the surviving mutants with their
 line) and one line per module and per package on stdout. Cosmic-ray edits
@@ -159,8 +160,8 @@ def session_record(module: Path, tests, dump: str, source: str, seconds: float) 
             "line_number": mutation["start_pos"][0],
             "line": line.strip(),
         }
-        if key in equivalents:
-            equivalent.append({**where, "outcome": outcome, "reason": equivalents[key]})
+        if key in equivalents and outcome == "survived":  # killed ones count
+            equivalent.append({**where, "reason": equivalents[key]})
             continue
         outcomes[outcome] += 1
         if outcome != "killed":

@@ -36,14 +36,14 @@ def test_a_session_is_scored_without_its_equivalent_mutants(monkeypatch):
             dump_row("core/NumberReplacer", 1, "killed"),
             dump_row("core/ReplaceUnaryOperator_Delete_USub", 2, "survived"),
             dump_row("core/NumberReplacer", 3, "survived"),  # equivalent
-            dump_row("core/NumberReplacer", 3, "incompetent"),  # equivalent
+            dump_row("core/NumberReplacer", 3, "killed"),  # same line: counts
             dump_row("core/NumberReplacer", 1, "incompetent"),
         ]
     )
     record = mutation.session_record(Path("m.py"), [], dump, source, 1.0)
-    assert record["outcomes"] == {"killed": 1, "survived": 1, "incompetent": 1}
-    assert record["killed_fraction"] == 0.5
+    assert record["outcomes"] == {"killed": 2, "survived": 1, "incompetent": 1}
+    assert record["killed_fraction"] == 2 / 3
     assert [s["line"] for s in record["survivors"]] == ["a = 1", "b = -a"]
-    assert [e["reason"] for e in record["equivalent"]] == ["never read"] * 2
+    assert [e["reason"] for e in record["equivalent"]] == ["never read"]
     line = mutation.summary_line("m.py", record["outcomes"], 1.0)
-    assert line == "m.py: 50.0 % killed (1 of 2, 1 incompetent or not run, 1 s)"
+    assert line == "m.py: 66.7 % killed (2 of 3, 1 incompetent or not run, 1 s)"
