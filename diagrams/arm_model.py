@@ -47,7 +47,9 @@ def _names(plant, indices, get, instance) -> list[str]:
     return [get(index).name() for index in indices(instance)]
 
 
-def _shown(names: list[str]) -> str:
+def shown_names(names: list[str]) -> str:
+    """All of ``names`` when there are at most NAMES_SHOWN, else the first
+    three and the last two around an ellipsis (for one-line errors)."""
     if len(names) <= NAMES_SHOWN:
         return ", ".join(names)
     return f"{', '.join(names[:3])} ... {', '.join(names[-2:])}"
@@ -64,7 +66,7 @@ class _Namer:
     def _fail(self, field: str, kind: str, name: str, existing: list[str]):
         raise ValueError(
             f"{self._where}.{field}: model {self._model} has no {kind} {name!r}"
-            f" ({kind}s: {_shown(existing)})"
+            f" ({kind}s: {shown_names(existing)})"
         )
 
     def _find(self, field: str, kind: str, name: str, has, get, indices, at):

@@ -10,7 +10,12 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from coopdrake.diagrams.arm_model import add_arm, weld_at_default
+from coopdrake.diagrams.arm_model import (
+    NAMES_SHOWN,
+    add_arm,
+    shown_names,
+    weld_at_default,
+)
 from coopdrake.diagrams.scenario import ArmConfig
 from coopdrake.models import configure_parser, model_url
 
@@ -77,3 +82,10 @@ def test_a_joint_is_welded_at_its_default_position_with_its_sign(
     welded = in_world(True, default)
     assert welded.IsNearlyEqualTo(in_world(False, default), 1e-12)
     assert not welded.IsNearlyEqualTo(in_world(False, 0.0), 1e-3)
+
+
+def test_an_error_shows_every_name_up_to_the_limit_then_the_ends():
+    names = [f"link{k}" for k in range(NAMES_SHOWN + 1)]
+    assert NAMES_SHOWN == 6
+    assert shown_names(names[:-1]) == "link0, link1, link2, link3, link4, link5"
+    assert shown_names(names) == "link0, link1, link2 ... link5, link6"

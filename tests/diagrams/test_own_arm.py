@@ -219,6 +219,14 @@ def arm7_without_actuators(folder: Path, effort: str = "0") -> Path:
             {"arms.0.add_actuators": True, "arms.0.effort_limits": [1.0] * 6},
             "effort_limits must have one entry per revolute joint (7), got 6",
         ),
+        (
+            {"arms.0.add_actuators": True, "arms.0.effort_limits": [1.0] * 8},
+            "effort_limits must have one entry per revolute joint (7), got 8",
+        ),
+        (
+            {"arms.0.add_actuators": True, "file_effort": "-3"},
+            "joint joint1 needs an effort limit > 0 N·m (set effort_limits), got -3.0",
+        ),
         ({"arms.0.object_contact_bodies": ["palm"]}, "has no body 'palm'"),
         (
             {"unlimited": True},
@@ -229,6 +237,7 @@ def arm7_without_actuators(folder: Path, effort: str = "0") -> Path:
 def test_actuators_and_contact_bodies_are_checked(tmp_path, changes, message):
     changes = dict(changes)
     effort = "none" if changes.pop("unlimited", False) else "0"
+    effort = changes.pop("file_effort", effort)  # a model file's own limits
     overrides = {"arms.0.model": arm7_without_actuators(tmp_path, effort).as_uri()}
     overrides |= changes
     if "arms.0.object_contact_bodies" in changes:
