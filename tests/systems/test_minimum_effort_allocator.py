@@ -100,17 +100,27 @@ def test_on_the_sec_v_beam_it_spends_less_effort_than_the_static_shares():
 def test_its_minimum_is_the_minimum_of_the_arms_inverse_dynamics_torques():
     X_WA1 = RigidTransform(skew_rotation(0.3, [0, 0, 1]), [0.1, -0.6, 0.0])
     X_WA2 = RigidTransform(skew_rotation(-2.2, [0.1, 0.2, 1]), [-0.05, 0.7, 0.02])
-    arms = [arm_alone("arm7.sdf", X_WA1), arm_alone("arm7_light.sdf", X_WA2)]
-    R_OTs = [skew_rotation(0.7, [1, 2, 3]), skew_rotation(-1.1, [-2, 0.5, 1])]
+    X_WA3 = RigidTransform(skew_rotation(2.9, [-1, 0.3, 0.8]), [0.7, 0.1, -0.03])
+    arms = [
+        arm_alone("arm7.sdf", X_WA1),
+        arm_alone("arm7_light.sdf", X_WA2),
+        arm_alone("arm7_derated.sdf", X_WA3),
+    ]  # three arms: ends[1] is not ends[-1]
+    R_OTs = [
+        skew_rotation(0.7, [1, 2, 3]),
+        skew_rotation(-1.1, [-2, 0.5, 1]),
+        skew_rotation(0.4, [0.3, -1, 0.2]),
+    ]
     qs = [
         np.array([0.4, 0.7, -0.3, -1.4, 0.2, 0.9, -0.5]),
         np.array([-0.6, 0.5, 0.8, -1.0, -0.7, 1.2, 0.3]),
+        np.array([0.2, -0.4, 0.6, -1.7, 0.9, 0.5, 1.1]),
     ]
-    p_OGs_O = np.array([[0.05, -0.4, 0.02], [-0.03, 0.45, -0.01]])
+    p_OGs_O = np.array([[0.05, -0.4, 0.02], [-0.03, 0.45, -0.01], [0.42, 0.02, 0.0]])
     h_o = np.array([1.3, -2.1, 33.4, 0.4, -0.6, 0.25])
     dut = MinimumEffortAllocator(p_OGs_O, arms, [R_OT.matrix() for R_OT in R_OTs])
     context = dut.CreateDefaultContext()
-    velocities = [np.full(7, 0.3), np.linspace(-0.5, 0.5, 7)]  # ignored: at rest
+    velocities = [np.full(7, 0.3), np.linspace(-0.5, 0.5, 7), np.full(7, -0.2)]
     states = np.concatenate([np.r_[q, v] for q, v in zip(qs, velocities, strict=True)])
     dut.get_input_port_arm_states().FixValue(context, states)
     dut.get_input_port_object_wrench().FixValue(context, h_o)
@@ -140,3 +150,36 @@ def test_its_minimum_is_the_minimum_of_the_arms_inverse_dynamics_torques():
             B_i @ h_i - g_i, inverse_dynamics_torques(plant, tool, q, R_OT, h_i),
             atol=1e-9,
         )  # fmt: skip
+
+
+def test_effort_is_the_sum_of_squared_torque_ratios_by_hand():
+    B = np.zeros((2, 6))
+    B[0, 0], B[1, 1] = 1.0, 2.0
+    h = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    # tau = B h - tau_g = (1 - 0.5, 2 + 1) = (0.5, 3); over (2, 4): 0.25, 0.75.
+    assert effort([B], [np.array([0.5, -1.0])], [np.array([2.0, 4.0])], h) == 0.625
+
+
+def test_a_squeeze_no_arm_feels_takes_the_least_squares_branch():
+    # Neither arm's joints feel f_y, and the grasps lie on the y axis: the
+    # squeeze along y costs nothing and G does not see it, so the KKT matrix
+    # is exactly singular and np.linalg.solve refuses it.
+    p = np.array([[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]])
+    G = grasp_matrix(p)
+    rng = np.random.default_rng(3)
+    B_blocks = [rng.normal(size=(7, 6)), rng.normal(size=(7, 6))]
+    for B in B_blocks:
+        B[:, 1] = 0.0
+    tau_g, tau_max = [np.zeros(7)] * 2, [np.ones(7)] * 2
+    h_o = np.array([0.5, 0.0, 33.4, 0.1, 0.0, -0.2])
+    Q = np.zeros((12, 12))
+    for i, B in enumerate(B_blocks):
+        Q[6 * i : 6 * i + 6, 6 * i : 6 * i + 6] = B.T @ B
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.solve(
+            np.block([[Q, G.T], [G, np.zeros((6, 6))]]), np.r_[np.zeros(12), h_o]
+        )
+    h = minimum_effort_wrenches(G, B_blocks, tau_g, tau_max, h_o)
+    np.testing.assert_allclose(G @ h, h_o, atol=1e-9)
+    # The least-norm answer carries no squeeze: f_y of the two arms agree.
+    assert h[1] == pytest.approx(h[7], abs=1e-9)
