@@ -88,4 +88,5 @@ def test_an_error_shows_every_name_up_to_the_limit_then_the_ends():
     names = [f"link{k}" for k in range(NAMES_SHOWN + 1)]
     assert NAMES_SHOWN == 6
     assert shown_names(names[:-1]) == "link0, link1, link2, link3, link4, link5"
+    assert shown_names(names[:3]) == "link0, link1, link2"  # fewer: all too
     assert shown_names(names) == "link0, link1, link2 ... link5, link6"

@@ -247,6 +247,19 @@ def test_actuators_and_contact_bodies_are_checked(tmp_path, changes, message):
         resolve_scenario(scenario)
 
 
+def test_a_model_file_s_small_positive_effort_is_taken(tmp_path):
+    # > 0 N·m is the rule: 0.5 N·m (below 1) actuates the arm.
+    scenario = with_overrides(
+        load_case_scenario(BEAM),
+        {
+            "arms.0.model": arm7_without_actuators(tmp_path, "0.5").as_uri(),
+            "arms.0.add_actuators": True,
+        },
+    )
+    resolved = resolve_scenario(scenario)
+    assert resolved.arms[0].add_actuators
+
+
 def test_effort_limits_given_in_the_scenario_actuate_a_bare_model(tmp_path):
     limits = [320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0]
     scenario = with_overrides(
