@@ -90,3 +90,20 @@ def test_an_error_shows_every_name_up_to_the_limit_then_the_ends():
     assert shown_names(names[:-1]) == "link0, link1, link2, link3, link4, link5"
     assert shown_names(names[:3]) == "link0, link1, link2"  # fewer: all too
     assert shown_names(names) == "link0, link1, link2 ... link5, link6"
+
+
+def test_an_arm_s_actuators_are_its_own_not_another_arm_s(tmp_path):
+    # A plant with an actuated arm7, then a bare copy of it: the second arm
+    # has no actuators of its own, whatever the first one has.
+    from tests.diagrams.test_own_arm import arm7_without_actuators
+
+    plant = MultibodyPlant(0.0)
+    parser = configure_parser(Parser(plant))
+    first = ArmConfig(name="left")
+    add_arm(plant, parser, first, RigidTransform(), where="arms[left]", rename=True)
+    bare = ArmConfig(name="right", model=arm7_without_actuators(tmp_path).as_uri())
+    X_WA = RigidTransform([0.0, 1.0, 0.0])
+    with pytest.raises(
+        ValueError, match=r"^arms\[right\]: model arm7 has no actuators"
+    ):
+        add_arm(plant, parser, bare, X_WA, where="arms[right]", rename=True)

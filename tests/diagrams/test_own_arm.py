@@ -214,6 +214,8 @@ def arm7_without_actuators(folder: Path, effort: str = "0") -> Path:
     "changes, message",
     [
         ({}, "arms[arm1]: model arm7 has no actuators"),
+        # The second arm bare: the first arm's actuators are not its own.
+        ({"second_arm": True}, "arms[arm2]: model arm7 has no actuators"),
         ({"arms.0.add_actuators": True}, "needs an effort limit > 0 N·m"),
         (
             {"arms.0.add_actuators": True, "arms.0.effort_limits": [1.0] * 6},
@@ -238,10 +240,11 @@ def test_actuators_and_contact_bodies_are_checked(tmp_path, changes, message):
     changes = dict(changes)
     effort = "none" if changes.pop("unlimited", False) else "0"
     effort = changes.pop("file_effort", effort)  # a model file's own limits
-    overrides = {"arms.0.model": arm7_without_actuators(tmp_path, effort).as_uri()}
+    bare = "arms.1.model" if changes.pop("second_arm", False) else "arms.0.model"
+    overrides = {bare: arm7_without_actuators(tmp_path, effort).as_uri()}
     overrides |= changes
     if "arms.0.object_contact_bodies" in changes:
-        overrides.pop("arms.0.model")
+        overrides.pop(bare)
     scenario = with_overrides(load_case_scenario(BEAM), overrides)
     with pytest.raises(ValueError, match=re.escape(message)):
         resolve_scenario(scenario)
