@@ -232,7 +232,9 @@ def _row(name: str, outcomes: Counter, equivalent: int, time_text: str) -> str:
     killed, survived = outcomes.get("killed", 0), outcomes.get("survived", 0)
     counted = killed + survived
     score = f"{100 * killed / counted:.1f} %" if counted else "n/a"
-    return f"| {name} | {score} | {counted} | {equivalent} | {time_text} |"
+    other = sum(outcomes.values()) - counted
+    count = f"{counted}" + (f" (+{other} not run or incompetent)" if other else "")
+    return f"| {name} | {score} | {count} | {equivalent} | {time_text} |"
 
 
 def main(argv=None) -> int:

@@ -2,6 +2,8 @@
 welded at its default position, both away from every symmetry (a skew axis,
 an irrational angle, a default far from zero)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import AngleAxis
@@ -35,6 +37,8 @@ def test_the_tool_frame_is_x_ft_in_the_model_s_frame():
         plant, configure_parser(Parser(plant)), arm, X_WA, where="arms[0]",
         rename=True,
     )  # fmt: skip
+    with pytest.raises(dataclasses.FrozenInstanceError):  # its parts stay found
+        model.tool_frame = plant.world_frame()
     plant.Finalize()
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, [0.3, -0.5, 0.9, -1.2, 0.4, 0.8, -0.6])

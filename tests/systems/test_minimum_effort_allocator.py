@@ -158,6 +158,8 @@ def test_effort_is_the_sum_of_squared_torque_ratios_by_hand():
     h = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
     # tau = B h - tau_g = (1 - 0.5, 2 + 1) = (0.5, 3); over (2, 4): 0.25, 0.75.
     assert effort([B], [np.array([0.5, -1.0])], [np.array([2.0, 4.0])], h) == 0.625
+    with pytest.raises(ValueError, match="zip"):  # two arms' wrenches for one arm
+        effort([B], [np.array([0.5, -1.0])], [np.array([2.0, 4.0])], np.r_[h, h])
 
 
 def test_a_squeeze_no_arm_feels_takes_the_least_squares_branch():
