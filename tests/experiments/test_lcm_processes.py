@@ -262,6 +262,8 @@ def test_one_robots_process_stops_a_clock_fault_a_foreign_command_and_a_spoof(
 ):
     bus = Bus(hub)
     arm1 = Listener(bus)
+    commands = []  # when each command to arm1 arrived here
+    bus.subscribe("IIWA_COMMAND_arm1", lambda _: commands.append(time.monotonic()))
     robots = start("robots", "--lcm-url", hub, "--realtime", "--duration", 120,
                    "--no-html", "--out", tmp_path / "robots")  # fmt: skip
     try:
@@ -270,15 +272,15 @@ def test_one_robots_process_stops_a_clock_fault_a_foreign_command_and_a_spoof(
         wait_for_line(control, "commanding 2 arms")
         bus.handle(100)
         utime, q, v = arm1.newest
-        commands = []  # when each of control's commands to arm1 arrived
-        bus.subscribe("IIWA_COMMAND_arm1", lambda _: commands.append(time.monotonic()))
         bus.publish("IIWA_STATUS_arm1", encode_status("iiwa", utime + 10**10, q, v, q))
         sent = time.monotonic()
         while control.poll() is None and time.monotonic() < sent + 30.0:
             bus.handle(10)  # the exit itself (writing the log) is not timed
         _, err = control.communicate(timeout=30)
         assert control.returncode == 1, err
-        assert commands and commands[-1] - sent < 1.0  # commanding stopped
+        assert commands and commands[0] < sent  # it was commanding, and heard
+        assert commands[-1] - sent < 1.0  # then it stopped within 1 s
+        commands.clear()
         # 10^4 s less the age of the status the listener last saw.
         step = re.search(r"arm1: status clock stepped by ([\d.]+) s", err)
         assert step and 10**4 - 1 < float(step[1]) <= 10**4, err
