@@ -270,7 +270,11 @@ def test_one_robots_process_stops_a_clock_fault_a_foreign_command_and_a_spoof(
         # A status from 10^4 s in the future: no AdvanceTo over it.
         control = run_control(hub, tmp_path / "future")
         wait_for_line(control, "commanding 2 arms")
-        bus.handle(100)
+        heard = time.monotonic() + 30.0
+        while not commands and time.monotonic() < heard:
+            bus.handle(10)  # until this process hears control's commands
+        assert commands, "no command of control's was heard here"
+        bus.handle(20)
         utime, q, v = arm1.newest
         bus.publish("IIWA_STATUS_arm1", encode_status("iiwa", utime + 10**10, q, v, q))
         sent = time.monotonic()
@@ -278,8 +282,7 @@ def test_one_robots_process_stops_a_clock_fault_a_foreign_command_and_a_spoof(
             bus.handle(10)  # the exit itself (writing the log) is not timed
         _, err = control.communicate(timeout=30)
         assert control.returncode == 1, err
-        assert commands and commands[0] < sent  # it was commanding, and heard
-        assert commands[-1] - sent < 1.0  # then it stopped within 1 s
+        assert commands[-1] - sent < 1.0  # it stopped commanding within 1 s
         commands.clear()
         # 10^4 s less the age of the status the listener last saw.
         step = re.search(r"arm1: status clock stepped by ([\d.]+) s", err)
