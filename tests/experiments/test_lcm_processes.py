@@ -252,6 +252,13 @@ class Relay:
         return False
 
 
+def handle_until(bus: Bus, done, timeout: float = 30.0) -> None:
+    """Handles ``bus``'s messages until ``done()`` or ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not done() and time.monotonic() < deadline:
+        bus.handle(10)
+
+
 def run_control(hub, out: Path, *arguments):
     return start("control", "--lcm-url", hub, "--no-plots", "--duration", 60,
                  "--out", out, *arguments)  # fmt: skip
@@ -270,16 +277,13 @@ def test_one_robots_process_stops_a_clock_fault_a_foreign_command_and_a_spoof(
         # A status from 10^4 s in the future: no AdvanceTo over it.
         control = run_control(hub, tmp_path / "future")
         wait_for_line(control, "commanding 2 arms")
-        heard = time.monotonic() + 30.0
-        while not commands and time.monotonic() < heard:
-            bus.handle(10)  # until this process hears control's commands
+        handle_until(bus, lambda: commands)  # control's commands, heard here
         assert commands, "no command of control's was heard here"
         bus.handle(20)
         utime, q, v = arm1.newest
         bus.publish("IIWA_STATUS_arm1", encode_status("iiwa", utime + 10**10, q, v, q))
         sent = time.monotonic()
-        while control.poll() is None and time.monotonic() < sent + 30.0:
-            bus.handle(10)  # the exit itself (writing the log) is not timed
+        handle_until(bus, lambda: control.poll() is not None)  # exit: not timed
         _, err = control.communicate(timeout=30)
         assert control.returncode == 1, err
         assert commands[-1] - sent < 1.0  # it stopped commanding within 1 s
