@@ -295,8 +295,9 @@ def test_one_robots_process_stops_a_clock_fault_a_foreign_command_and_a_spoof(
         # 10^4 N·m from this third process: robots refuse it; control stops.
         control = run_control(hub, tmp_path / "foreign")
         wait_for_line(control, "commanding 2 arms")
-        for step in range(3):
+        for step in range(50):  # over 0.1 s: control's may outrun a few
             bus.publish("IIWA_COMMAND_arm1", encode_command("iiwa", step, [1e4] * 7, q))
+            time.sleep(0.002)
         _, err = control.communicate(timeout=30)
         assert control.returncode == 1, err
         assert "on IIWA_COMMAND_arm1 that this process did not send" in err
