@@ -24,6 +24,7 @@ test imports).
 """
 
 import argparse
+import contextlib
 import json
 import re
 import subprocess
@@ -103,8 +104,28 @@ def restore_if_killed(module: Path) -> None:
         print(f"mutation: note: restored {module} from a killed run", file=sys.stderr)
 
 
-def run_module(module: Path, tests: list[Path], timeout: float) -> dict:
-    """Runs every mutant of ``module`` against ``tests``; its record."""
+@contextlib.contextmanager
+def fork_server(folder: Path, timeout: float):
+    """A tests/mutation_server.py serving in ``folder``: its socket's path."""
+    path = folder / "server.socket"
+    server = subprocess.Popen(
+        [sys.executable, "-m", "tests.mutation_server", str(path), str(int(timeout))],
+        cwd=ROOT,
+    )
+    try:
+        while not path.exists():
+            if server.poll() is not None:
+                raise RuntimeError("the mutation fork server failed to start")
+            time.sleep(0.1)
+        yield path
+    finally:
+        server.kill()
+        server.wait()
+
+
+def run_module(module: Path, tests: list[Path], timeout: float, server: Path) -> dict:
+    """Runs every mutant of ``module`` against ``tests``, each in a fork of
+    ``server``; its record."""
     RESULTS.mkdir(exist_ok=True)
     restore_if_killed(module)
     original = (ROOT / module).read_bytes()
@@ -112,7 +133,8 @@ def run_module(module: Path, tests: list[Path], timeout: float) -> dict:
     backup.write_bytes(original)
     test_command = " ".join(
         [
-            str(Path(sys.executable)), "-m", "pytest", "-x", "-q",
+            str(Path(sys.executable)), str(ROOT / "tests/mutation_server.py"),
+            str(server), "--", "-x", "-q",
             "-p", "no:cacheprovider", "-p", "no:nbmake", "-n", "0",
             "-o", "addopts=--import-mode=importlib",
             *map(str, tests),
@@ -269,14 +291,16 @@ def main(argv=None) -> int:
         )
         return 2
     packages = defaultdict(Counter)
-    for module, tests in plan.items():
-        record = run_module(module, tests, arguments.timeout)
-        out = RESULTS / (str(module).replace("/", ".") + ".json")
-        out.write_text(json.dumps(record, indent=1) + "\n")
-        packages[module.parts[0]].update(record["outcomes"])
-        print(
-            summary_line(str(module), record["outcomes"], record["seconds"]), flush=True
-        )
+    with (
+        tempfile.TemporaryDirectory(prefix="coopdrake-mutation-") as folder,
+        fork_server(Path(folder), arguments.timeout) as server,
+    ):
+        for module, tests in plan.items():
+            record = run_module(module, tests, arguments.timeout, server)
+            out = RESULTS / (str(module).replace("/", ".") + ".json")
+            out.write_text(json.dumps(record, indent=1) + "\n")
+            packages[module.parts[0]].update(record["outcomes"])
+            print(summary_line(str(module), record["outcomes"], record["seconds"]))
     for package, outcomes in packages.items():
         print(summary_line(f"{package}/ (all modules above)", outcomes, None))
     if arguments.docs:
