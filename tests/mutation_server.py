@@ -32,9 +32,20 @@ DEFAULT_TIMEOUT_S = 300
 
 
 def run_tests(server: str, arguments: list[str]) -> int:
-    """Asks the server at ``server`` (a Unix socket) to run pytest with
-    ``arguments`` in a fork, in this process's working directory; the
-    tests' exit code."""
+    """Runs pytest with ``arguments`` in forks of the server at ``server``
+    (a Unix socket), in this process's working directory; the tests' exit
+    code. The first test file named runs alone first (a mutant's own
+    module's tests, which kill most mutants), the others only if it passes:
+    pytest would collect them all before its first test."""
+    files = [argument for argument in arguments if argument.endswith(".py")]
+    options = [argument for argument in arguments if not argument.endswith(".py")]
+    code = _run_in_fork(server, options + files[:1])
+    if code == 0 and len(files) > 1:
+        code = _run_in_fork(server, options + files[1:])
+    return code
+
+
+def _run_in_fork(server: str, arguments: list[str]) -> int:
     with socket.socket(socket.AF_UNIX) as connection:
         connection.connect(server)
         connection.sendall(json.dumps({"cwd": os.getcwd(), "args": arguments}).encode())
