@@ -752,6 +752,54 @@ def case_build(quick: bool) -> dict:
     return {"cold_ms": 1e3 * build_seconds(False), "warm_ms": 1e3 * build_seconds(True)}
 
 
+def grasp_ik(quick: bool) -> dict:
+    """Wall time (s) of one arm's grasp IK (``solve_grasp_configuration``):
+    a Panda grasp its q_nominal alone does not reach (the seeded starts
+    find it), the slowest of 20 postures perturbed by up to 0.3 rad, and a
+    grasp 0.55 m beyond reach (every start tried)."""
+    from pydrake.math import RigidTransform
+
+    from coopdrake.diagrams.cooperative_plant import (
+        make_controller_plant,
+        reach_sphere,
+        solve_grasp_configuration,
+    )
+    from coopdrake.diagrams.resolve import resolve_scenario
+    from coopdrake.diagrams.scenario import with_overrides
+    from coopdrake.experiments.settings import load_case_scenario
+
+    closer = {
+        "arms.0.X_WA.translation": [-0.02, -0.41, 0.0],
+        "X_WO.translation": [0.45, 0.0, 0.38],
+    }
+    pandas = load_case_scenario(ROOT / "examples/scenarios/beam_two_pandas.yaml")
+    scenario = resolve_scenario(with_overrides(pandas, closer))
+    controller = make_controller_plant(scenario, 0)
+    target = scenario.X_WO.GetDeterministicValue() @ RigidTransform([0, -0.4, 0])
+
+    def seconds(q_nominal, X_WT=target) -> float:
+        start = time.perf_counter()
+        try:
+            solve_grasp_configuration(controller, X_WT, q_nominal, "arm1")
+        except ValueError:
+            pass  # the unreachable grasp: its time is what counts
+        return time.perf_counter() - start
+
+    shipped = np.array(scenario.arms[0].q_nominal)
+    generator = np.random.default_rng(20261222)
+    perturbed = [
+        seconds(shipped + generator.uniform(-0.3, 0.3, shipped.size))
+        for _ in range(5 if quick else 20)
+    ]
+    center, radius = reach_sphere(controller.plant, controller.tool_frame)
+    beyond = RigidTransform(center + (radius + 0.55) * np.array([0.8, -0.6, 0.0]))
+    return {
+        "restarted_s": seconds([0.0, -0.4, 0.0, -2.2, 0.0, 1.9, 0.8]),
+        "perturbed_max_s": max(perturbed),
+        "unreachable_s": seconds(shipped, beyond),
+    }
+
+
 def lcm_cycle(quick: bool) -> dict:
     """The control process's cycle (status received -> commands sent) with
     the simulated robots in the same process on ``memq://``, stepped in
@@ -863,6 +911,7 @@ TARGETS = (
     ("full stack wall ratio <= 1.9 (dynamic)", "wall_ratio_dynamic", 1.9),
     ("warm per-case build <= 60 ms", "warm_build_ms", 60.0),
     ("LCM control cycle P99 <= 1 ms (in-process)", "lcm_cycle_p99", 1.0),
+    ("grasp IK <= 1 s per arm (unreachable: every start)", "grasp_ik", 1.0),
 )
 
 
@@ -883,6 +932,7 @@ def check_targets(results: dict) -> list[dict]:
         "wall_ratio_dynamic": results["full_stack"]["wall_ratio_dynamic"],
         "warm_build_ms": results["case_build"]["warm_ms"],
         "lcm_cycle_p99": results["lcm_cycle"]["p99_ms"],
+        "grasp_ik": max(results["grasp_ik"].values()),
     }
     checks = []
     for text, key, bound in TARGETS:
@@ -897,6 +947,7 @@ def check_targets(results: dict) -> list[dict]:
             "wall_ratio_dynamic",
             "warm_build_ms",
             "lcm_cycle_p99",
+            "grasp_ik",
         ):
             met = value <= bound
         else:
@@ -963,6 +1014,13 @@ def _speed_lines(results: dict) -> list[str]:
         f" {study['sim_seconds_per_case']:g} s from a cold start: 1 worker"
         f" {study['one_worker_sim_per_wall']:.2f}, 2 workers"
         f" {study['two_workers_sim_per_wall']:.2f} simulated s per wall s."
+    )
+    ik = results["grasp_ik"]
+    lines.append(
+        f"Grasp IK, one Panda: {ik['restarted_s']:.2f} s where q_nominal alone"
+        f" stops short, at most {ik['perturbed_max_s']:.2f} s over perturbed"
+        f" postures, {ik['unreachable_s']:.2f} s for a grasp beyond reach (every"
+        " start tried)."
     )
     sweep = results["sweep"]
     lines.append(
@@ -1104,6 +1162,7 @@ def _run(quick: bool, *, profile: bool, mode: str | None) -> dict:
     results["sweep"] = sweep_throughput(quick)
     results["squeeze"] = squeeze_case(quick)
     results["case_build"] = case_build(quick)
+    results["grasp_ik"] = grasp_ik(quick)
     results["study"] = study_throughput(quick)
     results["lcm_cycle"] = lcm_cycle(quick)
     results["roundoff_sensitivity"] = roundoff_sensitivity(quick)

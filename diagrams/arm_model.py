@@ -19,9 +19,13 @@ from pathlib import Path
 
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint, RevoluteJoint
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    PrismaticJoint,
+    RevoluteJoint,
+)
 
-from coopdrake.diagrams.model_files import add_model
+from coopdrake.diagrams.ros_description import add_description
 
 #: How many names an error message lists as examples.
 NAMES_SHOWN = 6
@@ -114,15 +118,16 @@ def add_arm(plant, parser, arm, X_WA: RigidTransform, *, where: str, rename: boo
         ValueError: one line naming the arm's field, the model and a few of
             the names it has, or the missing actuators.
     """
-    instance = add_model(parser, arm.model)
+    instance, world_joint = _add_description(parser, arm, where)
     model_name = plant.GetModelInstanceName(instance)
     if rename:
         plant.RenameModelInstance(instance, arm.name)
     namer = _Namer(plant, instance, where, model_name)
     for joint_name in arm.weld_joints:
         weld_at_default(plant, namer.joint("weld_joints", joint_name))
+    base = namer.frame("base_frame", arm.base_frame)
     plant.WeldFrames(
-        plant.world_frame(), namer.frame("base_frame", arm.base_frame), X_WA
+        plant.world_frame(), base, _base_pose(X_WA, world_joint, arm, where)
     )
     _check_or_add_actuators(
         plant, parser.package_map(), instance, arm, where, model_name
@@ -142,11 +147,43 @@ def add_arm(plant, parser, arm, X_WA: RigidTransform, *, where: str, rename: boo
     return ArmModel(instance, tool, sensor, bodies, contact)
 
 
+def _add_description(parser, arm, where: str):
+    """The arm's model added as it ships (``ros_description``); (its
+    instance, the world joint left out or None). A point-contact arm keeps
+    the collision geometry of the bodies that may touch the object."""
+    keep = None
+    if arm.object_contact_bodies is not None:
+        keep = [*arm.object_contact_bodies, arm.tool_frame]
+    try:
+        return add_description(parser, arm.model, keep_collision_of=keep)
+    except ValueError as error:
+        raise ValueError(f"{where}.model: {arm.model}: {error}") from error
+
+
+def _base_pose(X_WA: RigidTransform, world_joint, arm, where: str) -> RigidTransform:
+    """X_WB of the base frame: X_WA, or X_WA X_JB when the description's
+    ``world`` link and joint were left out (X_WA places that world)."""
+    if world_joint is None:
+        return X_WA
+    if arm.base_frame != world_joint.base_link:
+        raise ValueError(
+            f"{where}.base_frame must be {world_joint.base_link!r}, the"
+            f" link that {arm.model}'s {world_joint.name!r} fixes to its world"
+            f" (X_WA places that world), got {arm.base_frame!r}"
+        )
+    return X_WA @ world_joint.X_JB
+
+
 def weld_at_default(plant, joint) -> None:
     """Replaces ``joint`` by a weld at its default position (first removing
-    the constraints that couple joints, which RemoveJoint refuses)."""
+    the constraints that couple joints and the joint's actuators, which
+    RemoveJoint refuses)."""
     for constraint in plant.GetConstraintIds():
         plant.RemoveConstraint(constraint)
+    for index in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(index)
+        if actuator.joint().index() == joint.index():
+            plant.RemoveJointActuator(actuator)
     parent, child = joint.frame_on_parent(), joint.frame_on_child()
     X_PC = _default_pose(joint)
     plant.RemoveJoint(joint)

@@ -23,6 +23,7 @@ wrenches (force; torque), stacks (f_1, t_1, ..., f_N, t_N).
 
 from dataclasses import dataclass, field
 
+import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
@@ -40,7 +41,11 @@ from coopdrake.diagrams.allocation import (
     scripted_limit_profile_args,
 )
 from coopdrake.diagrams.cooperative_plant import ObjectModel
-from coopdrake.diagrams.errors import BelievedModel, believed_model
+from coopdrake.diagrams.errors import (
+    BelievedModel,
+    believed_joint_damping,
+    believed_model,
+)
 from coopdrake.diagrams.scenario import Scenario, ScriptedLimits
 from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.stack import ArmControl, add_arm_controller, add_object_motion
@@ -207,6 +212,9 @@ def _add_arm_controllers(builder, scenario, believed, postures, wiring, outputs)
             scenario.impedance.stiffness,
             scenario.impedance.damping,
             postures[index],
+            believed_joint_damping(
+                scenario, index, believed.controller_arms[index].plant
+            ),
         )
         controller, ports = add_arm_controller(
             builder,
@@ -261,7 +269,7 @@ def _add_allocation(builder, scenario, believed, sources, monitored_limits):
     the arms' states (``sources``), with the wrench limits it takes, and the
     ``arm_wrench_split`` of its output; (allocator, split, ports to log)."""
     wrench, states = sources
-    arms = ([arm.name for arm in scenario.arms], states)
+    arms = (scenario.arms, states)
     limits = getattr(scenario.allocation, "limits", None)
     allocator, logged = add_strategy(
         builder,
@@ -309,12 +317,21 @@ def _add_internal_wrench_monitor(builder, p_OGs_O, count: int, outputs: dict):
     return measured_wrenches
 
 
+def rated_force(arm, controller_plant) -> float | None:
+    """The arm's rated payload as a force, ``payload_kg`` |g| (N, g of
+    ``controller_plant``), or None when it has no rating."""
+    if arm.payload_kg is None:
+        return None
+    gravity = np.linalg.norm(controller_plant.gravity_field().gravity_vector())
+    return arm.payload_kg * float(gravity)
+
+
 def _add_wrench_limits(builder, limits, arms, believed):
     """The 6N wrench limits of ``limits`` (a LimitsConfig): scripted, or each
     arm's PayloadLimits (from the believed controller plant and grasp
-    orientation, at the arm's state; ``arms``: their names and state
-    ports)."""
-    names, states = arms
+    orientation, at the arm's state, the force capped at each arm's
+    ``payload_kg``; ``arms``: their ArmConfigs and state ports)."""
+    configs, states = arms
     if isinstance(limits, ScriptedLimits):
         source = builder.AddNamedSystem(
             signals.WRENCH_LIMITS,
@@ -326,11 +343,12 @@ def _add_wrench_limits(builder, limits, arms, believed):
         zip(states, believed.controller_arms, strict=True)
     ):
         payload_limits = builder.AddNamedSystem(
-            f"{names[index]}.payload_limits",
+            f"{configs[index].name}.payload_limits",
             PayloadLimits(
                 controller.plant,
                 controller.tool_frame,
                 RotationMatrix(believed.X_OGs[index].rotation()),
+                max_force=rated_force(configs[index], controller.plant),
             ),
         )
         builder.Connect(state, payload_limits.get_input_port_arm_state())

@@ -47,9 +47,13 @@ from coopdrake.diagrams.scenario import (
     require_resolved,
 )
 from coopdrake.models import configure_parser
+from coopdrake.systems.controller_plant import joint_names
 from coopdrake.systems.grasp_wrench_sensor import GraspWrenchSensor
 from coopdrake.systems.wrench_convention import rotated_to_drake_order
 
+#: The fewest joints an arm may have: 6 place a tool in position and
+#: orientation (with exactly 6 there is no null space, nor posture term).
+MIN_ARM_JOINTS = 6
 #: An initial configuration must meet each grasp to this (m and rad).
 GRASP_TOLERANCE = 1e-6
 #: Two grasp frames closer than this (m) would put two tools in one place.
@@ -74,6 +78,11 @@ class ArmHandles:
     @property
     def num_joints(self) -> int:
         return self.controller_plant.num_positions()
+
+    @property
+    def joint_names(self) -> list[str]:
+        """The model's joint names, in the arm's state order."""
+        return joint_names(self.controller_plant)
 
 
 @dataclass(frozen=True)
@@ -185,6 +194,12 @@ def _check_arm_model(arm_yaml: str, packages: tuple, index: int) -> None:
     scenario = Scenario(arms=[arm] * (index + 1), package_paths=list(packages))
     plant = make_controller_plant(scenario, index).plant
     where = arm_path(arm.name)
+    if plant.num_positions() < MIN_ARM_JOINTS:
+        raise ValueError(
+            f"{where}.model: {arm.model} has {plant.num_positions()} moving joints"
+            f" once welded (weld_joints); an arm needs at least {MIN_ARM_JOINTS}"
+            " to place its tool in 6 dimensions"
+        )
     if len(arm.q_nominal) != plant.num_positions():
         raise ValueError(
             f"{where}.q_nominal must have {plant.num_positions()} entries (one per"
@@ -252,24 +267,88 @@ def solve_grasp_configuration(controller: ControllerArm, X_WT_target, q_nominal,
     Inverse kinematics (SNOPT) with the grasp as an exact constraint and a
     posture cost toward q_nominal, then Newton steps projected onto the joint
     limits. The grasp counts as reached when that configuration meets it to
-    GRASP_TOLERANCE.
+    GRASP_TOLERANCE. SNOPT starts from q_nominal first, then from
+    IK_RESTARTS seeded samples within the joint limits, in order, and the
+    first start that reaches the grasp is kept (a local minimum of one start
+    is not the arm's reach).
 
     Returns:
         (q, position error in m, orientation error in rad).
 
     Raises:
-        ValueError: when the grasp is unreachable: names the arm, whether the
-            solver failed, by how much the best configuration misses, and
-            the joints it pins at their limits.
+        ValueError: when no start reaches the grasp: names the arm, the best
+            miss over all starts (and the joints it pins at their limits),
+            and, when the grasp lies beyond the arm's reach sphere, both
+            distances.
     """
-    controller_plant, tool = controller.plant, controller.tool_frame
+    controller_plant = controller.plant
     q_nominal = np.asarray(q_nominal, dtype=float)
     if q_nominal.shape != (controller_plant.num_positions(),):
         raise ValueError(
             f"{name}.q_nominal must have {controller_plant.num_positions()} entries,"
             f" got {q_nominal.size}"
         )
-    result, q = _grasp_ik(controller_plant, tool, X_WT_target, q_nominal)
+    best = None
+    for start in ik_starts(controller_plant, q_nominal):
+        attempt = _grasp_attempt(controller, X_WT_target, q_nominal, start)
+        if attempt.reached:
+            return attempt.q, attempt.position_error, attempt.angle_error
+        if best is None or attempt.miss < best.miss:
+            best = attempt
+    lower = controller_plant.GetPositionLowerLimits()
+    upper = controller_plant.GetPositionUpperLimits()
+    raise ValueError(
+        f"{name} cannot reach its grasp within its joint limits from"
+        f" {IK_RESTARTS + 1} starts{_reach_note(controller, X_WT_target)}: the"
+        f" best configuration misses it by {best.position_error:.3g} m and"
+        f" {best.angle_error:.3g} rad{best.solver_note}"
+        f"{_joints_at_limits(best.q, lower, upper)}"
+    )
+
+
+#: Seeded starts the grasp IK tries after q_nominal.
+IK_RESTARTS = 8
+#: The seed of those starts (the same starts in every run).
+IK_SEED = 0
+
+
+def ik_starts(controller_plant, q_nominal: np.ndarray):
+    """q_nominal, then IK_RESTARTS samples uniform within the joint limits
+    (within +-pi where a limit is infinite), from IK_SEED."""
+    yield q_nominal
+    lower = np.maximum(controller_plant.GetPositionLowerLimits(), -np.pi)
+    upper = np.minimum(controller_plant.GetPositionUpperLimits(), np.pi)
+    generator = np.random.default_rng(IK_SEED)
+    for _ in range(IK_RESTARTS):
+        yield generator.uniform(lower, upper)
+
+
+@dataclass(frozen=True)
+class _GraspAttempt:
+    """One IK start's polished configuration and how far it misses."""
+
+    q: np.ndarray
+    position_error: float
+    angle_error: float
+    solver_note: str
+
+    @property
+    def reached(self) -> bool:
+        return max(self.position_error, self.angle_error) <= GRASP_TOLERANCE
+
+    @property
+    def miss(self) -> float:
+        """Position error (m) plus angle error (rad) times 0.1 m: a miss
+        comparable across starts."""
+        return self.position_error + 0.1 * self.angle_error
+
+
+def _grasp_attempt(controller, X_WT_target, q_nominal, start) -> _GraspAttempt:
+    """SNOPT from ``start``, then the polish; the polished configuration
+    is what counts (within the limits by construction): SNOPT's status only
+    explains a miss (it may also stop short of certifying a good answer)."""
+    controller_plant, tool = controller.plant, controller.tool_frame
+    result, q = _grasp_ik(controller_plant, tool, X_WT_target, q_nominal, start)
     lower = controller_plant.GetPositionLowerLimits()
     upper = controller_plant.GetPositionUpperLimits()
     q_solution = _polish_grasp(controller_plant, tool, X_WT_target, q, lower, upper)
@@ -282,24 +361,49 @@ def solve_grasp_configuration(controller: ControllerArm, X_WT_target, q_nominal,
     angle_error = float(
         X_WT.rotation().InvertAndCompose(X_WT_target.rotation()).ToAngleAxis().angle()
     )
-    # The polished configuration is what counts: within the limits by
-    # construction, it either meets the grasp or not. SNOPT's status only
-    # explains a miss (it may also stop short of certifying a good answer).
-    if position_error <= GRASP_TOLERANCE and angle_error <= GRASP_TOLERANCE:
-        return q_solution, position_error, angle_error
     solver_note = (
         "" if result.is_success() else f" (SNOPT: {result.get_solution_result()})"
     )
-    raise ValueError(
-        f"{name} cannot reach its grasp within its joint limits{solver_note}: the"
-        f" best configuration misses it by {position_error:.3g} m and"
-        f" {angle_error:.3g} rad{_joints_at_limits(q_solution, lower, upper)}"
+    return _GraspAttempt(q_solution, position_error, angle_error, solver_note)
+
+
+def reach_sphere(controller_plant, tool_frame) -> tuple[np.ndarray, float]:
+    """The arm's reach sphere in W: the center p_WS (m), the origin of its
+    first moving joint, and a radius (m) no configuration exceeds, the sum
+    of the distances between consecutive joint origins, and from the last
+    to the tool frame (at the default configuration: each is fixed)."""
+    context = controller_plant.CreateDefaultContext()
+    joints = [
+        controller_plant.get_joint(index)
+        for index in controller_plant.GetJointIndices()
+        if controller_plant.get_joint(index).num_velocities() > 0
+    ]
+    points = [
+        joint.frame_on_child().CalcPoseInWorld(context).translation()
+        for joint in joints
+    ]
+    points.append(tool_frame.CalcPoseInWorld(context).translation())
+    radius = sum(float(np.linalg.norm(b - a)) for a, b in itertools.pairwise(points))
+    return points[0], radius
+
+
+def _reach_note(controller, X_WT_target) -> str:
+    """ " (the grasp is 1.2 m from its shoulder, beyond its reach of 0.9 m)",
+    or "" within reach."""
+    center, radius = reach_sphere(controller.plant, controller.tool_frame)
+    distance = float(np.linalg.norm(X_WT_target.translation() - center))
+    if distance <= radius:
+        return ""
+    return (
+        f" (the grasp is {distance:.3g} m from its first joint, beyond its reach"
+        f" of {radius:.3g} m)"
     )
 
 
-def _grasp_ik(controller_plant, tool, X_WT_target, q_nominal):
-    """SNOPT on the grasp as an exact constraint with a posture cost toward
-    q_nominal, within the joint limits; (its result, its q)."""
+def _grasp_ik(controller_plant, tool, X_WT_target, q_nominal, start):
+    """SNOPT from ``start`` on the grasp as an exact constraint with a
+    posture cost toward q_nominal, within the joint limits; (its result,
+    its q)."""
     world = controller_plant.world_frame()
     ik = InverseKinematics(controller_plant, with_joint_limits=True)
     q = ik.q()
@@ -310,7 +414,7 @@ def _grasp_ik(controller_plant, tool, X_WT_target, q_nominal):
     )
     prog = ik.get_mutable_prog()
     prog.AddQuadraticErrorCost(np.eye(q_nominal.size), q_nominal, q)
-    prog.SetInitialGuess(q, q_nominal)
+    prog.SetInitialGuess(q, start)
     solver = SnoptSolver()
     options = SolverOptions()
     options.SetOption(solver.solver_id(), "Major feasibility tolerance", 1e-12)

@@ -110,7 +110,7 @@ def control_graph(control: ControlDiagram):
 
 def welded_signal_columns(arms, logs) -> dict[str, list[str]]:
     """Column names, with units and frames, of the welded-grasp signals in
-    ``logs`` (``arms``: each with a ``name`` and ``num_joints``)."""
+    ``logs`` (``arms``: each with a ``name`` and ``joint_names``)."""
     names = [arm.name for arm in arms]
 
     def stacked(what: str, unit: str | None = None) -> list[str]:

@@ -26,6 +26,7 @@ from coopdrake.diagrams.cooperative_plant import (
     make_controller_plant,
 )
 from coopdrake.diagrams.scenario import ArmErrorsConfig, Scenario
+from coopdrake.systems.controller_plant import joint_damping
 from coopdrake.systems.wrench_sensor_model import WrenchSensorModel
 
 
@@ -103,6 +104,17 @@ def believed_model(
         object_mass=true_object.mass * scale,
         I_OO_O=true_object.I_OO_O * scale,
     )
+
+
+def believed_joint_damping(scenario: Scenario, index: int, controller_plant):
+    """D_j (n,), N·m·s/rad, that arm ``index``'s controller compensates: its
+    believed model's joint damping scaled by 1 + ``joint_damping`` error;
+    None when ``impedance.compensate_joint_damping`` is off or it is zero."""
+    if not scenario.impedance.compensate_joint_damping:
+        return None
+    damping = joint_damping(controller_plant)
+    damping *= 1.0 + arm_errors(scenario)[index].joint_damping
+    return damping if damping.any() else None
 
 
 def has_sensor_errors(error: ArmErrorsConfig) -> bool:

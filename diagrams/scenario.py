@@ -69,6 +69,9 @@ class ArmConfig:
     # Bodies that may touch the object (None: none for a welded grasp, the
     # fingertip's body for a point contact).
     object_contact_bodies: list[str] | None = None
+    # The vendor's rated payload (kg): the configuration limits credit no
+    # force component above payload_kg |g|. None: no rating.
+    payload_kg: float | None = None
     # Joint angles (rad) the initial-configuration IK stays close to.
     q_nominal: list[float] = field(default_factory=lambda: [0.0] * 7)
     # Name of the grasp frame on the object model that the tool is welded to.
@@ -123,6 +126,9 @@ class ImpedanceConfig:
     # Null-space posture stiffness (N·m/rad) and damping (N·m·s/rad).
     nullspace_stiffness: float = 10.0
     nullspace_damping: float = 2.0
+    # Compensate each joint's viscous damping as the arm's description gives
+    # it (URDF <dynamics damping>, SDF <damping>), as gravity is: tau += D v.
+    compensate_joint_damping: bool = True
 
 
 @dataclass
@@ -302,6 +308,9 @@ class ArmErrorsConfig:
     sensor_bias: list[float] = field(default_factory=lambda: [0.0] * 6)
     sensor_noise: list[float] = field(default_factory=lambda: [0.0] * 6)
     sensor_cutoff_hz: float = 0.0
+    # Fractional error of the believed joint damping (0.2: 20 % more than
+    # the description's; -1: none believed).
+    joint_damping: float = 0.0
 
 
 @dataclass

@@ -274,6 +274,11 @@ def _validate_arm(arm: ArmConfig, where: str) -> None:
     for name in ("base_frame", "tool_frame", "wrench_sensor_joint", "grasp_frame"):
         _require(bool(getattr(arm, name)), f"{where}.{name} must name a frame or joint")
     _validate_pose(arm.X_WA, f"{where}.X_WA")
+    _require(
+        arm.payload_kg is None
+        or (math.isfinite(arm.payload_kg) and arm.payload_kg > 0),
+        f"{where}.payload_kg must be finite and > 0 kg, got {arm.payload_kg}",
+    )
     _validate_pose(arm.X_FT, f"{where}.X_FT")
     _require(
         all(math.isfinite(value) for value in arm.q_nominal),
@@ -341,6 +346,11 @@ def _validate_errors(errors: ErrorsConfig, names: list[str]) -> None:
             math.isfinite(arm.sensor_cutoff_hz) and arm.sensor_cutoff_hz >= 0.0,
             f"{where}.sensor_cutoff_hz must be finite and >= 0 Hz, got"
             f" {arm.sensor_cutoff_hz}",
+        )
+        _require(
+            math.isfinite(arm.joint_damping) and arm.joint_damping >= -1.0,
+            f"{where}.joint_damping must be finite and >= -1 (a fraction of the"
+            f" model's damping), got {arm.joint_damping}",
         )
 
 

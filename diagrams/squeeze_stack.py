@@ -34,6 +34,7 @@ from coopdrake.diagrams.cooperative_plant import (
     CooperativePlant,
     build_cooperative_plant,
 )
+from coopdrake.diagrams.errors import believed_joint_damping
 from coopdrake.diagrams.scenario import Scenario, require_resolved
 from coopdrake.diagrams.stack import (
     XYZ,
@@ -268,6 +269,7 @@ def _add_fingertip_controllers(builder, scenario, cooperative, trajectory, hando
             ),
             np.diag(scenario.impedance.damping),
             arm.q0,
+            believed_joint_damping(scenario, index, arm.controller_plant),
         )
         _, ports = add_arm_controller(
             builder,

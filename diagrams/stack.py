@@ -29,6 +29,7 @@ from coopdrake.diagrams.errors import has_sensor_noise
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.visualization import add_recording_visualizer
+from coopdrake.systems.controller_plant import joint_names
 from coopdrake.systems.impedance_controller import (
     CartesianGains,
     CartesianImpedanceController,
@@ -146,7 +147,9 @@ class ArmControl:
     believed base, with its tool frame; ``R_OT``: its tool's believed
     orientation in O; ``stiffness`` and ``damping``: (6,) diagonals or
     (6, 6), (translation; rotation) in W (N/m, N·m/rad; N·s/m, N·m·s/rad);
-    ``posture``: its nominal posture q_n (rad), the grasp configuration.
+    ``posture``: its nominal posture q_n (rad), the grasp configuration;
+    ``joint_damping``: the joint damping D_j (n,) its law compensates
+    (N·m·s/rad; ``errors.believed_joint_damping``), or None.
     """
 
     name: str
@@ -155,10 +158,16 @@ class ArmControl:
     stiffness: object
     damping: object
     posture: np.ndarray
+    joint_damping: np.ndarray | None = None
 
     @property
     def num_joints(self) -> int:
         return self.controller.plant.num_positions()
+
+    @property
+    def joint_names(self) -> list[str]:
+        """The model's joint names, in the arm's state order."""
+        return joint_names(self.controller.plant)
 
 
 def add_arm_controller(
@@ -196,6 +205,7 @@ def add_arm_controller(
             gains,
             q_nominal=control.posture,
             R_OT=control.R_OT,
+            joint_damping=control.joint_damping,
         ),
     )
     torques = controller.get_output_port_joint_torques()
@@ -271,21 +281,21 @@ def object_columns() -> dict[str, list[str]]:
 
 def arm_columns(arms, wrench_where: str) -> dict:
     """Each arm's ``state``, ``desired_wrench`` (at ``wrench_where``),
-    ``joint_torques`` and ``torque_saturated`` columns (``arms``: each with
-    a ``name`` and ``num_joints``)."""
+    ``joint_torques`` and ``torque_saturated`` columns, named by the model's
+    joints (``arms``: each with a ``name`` and ``joint_names``)."""
     columns = {}
     for arm in arms:
-        joints = range(1, arm.num_joints + 1)
+        joints = arm.joint_names
         columns[per_arm(arm.name, signals.ARM_STATE)] = [
-            f"q{j} (rad)" for j in joints
-        ] + [f"v{j} (rad/s)" for j in joints]
+            f"q {j} (rad)" for j in joints
+        ] + [f"v {j} (rad/s)" for j in joints]
         columns[per_arm(arm.name, signals.DESIRED_WRENCH)] = wrench_columns(
             "", wrench_where
         )
         columns[per_arm(arm.name, signals.JOINT_TORQUES)] = [
-            f"tau{j} (N·m)" for j in joints
+            f"tau {j} (N·m)" for j in joints
         ]
         columns[per_arm(arm.name, signals.TORQUE_SATURATED)] = [
-            f"clipped{j} (0/1)" for j in joints
+            f"clipped {j} (0/1)" for j in joints
         ]
     return columns

@@ -191,13 +191,21 @@ def f_z_shares(log: dict, samples) -> np.ndarray:
     return f_z / np.where(np.abs(total) > 1e-9, total, np.nan)
 
 
+#: A weakening arm's f_z limit counts as falling between two samples when it
+#: drops by more than this fraction of itself (of 1 N when smaller). An arm
+#: settling after a carry drifts its configuration limits by up to 5e-5 a
+#: 10 ms sample, and every arm's limit drifts alike: the allocation's
+#: equilibrium then moves with all of them, so its share may rise by 1e-6.
+FALL_PER_SAMPLE = 1e-4
+
+
 def share_rise_while_weakening(log: dict, index: int, stepped) -> float:
     """Largest rise of arm ``index``'s share of the allocated f_z
     (``f_z_shares``) between consecutive samples over which its f_z limit
-    falls (beyond round-off); 0 when it never rises there."""
+    falls (by more than FALL_PER_SAMPLE); 0 when it never rises there."""
     share = f_z_shares(log, stepped)[:, index]
-    limit = log[signals.WRENCH_LIMITS][stepped][:, 6 * index + 2 : 6 * index + 3]
-    falling = (np.diff(limit[:, 0]) < 0.0) & ~_unchanged(limit)
+    limit = log[signals.WRENCH_LIMITS][stepped][:, 6 * index + 2]
+    falling = np.diff(limit) < -FALL_PER_SAMPLE * np.maximum(1.0, limit[1:])
     return float(np.diff(share)[falling].max(initial=0.0))
 
 

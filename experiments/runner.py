@@ -26,6 +26,7 @@ import numpy as np
 
 from coopdrake.diagrams import signals
 from coopdrake.diagrams.graphviz import export_control_graph, export_graph
+from coopdrake.diagrams.ros_description import PARSER_WARNINGS
 from coopdrake.diagrams.scenario import Scenario, scenario_to_yaml
 from coopdrake.diagrams.stack import Stack, logged_signals, make_simulator
 from coopdrake.diagrams.visualization import (
@@ -135,7 +136,19 @@ def summarize(kind: CaseKind, stack, log: dict, *, name: str, wall_seconds: floa
         **fields,
         "real_time_factor": scenario.duration / wall_seconds,
         "wall_seconds": wall_seconds,
+        "q0": initial_configurations(stack),
         "scenario": scenario_to_yaml(scenario),
+    }
+
+
+def initial_configurations(stack) -> dict:
+    """Each arm's solved grasp configuration q0 (rad), by the model's joint
+    names: {arm: {joint: q}}; {} for a stack without the plant."""
+    if stack.cooperative is None:
+        return {}
+    return {
+        arm.name: dict(zip(arm.joint_names, map(float, arm.q0), strict=True))
+        for arm in stack.cooperative.arms
     }
 
 
@@ -220,6 +233,8 @@ def _write_case(stack, result, out_dir: Path, meshcat, *, first: bool, plots: bo
 def _save_summary(summary: dict, out_dir: Path, **changes) -> None:
     """Updates the run summary, recomputes ``passed`` and writes it."""
     summary.update(changes)
+    # Every model file this process parsed, and Drake's warnings on it.
+    summary["parser_warnings"] = dict(PARSER_WARNINGS)
     summary["passed"] = summary["complete"] and all(
         case["passed"] for case in summary["cases"]
     )

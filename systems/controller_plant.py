@@ -21,6 +21,30 @@ def check_controller_plant(plant, name: str = "controller_plant") -> np.ndarray:
     return effort_limits
 
 
+def joint_names(plant) -> list[str]:
+    """The name of the joint of each generalized velocity, in the plant's
+    velocity order (a joint with several is named once per velocity)."""
+    names = [""] * plant.num_velocities()
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        start = joint.velocity_start()
+        for offset in range(joint.num_velocities()):
+            names[start + offset] = joint.name()
+    return names
+
+
+def joint_damping(plant) -> np.ndarray:
+    """Each generalized velocity's viscous joint damping (N·m·s/rad, or
+    N·s/m for a prismatic joint) from the model's joints, as the plant
+    applies it: the passive torque is -D v."""
+    damping = np.zeros(plant.num_velocities())
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        start, count = joint.velocity_start(), joint.num_velocities()
+        damping[start : start + count] = joint.default_damping_vector()
+    return damping
+
+
 def declare_plant_context_cache(system, plant, arm_state_port, rows=None, name=""):
     """A cache entry holding a Context of ``plant`` at the arm state (q; v):
     all of ``arm_state_port``, or its ``rows`` (a slice) when it stacks

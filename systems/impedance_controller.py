@@ -10,11 +10,14 @@ Notation:
     through ``systems.wrench_convention``.
 
 Control law (per arm):
-    tau = -tau_g(q) + J^T (F_W + K e + D e_dot) + N^T (K_n (q_n - q) - D_n v),
+    tau = -tau_g(q) + D_j v + J^T (F_W + K e + D e_dot)
+          + N^T (K_n (q_n - q) - D_n v),
 with F_W the desired wrench rotated from O into W, e = (p_d - p; angle-axis
 of R_d R^T) and e_dot = V_d - J v in W, N^T = I - J^T (J J^T)^-1 J the
-null-space projector of the task, q_n the nominal posture; the result is
-clipped to the model's effort limits.
+null-space projector of the task, q_n the nominal posture, and D_j the
+joints' viscous damping that the model believes the arm has (compensated,
+as gravity is; none by default); the result is clipped to the model's
+effort limits. With exactly 6 joints N^T is zero: no posture term.
 """
 
 from dataclasses import dataclass
@@ -107,12 +110,14 @@ class ImpedanceTask:
     """The Cartesian task at one instant, in W and Drake's order: ``J``
     (6, n) is J_V_WT_W; ``tau_g`` (n,) the gravity generalized forces (N·m);
     ``error`` = (angle-axis of R_d R^T; p_d - p) (rad, m) and
-    ``error_rate`` = (w_d - w; v_d - v) (rad/s, m/s)."""
+    ``error_rate`` = (w_d - w; v_d - v) (rad/s, m/s); ``tau_damping`` (n,)
+    the joint damping torques D_j v to compensate (N·m), or None."""
 
     J: np.ndarray
     tau_g: np.ndarray
     error: np.ndarray
     error_rate: np.ndarray
+    tau_damping: np.ndarray | None = None
 
 
 @dataclass(slots=True)
@@ -140,7 +145,10 @@ def impedance_torques(
     wrench += _apply_gain(gains.D, task.error_rate)
     torque = gains.K_null * (posture.q_nominal - posture.q) - gains.D_null * posture.v
     wrench -= _solve_spd(J @ J.T, J @ torque)
-    return J.T @ wrench + torque - task.tau_g
+    tau = J.T @ wrench + torque - task.tau_g
+    if task.tau_damping is not None:
+        tau += task.tau_damping
+    return tau
 
 
 @dataclass
@@ -196,9 +204,21 @@ class CartesianImpedanceController(LeafSystem):
             the scenario's ``ImpedanceConfig``).
         q_nominal: posture q_n (n,), rad (the parameter's default).
         R_OT: tool orientation in O while grasped (None: identity).
+        joint_damping: D_j (n,), N·m·s/rad, the viscous joint damping the
+            law compensates (``controller_plant.joint_damping`` of the
+            believed model); None or zeros: none.
     """
 
-    def __init__(self, controller_plant, tool_frame, gains, *, q_nominal, R_OT=None):
+    def __init__(
+        self,
+        controller_plant,
+        tool_frame,
+        gains,
+        *,
+        q_nominal,
+        R_OT=None,
+        joint_damping=None,
+    ):
         super().__init__()
         self._effort_limit = check_controller_plant(controller_plant)
         self._lower_effort_limit = -self._effort_limit
@@ -212,6 +232,12 @@ class CartesianImpedanceController(LeafSystem):
         self._world = controller_plant.world_frame()
         self._zeros = np.zeros(3)
         self._no_wrench = np.zeros(6)
+        self._joint_damping = None
+        if joint_damping is not None:
+            damping = as_vector(joint_damping, self._joints, "joint_damping")
+            if not (damping >= 0.0).all():
+                raise ValueError(f"joint_damping must be >= 0 N·m·s/rad, got {damping}")
+            self._joint_damping = damping if damping.any() else None
         self._posture = self.DeclareNumericParameter(
             BasicVector(as_vector(q_nominal, self._joints, "q_nominal"))
         )
@@ -325,11 +351,12 @@ class CartesianImpedanceController(LeafSystem):
         error[3:] = X_WT_desired[:3, 3] - X_WT[:3, 3]
         error_rate = self._desired_velocity.Eval(context) - J @ v
         posture = context.get_numeric_parameter(self._posture).value()
+        damping = self._joint_damping
         value.set_value(
             _LawInputs(
                 ImpedanceTask(
                     J, plant.CalcGravityGeneralizedForces(plant_context), error,
-                    error_rate,
+                    error_rate, None if damping is None else damping * v,
                 ),
                 Posture(q, v, posture),
                 # O's orientation in W: the desired wrench's frame.

@@ -16,8 +16,10 @@ drives every joint exactly to its limit, and its components can be near zero
 on an axis the arm carries easily. This module uses the per-axis rule of
 errata item 4 for every J: hbar_k = min_j tau_max_j / |(J^T)_{j,k}|, the
 largest magnitude of wrench component k alone that keeps every joint within
-its limit (infinite where no joint resists the axis). ``eq14_capacity`` keeps
-the printed formula for comparison.
+its limit (infinite where no joint resists the axis). The effort a joint has
+for the payload is what its own arm's weight leaves: tau_max_j - |tau_g_j(q)|
+(errata item 4), so hbar_k = min_j (tau_max_j - |tau_g_j|) / |(J^T)_{j,k}|.
+``eq14_capacity`` keeps the printed formula for comparison.
 """
 
 import numpy as np
@@ -51,24 +53,45 @@ def _checked(J, tau_max) -> tuple[np.ndarray, np.ndarray]:
     return J, tau_max
 
 
-def payload_capacity(J, tau_max) -> np.ndarray:
+def payload_capacity(J, tau_max, tau_g=None) -> np.ndarray:
     """Per-axis wrench capacity hbar (6,): errata item 4's rule.
 
-    hbar_k = min_j tau_max_j / |J_{k,j}|, the largest |h_k| of a wrench along
-    axis k alone with |J^T h| <= tau_max; +inf where column k of J^T is zero.
+    hbar_k = min_j (tau_max_j - |tau_g_j|) / |J_{k,j}|, the largest |h_k| of
+    a wrench along axis k alone, of either sign, with |J^T h - tau_g| <=
+    tau_max; +inf where column k of J^T is zero, 0 where a joint that
+    resists axis k has no effort left after gravity.
 
     Args:
         J: (6, n) tool Jacobian, rows (translational; rotational), m/rad and 1.
         tau_max: (n,) joint effort limits > 0, N·m.
+        tau_g: (n,) the arm's gravity generalized forces at its
+            configuration, N·m (None: zeros, the whole effort for the payload).
     """
-    return _per_axis_capacity(*_checked(J, tau_max))
+    J, tau_max = _checked(J, tau_max)
+    if tau_g is not None:
+        tau_g = as_float_array(tau_g, "tau_g")
+        if tau_g.shape != tau_max.shape:
+            raise ValueError(
+                f"tau_g must have shape {tau_max.shape}, one per joint, got"
+                f" {tau_g.shape}"
+            )
+        require_finite(tau_g, "tau_g")
+    return _per_axis_capacity(J, effort_left(tau_max, tau_g))
 
 
-def _per_axis_capacity(J: np.ndarray, tau_max: np.ndarray) -> np.ndarray:
+def effort_left(tau_max: np.ndarray, tau_g) -> np.ndarray:
+    """tau_max - |tau_g| (n,), at least 0: each joint's effort (N·m) that
+    holding the arm itself leaves (tau_max itself when tau_g is None)."""
+    if tau_g is None:
+        return tau_max
+    return np.maximum(tau_max - np.abs(tau_g), 0.0)
+
+
+def _per_axis_capacity(J: np.ndarray, effort: np.ndarray) -> np.ndarray:
     """``payload_capacity`` without its checks, for Calc methods."""
     lever = np.abs(J)
     ratios = np.full(lever.shape, np.inf)
-    np.divide(tau_max, lever, out=ratios, where=lever > 0.0)
+    np.divide(effort, lever, out=ratios, where=lever > 0.0)
     return ratios.min(axis=1)
 
 
@@ -96,7 +119,9 @@ class PayloadLimits(LeafSystem):
     - ``wrench_limits`` (6): the per-axis capacity, (f; t) in N and N·m, of
       the wrench the arm applies at the tool point, along the axes of the
       object frame O (R_OT given) -- the frame and order of the allocated
-      arm wrenches. Capped at ``max_limit`` where no joint resists an axis.
+      arm wrenches. The effort counted is what the arm's own weight leaves
+      at q; capped at ``max_limit`` where no joint resists an axis, and the
+      force components at ``max_force``.
 
     Args:
         controller_plant: a finalized MultibodyPlant of this arm alone.
@@ -104,6 +129,8 @@ class PayloadLimits(LeafSystem):
         R_OT: orientation of T in the object frame while grasped (identity
             when the tool frame is aligned with the object frame).
         max_limit: cap (N and N·m) for axes no joint resists.
+        max_force: cap (N) of each force component (a vendor's rated
+            payload times g); None: none.
     """
 
     def __init__(
@@ -112,6 +139,7 @@ class PayloadLimits(LeafSystem):
         tool_frame,
         R_OT: RotationMatrix | None = None,
         max_limit: float = 1e4,
+        max_force: float | None = None,
     ):
         super().__init__()
         effort_limits = check_controller_plant(controller_plant)
@@ -119,6 +147,11 @@ class PayloadLimits(LeafSystem):
         self._tool_frame = tool_frame
         self._R_OT = (R_OT or RotationMatrix()).matrix()
         self._max_limit = float(max_limit)
+        if max_force is not None and not (max_force > 0.0 and np.isfinite(max_force)):
+            raise ValueError(f"max_force must be finite and > 0 N, got {max_force}")
+        self._caps = np.full(6, self._max_limit)
+        if max_force is not None:
+            self._caps[:3] = min(float(max_force), self._max_limit)
         self._tau_max = effort_limits
         state_size = controller_plant.num_multibody_states()
         self._arm_state = self.DeclareVectorInputPort("arm_state", state_size)
@@ -153,10 +186,11 @@ class PayloadLimits(LeafSystem):
             self._R_OT
             @ self._tool_frame.CalcRotationMatrixInWorld(plant_context).matrix().T
         )
+        tau_g = self._plant.CalcGravityGeneralizedForces(plant_context)
         capacity = _per_axis_capacity(
-            rotated_in_wrench_order(R_OW, J_V_WT_W), self._tau_max
+            rotated_in_wrench_order(R_OW, J_V_WT_W), effort_left(self._tau_max, tau_g)
         )
-        output.set_value(np.minimum(capacity, self._max_limit, out=capacity))
+        output.set_value(np.minimum(capacity, self._caps, out=capacity))
 
 
 def scripted_wrench_limits(initial_limits, changes=(), *, end_time: float = 1e6):

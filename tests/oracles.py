@@ -64,3 +64,23 @@ def effort_by_inverse_dynamics(arms, qs, R_OTs, h) -> float:
         tau = inverse_dynamics_torques(plant, tool, q, R_OT, h_i)
         total += float(np.sum((tau / plant.GetEffortUpperLimits()) ** 2))
     return total
+
+
+def capacity_by_inverse_dynamics(plant, tool, q, R_OT: RotationMatrix) -> np.ndarray:
+    """Each wrench component's capacity (6,), N and N·m, in O, at q: the
+    largest c with every joint torque of ``inverse_dynamics_torques`` for
+    +-c along that axis alone within the plant's effort limits. The torques
+    are affine in the wrench, tau = tau_0 + c b_k, so c is the smallest
+    (tau_max_j - |tau_0_j|) / |b_kj| over the joints that b_k moves."""
+    tau_max = plant.GetEffortUpperLimits()
+    tau_0 = inverse_dynamics_torques(plant, tool, q, R_OT, np.zeros(6))
+    capacity = np.full(6, np.inf)
+    for axis in range(6):
+        unit = np.zeros(6)
+        unit[axis] = 1.0
+        b = inverse_dynamics_torques(plant, tool, q, R_OT, unit) - tau_0
+        for j in range(len(tau_max)):
+            if abs(b[j]) > 1e-12:
+                left = max(tau_max[j] - abs(tau_0[j]), 0.0)
+                capacity[axis] = min(capacity[axis], left / abs(b[j]))
+    return capacity

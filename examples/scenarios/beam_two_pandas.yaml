@@ -7,7 +7,8 @@
 # base floats until welded at X_WA. The tool frame T is panda_hand_tcp turned
 # by pi about y (that frame's z points out of the hand: T upright over a top
 # grasp); the wrist sensor is the hand's weld to the flange, and the hand,
-# its fingers and the tool point below it are weight-compensated.
+# its fingers and the tool point below it are weight-compensated. Franka
+# rates the Panda for 3 kg.
 #   coopdrake hold-beam --scenario examples/scenarios/beam_two_pandas.yaml
 arms:
 - name: arm1
@@ -21,6 +22,7 @@ arms:
   wrench_sensor_joint: panda_hand_joint
   weld_joints: [panda_finger_joint1, panda_finger_joint2]
   add_actuators: true
+  payload_kg: 3.0
   q_nominal: [0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785]
   grasp_frame: grasp1
 - name: arm2
@@ -34,6 +36,7 @@ arms:
   wrench_sensor_joint: panda_hand_joint
   weld_joints: [panda_finger_joint1, panda_finger_joint2]
   add_actuators: true
+  payload_kg: 3.0
   q_nominal: [0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785]
   grasp_frame: grasp2
 object_model: package://coopdrake_models/beam.sdf

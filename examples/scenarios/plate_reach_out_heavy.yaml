@@ -1,17 +1,15 @@
 # The reach-out carry of plate_reach_out.yaml made to bind its falling limit,
 # in 2 s, for the carry-speed part of the stability study (docs/stability.md):
 #   coopdrake stability --carry examples/scenarios/plate_reach_out_heavy.yaml
-# arm3's f_z capacity still falls from about 400 N to 187 N as it reaches out
-# (its derated shoulder, errata item 4's rule). To make that limit bind, the
-# plate weighs 75 kg (arm3's static share, about 245 N, ends above 187 N;
-# derating arm3 further cannot: a shoulder weak enough to bring its capacity
-# below the 4 kg plate's 13 N share could not hold the arm's own weight);
-# arm2 is an arm7 (arm7_light's wrist, 136 N, cannot take the shed load); and
-# K is 10 N/s, so that the allocation lags at carry durations an arm can
-# drive (at the reach-out's K = 1000 N/s the shortest carry is a few hundredths
-# of a second). The capacity rule ignores gravity, so near the boundary arm3's
-# shoulder reaches its effort limit and its torques clip: the study measures
-# the allocated wrenches, which the clipping does not change.
+# arm3's f_z capacity falls as it reaches out (its derated shoulder; errata
+# item 4's rule, the effort its own weight leaves). To make that limit bind,
+# the plate weighs 75 kg (arm3's static share, about 245 N, ends above its
+# final capacity); arm2 is an arm7 (arm7_light's wrist cannot take the shed
+# load); and K is 20 N/s, so that the allocation lags at carry durations an
+# arm can drive (at the reach-out's K = 1000 N/s the shortest carry is a few
+# hundredths of a second). Near the boundary arm3's torques may still clip
+# (the capacity takes each wrench component alone): the study measures the
+# allocated wrenches, which the clipping does not change.
 arms:
 - name: arm1
   model: package://coopdrake_models/arm7.sdf
@@ -42,7 +40,7 @@ object_mass: 75.0
 # The dynamic allocator on the zero-offset shares (empty beta: 1/3 each).
 allocation: !DynamicNullSpace
   beta: []
-  K: 10.0
+  K: 20.0
   epsilon: 0.05
   limits: !ConfigurationLimits {}
 # 0.4 m along arm3's line of approach, (cos -30 deg, sin -30 deg, 0).

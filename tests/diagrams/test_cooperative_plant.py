@@ -2,7 +2,7 @@ import re
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     ExternallyAppliedSpatialForce,
@@ -24,6 +24,7 @@ from coopdrake.systems.grasp import grasp_matrix
 from coopdrake.systems.object_inverse_dynamics import STANDARD_GRAVITY_W
 from coopdrake.systems.payload_limits import PayloadLimits, payload_capacity
 from coopdrake.systems.wrench_convention import spatial_force_from_wrench
+from tests.oracles import capacity_by_inverse_dynamics
 
 GRAVITY = -STANDARD_GRAVITY_W[2]  # m/s^2
 
@@ -224,8 +225,15 @@ def test_payload_limits_of_the_arm_model_match_its_plant_jacobian():
     R_TW = tool.CalcRotationMatrixInWorld(plant_context).matrix().T
     J_T = np.vstack((R_TW @ J[3:], R_TW @ J[:3]))
     limits = dut.get_output_port_wrench_limits().Eval(context)
+    # The effort the arm's own weight leaves, by Drake's inverse dynamics.
     np.testing.assert_allclose(
-        limits, payload_capacity(J_T, [87] * 4 + [12] * 3), rtol=1e-12
+        limits, capacity_by_inverse_dynamics(plant, tool, q, RotationMatrix()),
+        rtol=1e-9,
+    )  # fmt: skip
+    tau_g = plant.CalcGravityGeneralizedForces(plant_context)
+    assert np.all(limits[:3] < payload_capacity(J_T, [87] * 4 + [12] * 3)[:3] - 4.0)
+    np.testing.assert_allclose(
+        limits, payload_capacity(J_T, [87] * 4 + [12] * 3, tau_g), rtol=1e-12
     )
     # The light arm's 12 N·m wrist bounds its torque capacity.
     assert limits[3:].max() <= 12.0 / np.abs(J_T[3:]).max(axis=1).min() + 1e-9

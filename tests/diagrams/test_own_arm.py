@@ -22,7 +22,7 @@ from tests.commands import coopdrake
 ROOT = Path(__file__).resolve().parents[2]
 BEAM = ROOT / "examples/scenarios/sec_v_beam.yaml"
 PANDAS = ROOT / "examples/scenarios/beam_two_pandas.yaml"
-NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor"}
+NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor", "q0"}
 
 
 def renamed_arm7(folder: Path) -> Path:
@@ -79,6 +79,10 @@ def test_an_arm_with_every_name_changed_gives_the_same_numbers(tmp_path):
     assert a.keys() == b.keys()
     for key in a:
         assert b[key] == pytest.approx(a[key], rel=1e-12, abs=1e-15), key
+    # q0 is recorded by the model's own joint names.
+    (renamed_q0, same_q0) = (second.summary["q0"]["arm1"], first.summary["q0"]["arm1"])
+    assert all(name.startswith("my_") for name in renamed_q0)
+    np.testing.assert_allclose(list(renamed_q0.values()), list(same_q0.values()))
 
 
 @pytest.fixture(scope="module")
@@ -136,14 +140,20 @@ def test_a_panda_s_limits_follow_the_per_axis_rule_on_its_own_jacobian():
     )
     tau_max = np.array([87.0] * 4 + [12.0] * 3)  # panda_collision.urdf
     R_WO = stack.cooperative.X_WO.rotation().matrix()
-    # Errata item 4: hbar_k = min_j tau_max_j / |J_kj| for the unit wrench of
-    # axis k (at T, in O).
+    # Errata item 4: hbar_k = min_j (tau_max_j - |tau_g_j|) / |J_kj| for the
+    # unit wrench of axis k (at T, in O), the effort the arm's weight leaves.
+    left = tau_max - np.abs(plant.CalcGravityGeneralizedForces(context))
+    assert left.min() > 0.0 and left[1] < tau_max[1] - 1.0  # the shoulder lifts
     expected = []
     for axis in range(6):
         unit = np.zeros(6)
         unit[axis] = 1.0
         torques = np.abs(J.T @ rotated_to_drake_order(R_WO, unit))
-        expected.append(np.min(tau_max[torques > 0] / torques[torques > 0]))
+        expected.append(np.min(left[torques > 0] / torques[torques > 0]))
+    # Franka's rated 3 kg caps each force component (payload_kg).
+    rated = 3.0 * np.linalg.norm(plant.gravity_field().gravity_vector())
+    expected[:3] = np.minimum(expected[:3], rated)
+    assert expected[2] == rated
     logged = result.log["wrench_limits"][0, 6:12]
     np.testing.assert_allclose(logged, expected, rtol=1e-9)
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from coopdrake.diagrams.scenario import ConfigurationLimits, DynamicNullSpace
@@ -15,6 +16,7 @@ from coopdrake.experiments.settings import load_case_scenario
 from coopdrake.systems.payload_limits import payload_capacity
 from tests.cases import planned
 from tests.commands import coopdrake
+from tests.oracles import capacity_by_inverse_dynamics
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "examples/scenarios"
 PLATE = SCENARIOS / "plate_three_arms.yaml"
@@ -75,9 +77,16 @@ def test_the_logged_limits_are_each_arm_s_capacity_in_the_object_frame(
             )
             R_OW = R_OT @ tool.CalcRotationMatrixInWorld(context).matrix().T
             J_O = np.vstack((R_OW @ J[3:], R_OW @ J[:3]))
-            expected = payload_capacity(J_O, plant.GetEffortUpperLimits())
+            q = log[f"{arm.name}.state"][sample][: plant.num_positions()]
+            expected = capacity_by_inverse_dynamics(
+                plant, tool, q, RotationMatrix(R_OT)
+            )
             logged = log["wrench_limits"][sample, 6 * index : 6 * index + 6]
             np.testing.assert_allclose(logged, np.minimum(expected, 1e4), rtol=1e-9)
+            # Less f_z than the whole effort would carry: the arm's weight
+            # takes its part of the joints that lift.
+            whole = payload_capacity(J_O, plant.GetEffortUpperLimits())
+            assert logged[2] < whole[2] - 1.0
 
 
 def test_the_allocator_moves_load_off_the_weaker_arm(configuration_limited):
@@ -133,7 +142,7 @@ def test_arm3_loses_half_its_f_z_capacity_and_sheds_load(reach_out):
     start = np.searchsorted(times, 1.0 - 1e-9)  # the carry starts at 1 s
     limits = log["wrench_limits"][:, 2::6]
     ratio = limits[-1] / limits[start]
-    assert ratio[2] <= 0.5  # arm3: shoulder-bound, about 400 -> 187 N
+    assert ratio[2] <= 0.5  # arm3: shoulder-bound, 342 -> 90 N after gravity
     assert np.abs(ratio[:2] - 1.0).max() <= 0.02  # arm1, arm2 keep theirs
     f_z = log["arm_wrenches"][:, 2::6]
     shares = f_z / f_z.sum(axis=1, keepdims=True)

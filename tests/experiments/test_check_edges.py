@@ -9,6 +9,7 @@ import pytest
 
 from coopdrake.diagrams import signals
 from coopdrake.experiments.checks import (
+    FALL_PER_SAMPLE,
     MIN_REST_SAMPLES,
     WEAKENING_RATIO,
     Check,
@@ -16,6 +17,7 @@ from coopdrake.experiments.checks import (
     f_z_shares,
     lyapunov_max_rise,
     sample_windows,
+    share_rise_while_weakening,
     weakening_arm,
 )
 from coopdrake.experiments.settings import CaseScenario
@@ -74,6 +76,29 @@ def test_an_arm_weakens_when_its_limit_ends_at_the_ratio_or_below(final, weakeni
     limits[:, 2] = [40.0, 45.0, 44.0]  # arm 1's rises
     log = {signals.WRENCH_LIMITS: limits}
     assert weakening_arm(log, np.ones(3, dtype=bool)) == weakening
+
+
+@pytest.mark.parametrize(
+    "limit, fall, counted",
+    [
+        (90.0, 0.999 * FALL_PER_SAMPLE * 90.0, False),  # a settling drift
+        (90.0, 1.001 * FALL_PER_SAMPLE * 90.0, True),  # a fall
+        (0.5, 1.001 * FALL_PER_SAMPLE, True),  # below 1 N: of 1 N
+        (0.5, 0.999 * FALL_PER_SAMPLE, False),
+    ],
+)
+def test_a_share_rise_counts_where_the_limit_falls_by_the_fraction(
+    limit, fall, counted
+):
+    # The limit is the one after the fall: 90 N falling to 90 N - fall.
+    limits = np.tile([50.0, 50.0, 40.0, 10.0, 10.0, 10.0] * 2, (3, 1))
+    limits[:, 8] = [limit + 2 * fall, limit + fall, limit]
+    h = np.zeros((3, 12))
+    h[:, 2] = [30.0, 29.0, 28.0]  # arm 2's share rises: 10/40, 10/39, 10/38
+    h[:, 8] = 10.0
+    log = {signals.WRENCH_LIMITS: limits, signals.ARM_WRENCHES: h}
+    rise = share_rise_while_weakening(log, 1, np.ones(3, dtype=bool))
+    assert rise == (pytest.approx(10 / 38 - 10 / 39) if counted else 0.0)
 
 
 def test_shares_are_nan_only_where_the_arms_carry_no_f_z():

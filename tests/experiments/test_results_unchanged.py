@@ -24,7 +24,9 @@ from tests.commands import coopdrake
 ROOT = Path(__file__).resolve().parents[2]
 PINNED = json.loads((ROOT / "tests/data/pinned_summaries.json").read_text())
 # New fields (which stack ran, which strategy) are not in the pinned summaries.
-NOT_COMPARED = {"scenario", "wall_seconds", "real_time_factor", "stack", "allocation"}
+NOT_COMPARED = {
+    "scenario", "wall_seconds", "real_time_factor", "stack", "allocation", "q0"
+}  # fmt: skip
 RELATIVE, ABSOLUTE = 1e-9, 1e-14
 #: The pins were recorded with drake 1.51.1 and OpenBLAS's Haswell kernels
 #: (tests/conftest.py selects them), where they hold to 1e-9. Newer Drake's

@@ -143,7 +143,8 @@ def test_the_carry_study_reports_predicted_and_measured(tmp_path, monkeypatch):
     carry = json.loads((out / "stability.json").read_text())["carry"]
     assert carry["measured_shortest_s"] == pytest.approx(1.6, rel=0.05)
     assert carry["predicted_shortest_s"] > 0
-    assert carry["largest_fall_rate"] == pytest.approx(213.0 / 2.0, rel=1e-6)
+    duration = load_case_scenario(HEAVY_CARRY).carry.duration
+    assert carry["largest_fall_rate"] == pytest.approx(213.0 / duration, rel=1e-6)
     assert carry["agrees"] == (abs(carry["relative_error"]) <= 0.25)
     assert "shortest carry within (1 + eps)" in (out / "stability.md").read_text()
 

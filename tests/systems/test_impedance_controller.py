@@ -286,3 +286,43 @@ def test_the_posture_is_a_parameter_of_the_context(arm):
     assert np.abs(unchanged - tau).max() > 0.1
     with pytest.raises(ValueError, match="q_nominal must have shape"):
         set_later.set_posture(context, q[:6])
+
+
+def test_joint_damping_is_compensated_as_D_v(arm):
+    plant, q, X_WT, _, _ = arm
+    v = np.array([0.3, -0.2, 0.5, -0.4, 0.1, 0.25, -0.35])
+    D = np.array([10.0, 10.0, 5.0, 5.0, 5.0, 2.0, 0.0])  # xarm7.urdf's, one 0
+    h_O = np.array([0.5, -0.3, 10.0, 0.4, 0.1, -0.2])
+    state = np.r_[q, v]
+    plain, clipped = evaluate(make(plant, q), state, X_WT, h_O)
+    damped, clipped_damped = evaluate(make(plant, q, joint_damping=D), state, X_WT, h_O)
+    # Within the effort limits, exactly tau + D v (the passive -D v undone).
+    assert not clipped.any() and not clipped_damped.any()
+    np.testing.assert_allclose(damped - plain, D * v, rtol=1e-12, atol=1e-12)
+    zero, _ = evaluate(make(plant, q, joint_damping=np.zeros(7)), state, X_WT, h_O)
+    np.testing.assert_array_equal(zero, plain)
+    with pytest.raises(ValueError, match=r"joint_damping must be >= 0"):
+        make(plant, q, joint_damping=-np.ones(7) * 1e-9)
+    with pytest.raises(ValueError, match=r"joint_damping must have shape \(7,\)"):
+        make(plant, q, joint_damping=D[:6])
+
+
+def test_the_feedforward_carries_the_damping_compensation(arm):
+    plant, q, X_WT, _, _ = arm
+    v = np.linspace(-0.3, 0.4, 7)
+    D = np.linspace(1.0, 4.0, 7)
+
+    def feedforward(dut):
+        context = dut.CreateDefaultContext()
+        dut.get_input_port_arm_state().FixValue(context, np.r_[q, v])
+        dut.get_input_port_desired_tool_pose().FixValue(context, X_WT)
+        velocity = dut.get_input_port_desired_tool_spatial_velocity()
+        velocity.FixValue(context, np.zeros(6))
+        return dut.get_output_port_feedforward_torques().Eval(context)
+
+    np.testing.assert_allclose(
+        feedforward(make(plant, q, joint_damping=D)) - feedforward(make(plant, q)),
+        D * v,
+        rtol=1e-12,
+        atol=1e-12,
+    )

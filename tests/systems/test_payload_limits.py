@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from pydrake.math import RotationMatrix
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
@@ -10,6 +10,7 @@ from coopdrake.systems.payload_limits import (
     payload_capacity,
     wrench_limit_profile,
 )
+from tests.oracles import capacity_by_inverse_dynamics
 
 L1, L2 = 0.5, 0.3  # m
 TAU_MAX = np.array([10.0, 4.0])  # N·m
@@ -161,3 +162,53 @@ def test_limit_profile_rejects_overlaps_and_bad_values():
         wrench_limit_profile([1.0, 1.0], [(0.0, 0.0, 5, 0.5)])
     with pytest.raises(ValueError, match="initial_limits"):
         wrench_limit_profile([1.0, -1.0])
+
+
+def test_the_capacity_is_the_effort_the_arm_s_weight_leaves_at_the_edge():
+    generator = np.random.default_rng(4)
+    J = generator.normal(size=(6, 7))
+    J[4, 5] = 0.0  # joint 6 does not resist t_y
+    tau_max = np.array([87.0, 87.0, 60.0, 40.0, 12.0, 12.0, 9.0])
+    tau_g = np.array([-5.0, 70.0, 0.0, -39.0, 1.0, 12.0, -0.5])  # joint 6: none left
+    capacity = payload_capacity(J, tau_max, tau_g)
+    for axis in range(6):
+        # Just inside, and just outside (1e-9 N past a capacity of 0).
+        edges = ((capacity[axis] * (1.0 - 1e-9), True),
+                 (max(capacity[axis] * (1.0 + 1e-6), 1e-9), False))  # fmt: skip
+        for value, inside in edges:
+            torques = [-tau_g + J[axis] * sign * value for sign in (1.0, -1.0)]
+            within = all(np.all(np.abs(tau) <= tau_max) for tau in torques)
+            assert within == inside, (axis, value)
+    # Joint 6 has no effort left: every axis it resists has no capacity.
+    assert np.all(capacity[[0, 1, 2, 3, 5]] == 0.0) and capacity[4] > 0.0
+    np.testing.assert_array_equal(
+        payload_capacity(J, tau_max), payload_capacity(J, tau_max, np.zeros(7))
+    )
+    with pytest.raises(ValueError, match=r"tau_g must have shape \(7,\)"):
+        payload_capacity(J, tau_max, tau_g[:6])
+
+
+def test_the_system_leaves_gravity_and_caps_the_force_at_the_rating():
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(PLANAR_ARM_SDF, "sdf")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, -9.81, 0.0])  # in plane
+    plant.Finalize()
+    tool = plant.GetFrameByName("tool")
+    q = np.array([0.3, 0.6])
+    R_OT = RotationMatrix(RollPitchYaw(0.4, -0.9, 1.3))
+    expected = np.minimum(capacity_by_inverse_dynamics(plant, tool, q, R_OT), 1e4)
+    dut = PayloadLimits(plant, tool, R_OT)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_arm_state().FixValue(context, np.r_[q, 0.0, 0.0])
+    limits = dut.get_output_port_wrench_limits().Eval(context)
+    np.testing.assert_allclose(limits, expected, rtol=1e-9)
+    assert limits[:3].max() > 5.0
+    rated = PayloadLimits(plant, tool, R_OT, max_force=5.0)
+    context = rated.CreateDefaultContext()
+    rated.get_input_port_arm_state().FixValue(context, np.r_[q, 0.0, 0.0])
+    capped = rated.get_output_port_wrench_limits().Eval(context)
+    np.testing.assert_allclose(capped[:3], np.minimum(expected[:3], 5.0), rtol=1e-9)
+    np.testing.assert_allclose(capped[3:], expected[3:], rtol=1e-9)
+    for bad in (0.0, -1.0, np.inf, np.nan):
+        with pytest.raises(ValueError, match="max_force must be finite and > 0 N"):
+            PayloadLimits(plant, tool, max_force=bad)
