@@ -245,6 +245,8 @@ def _absolute_mesh_paths(root, folder: str) -> None:
             mesh.set("filename", "file://" + os.path.join(folder, filename))
 
 
+#: The logger of the one-line summary of each model file's parse.
+PARSE_LOGGER = "coopdrake.parsing"
 #: Every file this process has parsed through ``add_description``, with
 #: each of Drake's warnings on it in full (summarised once per file).
 PARSER_WARNINGS: dict[str, list[str]] = {}
@@ -322,7 +324,7 @@ def _summarise(path: str, notes: list[str], warnings: list[str]) -> None:
     if parts:
         name = os.path.basename(path)
         text = "; ".join(part.removeprefix(f"{name}: ") for part in parts)
-        logging.getLogger("coopdrake").warning(f"{name}: {text}")
+        logging.getLogger(PARSE_LOGGER).warning(f"{name}: {text}")
 
 
 def warning_subject(warning: str) -> str:

@@ -90,7 +90,11 @@ def local_cluster(workers: int, scratch: str):
 
     get_mp_context()  # sets Dask's own preload list once, which this replaces
     multiprocessing.get_context("forkserver").set_forkserver_preload(
-        ["distributed", "coopdrake.experiments.sweep"]
+        [
+            "distributed",
+            "coopdrake.experiments.sweep",
+            "coopdrake.experiments.worker_logging",  # the workers' log level
+        ]
     )
     return LocalCluster(
         n_workers=workers,

@@ -168,7 +168,7 @@ def test_the_parser_s_warnings_are_one_line_per_file_kept_in_full(
         for _ in range(3):  # a run parses each arm's file several times
             plant = MultibodyPlant(0.0)
             add_description(Parser(plant), f"file://{path}")
-    (record,) = [r for r in caplog.records if r.name == "coopdrake"]
+    (record,) = [r for r in caplog.records if r.name == "coopdrake.parsing"]
     assert not [r for r in caplog.records if r.name == "drake"]
     assert record.getMessage() == (
         "arm.urdf: left out 2 collision meshes Drake cannot use (.stl); a welded"

@@ -25,6 +25,7 @@ from coopdrake.experiments.sweep import (
 )
 from coopdrake.experiments.tables import write_tables
 from tests.commands import (
+    COOPDRAKE,
     Completed,
     coopdrake,
     interrupt_after_first_case,
@@ -385,4 +386,27 @@ def test_a_sweep_path_of_beta_or_k_keeps_the_rest_of_the_allocation_block(tmp_pa
     ]
     assert allocations == [
         DynamicNullSpace(beta=[0.7, 0.3], K=K, epsilon=0.08) for K in (20.0, 80.0)
+    ]
+
+
+def test_workers_leave_each_model_file_s_summary_to_the_planning_process(tmp_path):
+    # panda_collision.urdf: Drake's parser ignores its 7 safety_controller
+    # tags; the line that says so is printed once, not once per worker too.
+    pandas = ROOT / "examples/scenarios/beam_two_pandas.yaml"
+    text = (
+        f"command: hold\nscenario: {pandas}\n"
+        "overrides: {duration: 0.05, log_period: 0.005}\n"
+        "grid:\n  allocation.beta: [[0.5, 0.5], [0.6, 0.4]]\n"
+    )
+    # A process of its own: pytest's log capture would take the line here.
+    result = subprocess.run(
+        [COOPDRAKE, "sweep", write(tmp_path, text), "--workers", "2", "--no-plots",
+         "--out", tmp_path / "out"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stderr.splitlines() if "panda_collision" in line]
+    assert lines == [
+        "WARNING:coopdrake.parsing:panda_collision.urdf: Drake's parser ignored"
+        " 7 x safety_controller"
     ]
