@@ -177,3 +177,13 @@ def test_the_xarm7_replay_shows_every_mesh_of_both_arms(tmp_path):
             if path.startswith(f"/drake/visualizer/{arm.name}/")
         ]
         assert len(meshes) == 8 and len(shown) == len(meshes), (arm.name, shown)
+
+
+def test_the_ur5_pair_carries_the_beam():
+    every = {"duration": 2.3, "carry.duration": 1.5}
+    _, result = simulate_case(
+        planned(load_case_scenario(UR5), "carry-beam", every), name="carry"
+    )
+    summary = result.summary
+    assert summary["passed"], summary["checks"]
+    assert summary["object_position_error_m"] <= 0.005
