@@ -302,7 +302,7 @@ def solve_grasp_configuration(controller: ControllerArm, X_WT_target, q_nominal,
         f" {IK_RESTARTS + 1} starts{_reach_note(controller, X_WT_target)}: the"
         f" best configuration misses it by {best.position_error:.3g} m and"
         f" {best.angle_error:.3g} rad{best.solver_note}"
-        f"{_joints_at_limits(best.q, lower, upper)}"
+        f"{_joints_at_limits(best.q, lower, upper, joint_names(controller_plant))}"
     )
 
 
@@ -423,11 +423,14 @@ def _grasp_ik(controller_plant, tool, X_WT_target, q_nominal, start):
     return result, result.GetSolution(q)
 
 
-def _joints_at_limits(q, lower, upper, tolerance: float = 1e-6) -> str:
-    """ ", with joint 7 at its upper limit 3.054 rad" (1-based), or ""."""
+def _joints_at_limits(q, lower, upper, names, tolerance: float = 1e-6) -> str:
+    """ ", with joint 7 (panda_joint7) at its upper limit 3.054 rad" (1-based,
+    and the model's name), or ""."""
     pinned = [
-        f"joint {index + 1} at its {side} limit {limit:.4g} rad"
-        for index, (value, low, high) in enumerate(zip(q, lower, upper, strict=True))
+        f"joint {index + 1} ({name}) at its {side} limit {limit:.4g} rad"
+        for index, (value, low, high, name) in enumerate(
+            zip(q, lower, upper, names, strict=True)
+        )
         for side, limit in (("lower", low), ("upper", high))
         if abs(value - limit) <= tolerance
     ]

@@ -250,7 +250,7 @@ def test_an_unreachable_grasp_names_the_arm_the_miss_and_the_pinned_joint():
     )
     assert "(SNOPT: SolutionResult.kInfeasibleConstraints)" in message
     assert re.search(r"misses it by 0\.1\d+ m", message), message
-    assert "joint 2 at its upper limit 1.763 rad" in message
+    assert "joint 2 (joint2) at its upper limit 1.763 rad" in message
 
 
 def test_a_grasp_met_only_by_the_polish_stays_within_joint_limits():

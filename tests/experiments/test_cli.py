@@ -165,7 +165,7 @@ def test_an_unreachable_grasp_names_the_arm_the_joint_and_its_limit(capsys, tmp_
     code, _, stderr = coopdrake("hold", "--scenario", path, "--out", tmp_path)
     assert code == 2
     assert "arms[arm2] cannot reach its grasp within its joint limits" in stderr
-    assert "joint 2 at its upper limit 1.763 rad" in stderr
+    assert "joint 2 (joint2) at its upper limit 1.763 rad" in stderr
     assert stderr.strip().count("\n") == 0
 
 
