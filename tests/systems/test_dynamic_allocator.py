@@ -10,6 +10,7 @@ from coopdrake.systems.dynamic_allocator import (
     allocation_cost,
     allocation_weights,
     allocator_flow,
+    check_limits,
     lyapunov_hessian,
     lyapunov_value,
     max_stable_euler_step,
@@ -289,3 +290,113 @@ def test_the_euler_step_bound_is_two_over_the_flow_s_spectral_radius():
         transition = np.eye(12) + factor * bound * jacobian
         norm = np.linalg.norm(np.linalg.matrix_power(transition, 400) @ w.real)
         assert (norm > np.linalg.norm(w.real)) == grows, factor
+
+
+def test_the_cost_17_is_the_weighted_sum_written_out():
+    # Heterogeneous limits; component 2 saturated (|h| > hbar), 7 negative.
+    hbar = np.array([50.0, 40.0, 3.0, 10.0, 8.0, 6.0] * 2)
+    h_tilde = np.array(
+        [12.0, -7.5, 4.5, 1.2, -0.4, 0.9, 3.0, -6.0, 1.0, -2.5, 0.3, 0.0]
+    )
+    epsilon = 0.05
+    expected = 0.0
+    for h_k, hbar_k in zip(h_tilde, hbar, strict=True):
+        expected += h_k * h_k / ((1.0 + epsilon) * hbar_k - min(abs(h_k), hbar_k))
+    assert allocation_cost(h_tilde, hbar, epsilon) == pytest.approx(expected, rel=1e-14)
+    assert allocation_cost(-h_tilde, hbar, epsilon) == pytest.approx(
+        expected, rel=1e-14
+    )
+
+
+@pytest.mark.parametrize(
+    "K, passes",
+    [
+        (1e-300, True),  # the smallest positive scalar gain
+        (0.0, False),
+        (-0.0, False),
+        (np.inf, False),
+        (np.diag(np.r_[1e-9, np.ones(11)]), True),  # SPD at the edge
+        (np.diag(np.r_[0.0, np.ones(11)]), False),  # semidefinite
+        (np.diag(np.r_[-1e-9, np.ones(11)]), False),
+    ],
+)
+def test_the_gain_must_be_positive_at_its_edges(K, passes):
+    if passes:
+        dut = DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, 0.05)
+        expected = K * np.eye(12) if np.ndim(K) == 0 else K
+        np.testing.assert_array_equal(dut.K, expected)
+        assert dut.num_grasps == 2
+    else:
+        with pytest.raises(ValueError, match="K must be"):
+            DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, 0.05)
+
+
+@pytest.mark.parametrize("relative, passes", [(1e-13, True), (1e-10, False)])
+def test_the_gain_is_symmetric_to_1e_12_of_its_largest_entry(relative, passes):
+    K = 300.0 * np.eye(12)
+    K[0, 1], K[1, 0] = 1.0, 1.0 + relative * 300.0
+    if passes:
+        DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, 0.05)
+    else:
+        with pytest.raises(ValueError, match="K must be symmetric"):
+            DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], K, 0.05)
+
+
+@pytest.mark.parametrize(
+    "epsilon, passes",
+    [
+        (np.nextafter(0.0, 1.0), True),
+        (np.nextafter(1.0, 0.0), True),
+        (0.0, False),
+        (1.0, False),
+        (-0.05, False),
+        (1.5, False),
+    ],
+)
+def test_epsilon_lies_strictly_between_0_and_1(epsilon, passes):
+    if passes:
+        dut = DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], 10.0, epsilon)
+        assert dut.epsilon == epsilon
+    else:
+        with pytest.raises(ValueError, match=r"epsilon must lie in \(0, 1\)"):
+            DynamicAllocator(BEAM_P_OGS_O, [0.5, 0.5], 10.0, epsilon)
+
+
+@pytest.mark.parametrize("size", [11, 13])
+def test_limits_of_the_wrong_length_are_named(size):
+    # (The system's port refuses them first; the function checks its own.)
+    with pytest.raises(ValueError, match=rf"must have shape \(12,\), got \({size},\)"):
+        check_limits(np.ones(size), 12)
+    np.testing.assert_array_equal(
+        check_limits(np.r_[0.0, np.ones(11)], 12), np.r_[MIN_WRENCH_LIMIT, np.ones(11)]
+    )
+
+
+def test_each_output_follows_the_input_it_reads():
+    p_OGs_O = FOUR_ARM_P_OGS_O
+    five = np.r_[p_OGs_O, [[0.3, 0.4, -0.2]]]
+    assert DynamicAllocator(five, [0.3, 0.2, 0.2, 0.2, 0.1], 5.0, 0.1).num_grasps == 5
+    dut = DynamicAllocator(p_OGs_O, [0.4, 0.3, 0.2, 0.1], 25.0, 0.05)
+    assert dut.num_grasps == 4
+    G_perp = dut.G_perp
+    np.testing.assert_allclose(
+        G_perp, null_space_projector(p_OGs_O, [0.4, 0.3, 0.2, 0.1])
+    )
+    assert dut.get_output_port_allocation_cost().size() == 1
+    assert dut.get_output_port_lyapunov_value().size() == 1
+    context = dut.CreateDefaultContext()
+    context.SetContinuousState(np.linspace(-1.0, 1.0, 24))
+    dut.get_input_port_object_wrench().FixValue(context, FOUR_ARM_F_O)
+    dut.get_input_port_wrench_limits().FixValue(context, FOUR_ARM_LIMITS)
+    ports = (
+        dut.get_output_port_allocation_cost(),
+        dut.get_output_port_lyapunov_value(),
+        dut.get_output_port_saturation(),
+    )
+    before = [port.Eval(context).copy() for port in ports]
+    wrenches = dut.get_output_port_grasp_wrenches().Eval(context).copy()
+    dut.get_input_port_wrench_limits().FixValue(context, 2.0 * FOUR_ARM_LIMITS)
+    for port, value in zip(ports, before, strict=True):
+        assert not np.allclose(port.Eval(context), value), port.get_name()
+    dut.get_input_port_object_wrench().FixValue(context, 0.5 * FOUR_ARM_F_O)
+    assert not np.allclose(dut.get_output_port_grasp_wrenches().Eval(context), wrenches)

@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -6,6 +8,7 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
 from coopdrake.systems.grasp import grasp_matrix, skew
 from coopdrake.systems.static_allocation import (
+    ZERO_OFFSET_MIN_SHARE,
     allocate_wrench,
     allocation_matrix,
     compensation_matrix,
@@ -253,7 +256,23 @@ def test_zero_offset_weights_of_six_points_pick_the_analytic_center():
     # directions, i.e. it lies in the row space of [R; 1^T].
     A = np.vstack((p_OGs_O.T, np.ones(6)))
     multipliers = np.linalg.lstsq(A.T, 1.0 / beta, rcond=None)[0]
-    np.testing.assert_allclose(A.T @ multipliers, 1.0 / beta, rtol=1e-8)
+    np.testing.assert_allclose(A.T @ multipliers, 1.0 / beta, rtol=1e-12)
+
+
+def test_coplanar_grasps_pick_the_analytic_center_of_their_plane():
+    # Five grasps in one plane through O (a plate held at its rim): [R; 1^T]
+    # has rank 3, so the solutions form a 2-D polytope, not a point.
+    p_OGs_O = np.array(
+        [[1.0, 0.0, 0.0], [-1.0, 0.2, 0.0], [0.1, 1.0, 0.0], [0.0, -1.5, 0.0],
+         [0.5, 0.5, 0.0]]
+    )  # fmt: skip
+    beta = zero_offset_weights(p_OGs_O)
+    assert np.all(beta > 0) and abs(beta.sum() - 1.0) < 1e-12
+    np.testing.assert_allclose(beta @ p_OGs_O, 0.0, atol=1e-12)
+    A = np.vstack((p_OGs_O.T, np.ones(5)))
+    assert np.linalg.matrix_rank(A) == 3
+    multipliers = np.linalg.lstsq(A.T, 1.0 / beta, rcond=None)[0]
+    np.testing.assert_allclose(A.T @ multipliers, 1.0 / beta, rtol=1e-12)
 
 
 def test_zero_offset_weights_are_uniform_when_uniform_works():
@@ -302,3 +321,29 @@ def test_the_matrix_functions_check_input_too():
         compensation_matrix(GOOD_P, [0.5, 0.5], [0.2, 0.2])
     with pytest.raises(ValueError, match="coincide"):
         zero_offset_weights([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize(
+    "p_OGs_O, shape",
+    [
+        ([0.0, -0.4, 0.0], "(3,)"),  # one point, not a list of them
+        (np.zeros((2, 3, 3)) + [[[0.0, -0.4, 0.0]], [[0.0, 0.4, 0.0]]], "(2, 3, 3)"),
+        ([[0.0, -0.4], [0.0, 0.4]], "(2, 2)"),
+    ],
+)
+def test_grasp_points_of_the_wrong_shape_are_named(p_OGs_O, shape):
+    F_O = [0.0, 0.0, 33.4, 0.0, 0.0, 0.0]
+    message = rf"p_OGs_O must have shape \(N, 3\), got {re.escape(shape)}"
+    with pytest.raises(ValueError, match=message):
+        allocate_wrench(F_O, p_OGs_O, [0.5, 0.5])
+
+
+def test_o_on_the_hull_s_boundary_has_no_zero_offset_shares():
+    # O on the segment between the first two grasps: Delta = 0 forces the
+    # third share to 0, a feasible program with no strictly positive share.
+    p_OGs_O = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.3, 1.0, 0.0]]
+    with pytest.raises(ValueError, match="not in the relative interior"):
+        zero_offset_weights(p_OGs_O)
+    inside = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.3, 1.0, 0.0], [0.0, -1.0, 0.0]]
+    beta = zero_offset_weights(inside)  # a fourth grasp below: O inside
+    assert beta.min() > ZERO_OFFSET_MIN_SHARE
