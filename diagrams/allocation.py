@@ -23,9 +23,13 @@ Notation: O object frame; wrenches (force; torque), stacked (f_1, t_1, ...,
 f_N, t_N).
 """
 
+import hashlib
 import importlib
+import importlib.util
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
@@ -83,10 +87,10 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
             returns something other than a LeafSystem with the contract's
             ports of the right sizes.
     """
-    module_name, _, function_name = config.factory.partition(":")
+    module_name, _, function_name = config.factory.rpartition(":")
     where = f"allocation.factory {config.factory}"
     try:
-        module = importlib.import_module(module_name)
+        module = _factory_module(module_name)
     except (Exception, SystemExit) as error:  # noqa: BLE001 - the user's code
         raise ValueError(f"{where} does not import: {_named(error)}") from error
     factory = getattr(module, function_name, None)
@@ -110,6 +114,29 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
                 f"{where}: the system needs an {kind} port {name!r} of size {size}"
             )
     return system
+
+
+def _factory_module(name: str):
+    """The module ``name`` (importable), or the file ``name`` (``.py``,
+    loaded once per process under a name of its own path)."""
+    if not name.endswith(".py"):
+        return importlib.import_module(name)
+    path = Path(name).resolve()
+    if not path.is_file():
+        raise FileNotFoundError(f"no file {path}")
+    module_name = (
+        "coopdrake_custom_" + hashlib.sha256(str(path).encode()).hexdigest()[:16]
+    )
+    if module_name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(module_name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[module_name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[module_name]
+            raise
+    return sys.modules[module_name]
 
 
 def _named(error: BaseException) -> str:

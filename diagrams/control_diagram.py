@@ -288,10 +288,14 @@ def _add_allocation(builder, scenario, believed, sources, monitored_limits):
         signals.DESIRED_OBJECT_WRENCH: wrench,
         signals.ARM_WRENCHES: grasp_wrenches,
     }
-    if signals.WRENCH_LIMITS not in logged and monitored_limits is not None:
-        logged[signals.WRENCH_LIMITS] = _add_wrench_limits(
-            builder, monitored_limits, arms, believed
-        )
+    # A strategy that ignores its own limits (a custom one without the
+    # port) is still checked against them; otherwise the monitored ones.
+    if signals.WRENCH_LIMITS not in logged:
+        checked = limits if limits is not None else monitored_limits
+        if checked is not None:
+            logged[signals.WRENCH_LIMITS] = _add_wrench_limits(
+                builder, checked, arms, believed
+            )
     return allocator, split, outputs | logged
 
 

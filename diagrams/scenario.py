@@ -230,16 +230,21 @@ class MinimumEffort:
 
 @dataclass
 class Custom:
-    """A strategy of your own: ``factory`` ("module:function", importable)
-    is called as factory(p_OGs_O, **parameters), with the (N, 3) believed
+    """A strategy of your own: ``factory`` ("module:function", importable,
+    or "path/to/file.py:function", relative to the scenario file) is called
+    as factory(p_OGs_O, **parameters), with the (N, 3) believed
     grasp points (m, in O), and returns a LeafSystem on the strategies'
     port contract (``diagrams/allocation.py``): input ``object_wrench`` (6,
     in O), output ``grasp_wrenches`` (6N, (f; t) per arm in O), and the
     optional inputs ``wrench_limits``, ``arm_states`` and
-    ``feedforward_torques``, fed when it has them."""
+    ``feedforward_torques``, fed when it has them. Its ``limits`` are fed
+    to its ``wrench_limits`` input when it has one, and its allocation is
+    checked against them either way."""
 
     factory: str = ""
     parameters: dict[str, float] = field(default_factory=dict)
+    # The wrench limits of the strategy (fed, logged and checked).
+    limits: LimitsConfig = field(default_factory=ConfigurationLimits)
 
 
 #: The allocation strategies, by YAML tag (``allocation: !MoorePenrose {}``).
@@ -656,3 +661,8 @@ def _resolve_model_paths(scenario: Scenario, folder: Path) -> None:
     scenario.package_paths = [
         str((folder / path).resolve()) for path in scenario.package_paths
     ]
+    allocation = scenario.allocation
+    if isinstance(allocation, Custom):
+        module, _, function = allocation.factory.rpartition(":")
+        if module.endswith(".py") and not Path(module).is_absolute():
+            allocation.factory = f"{(folder / module).resolve()}:{function}"

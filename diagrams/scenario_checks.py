@@ -225,7 +225,7 @@ def _validate_allocation(allocation, count: int) -> None:
     if isinstance(allocation, MoorePenrose):
         _positive_finite(allocation.length_m, "allocation.length_m", "m")
     if isinstance(allocation, Custom):
-        module, _, function = allocation.factory.partition(":")
+        module, _, function = allocation.factory.rpartition(":")
         _require(
             bool(module) and bool(function),
             "allocation.factory must be module:function",

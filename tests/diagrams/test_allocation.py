@@ -3,6 +3,8 @@ loop, the paper's two under their tags and under the keys of earlier files,
 and your own."""
 
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -31,7 +33,7 @@ from coopdrake.systems.minimum_effort_allocator import MinimumEffortAllocator, e
 from coopdrake.systems.moore_penrose_allocator import moore_penrose_matrix
 from coopdrake.systems.payload_limits import scripted_wrench_limits
 from coopdrake.systems.static_allocation import allocate_wrench, zero_offset_weights
-from tests.commands import coopdrake
+from tests.commands import COOPDRAKE, coopdrake
 from tests.oracles import effort_by_inverse_dynamics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -95,6 +97,13 @@ def make(p_OGs_O, length_m=1.0):
     return EqualShares(p_OGs_O, length_m, 6 * len(p_OGs_O))
 
 
+def reads_limits(p_OGs_O, length_m=1.0):
+    # EqualShares that also declares a wrench_limits input, and ignores it.
+    system = EqualShares(p_OGs_O, length_m, 6 * len(p_OGs_O))
+    system.DeclareVectorInputPort("wrench_limits", 6 * len(p_OGs_O))
+    return system
+
+
 def wrong_size(p_OGs_O):
     return EqualShares(p_OGs_O, 1.0, 5)
 
@@ -121,7 +130,7 @@ def run_hold(tmp_path, monkeypatch, block: str):
         (tmp_path / f"{name}.py").write_text(text)
         monkeypatch.delitem(sys.modules, name, raising=False)
     scenario = tmp_path / "custom.yaml"
-    scenario.write_text(f"duration: 0.3\nallocation: {block}\n")
+    scenario.write_text(f"duration: 0.6\nallocation: {block}\n")
     monkeypatch.syspath_prepend(tmp_path)
     monkeypatch.delitem(sys.modules, "my_allocation", raising=False)
     return coopdrake(
@@ -430,3 +439,67 @@ def test_the_seam_feeds_a_strategy_each_arm_s_state_and_feedforward_in_arm_order
         seen["feedforward_torques"], np.concatenate(feedforwards)
     )
     assert np.abs(feedforwards[0] - feedforwards[1]).max() > 0.1  # the arms differ
+
+
+@pytest.mark.parametrize(
+    "factory", ["my_allocation:reads_limits", "my_allocation:make"]
+)
+def test_a_custom_strategy_is_fed_and_checked_against_the_scripted_drop(
+    tmp_path, monkeypatch, factory
+):
+    # Fed the configuration limits (f_z about 71 N) instead, the strategy's
+    # equal 16.702 N split read 0.234 of its limit and passed; its checks
+    # said one thing and summary.json's monitored limits another.
+    (tmp_path / "my_allocation.py").write_text("import sys\n" + FACTORY)
+    monkeypatch.syspath_prepend(tmp_path)
+    monkeypatch.delitem(sys.modules, "my_allocation", raising=False)
+    summary, log = drop(f"!Custom {{factory: '{factory}'}}")
+    check = summary["checks"]["allocated_limit_ratio"]
+    assert check["value"] == pytest.approx(16.702 / 12.0, abs=1e-3)
+    assert not check["passed"] and not summary["passed"]
+    np.testing.assert_allclose(log["wrench_limits"][-1, [2, 8]], [50.0, 12.0])
+    assert "!ScriptedLimits" in summary["scenario"]
+
+
+def test_a_factory_from_a_file_resolves_beside_the_scenario(tmp_path, monkeypatch):
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "lab/strategies.py").write_text("import sys\n" + FACTORY)
+    scenario = tmp_path / "custom.yaml"
+    scenario.write_text(
+        "duration: 0.6\nallocation: !Custom {factory: 'lab/strategies.py:make',"
+        " parameters: {length_m: 0.4}}\n"
+    )
+    monkeypatch.chdir(tmp_path.parent)  # not where the file is
+    out = tmp_path / "out"
+    result = coopdrake("hold", "--scenario", scenario, "--no-html", "--no-plots",
+                       "--out", out)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((out / "summary.json").read_text())["cases"]
+    assert f"factory: {tmp_path}/lab/strategies.py:make" in case["scenario"]
+    scenario.write_text(
+        "duration: 0.3\nallocation: !Custom {factory: 'lab/missing.py:make'}\n"
+    )
+    result = coopdrake("hold", "--scenario", scenario, "--no-html", "--no-plots",
+                       "--out", out)  # fmt: skip
+    assert result.returncode == 2
+    assert (
+        f"missing.py:make does not import: FileNotFoundError: no file {tmp_path}"
+        in (result.stderr)
+    )
+
+
+def test_the_proportional_split_example_runs_without_pythonpath(tmp_path):
+    env = {key: value for key, value in os.environ.items() if key != "PYTHONPATH"}
+    scenario = ROOT / "examples/scenarios/beam_proportional_split.yaml"
+    result = subprocess.run(
+        [COOPDRAKE, "hold", "--scenario", scenario, "--duration", "0.6",
+         "--no-html", "--no-plots", "--out", tmp_path],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    (case,) = json.loads((tmp_path / "summary.json").read_text())["cases"]
+    F_O = [0.0, 0.0, 3.405 * 9.81, 0.0, 0.0, 0.0]
+    h = allocate_wrench(F_O, [[0.0, -0.4, 0.0], [0.0, 0.4, 0.0]], [0.8, 0.2])
+    for arm, expected in zip(case["arms"], h.reshape(2, 6), strict=True):
+        np.testing.assert_allclose(arm["desired"], expected, atol=1e-9)
+    assert case["passed"] and case["checks"]["allocated_limit_ratio"]["passed"]
