@@ -22,6 +22,7 @@ writes them, and ``experiments/cli.py`` only parses and dispatches.
 """
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -41,6 +42,7 @@ from coopdrake.experiments.flags import add_flags
 from coopdrake.models import model_url
 from coopdrake.systems.argument_checks import as_compensation_weights, as_load_shares
 from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
+from coopdrake.systems.wrench_convention import WRENCH_AXES
 
 #: The three load distributions of Sec. V (Figs. 5-7): (beta, lambda).
 SECTION_V_CASES = (
@@ -99,26 +101,46 @@ def carry_scenario(base: Scenario) -> Scenario:
     )
 
 
-def capacity_drop_limits(arm_count: int) -> ScriptedLimits:
-    """Arm 2's f_z limit drops from 40 N to 12 N at 1 s, 50 N / 10 N·m on
-    the other axes."""
-    per_arm = [50.0, 50.0, 50.0, 10.0, 10.0, 10.0]
-    initial = per_arm * arm_count
-    initial[6 + 2] = 40.0
-    drop = LimitChange(
-        start=CAPACITY_DROP_TIME, duration=0.0, arm=2, axis="f_z", value=12.0
+@dataclass(frozen=True)
+class CapacityDrop:
+    """One limit's step: arm ``arm`` (1-based), wrench component ``axis``
+    (f_x ... t_z), from ``start_value`` (None: the untouched limit, 50 N or
+    10 N·m) to ``value`` (N or N·m) at ``at`` (s). The default is the
+    paper's: arm 2's f_z, 40 -> 12 N at 1 s."""
+
+    arm: int = 2
+    axis: str = "f_z"
+    start_value: float | None = 40.0
+    value: float = 12.0
+    at: float = CAPACITY_DROP_TIME
+
+
+#: The limits the drop leaves alone, per arm (f; t), N and N·m.
+UNTOUCHED_LIMITS = [50.0, 50.0, 50.0, 10.0, 10.0, 10.0]
+
+
+def capacity_drop_limits(arm_count: int, drop=None) -> ScriptedLimits:
+    """The scripted limits of ``drop`` (a CapacityDrop; None: the paper's),
+    UNTOUCHED_LIMITS on every other axis."""
+    drop = CapacityDrop() if drop is None else drop
+    initial = UNTOUCHED_LIMITS * arm_count
+    index = 6 * (drop.arm - 1) + WRENCH_AXES.index(drop.axis)
+    if drop.start_value is not None:
+        initial[index] = drop.start_value
+    change = LimitChange(
+        start=drop.at, duration=0.0, arm=drop.arm, axis=drop.axis, value=drop.value
     )
-    return ScriptedLimits(initial_limits=initial, limit_changes=[drop])
+    return ScriptedLimits(initial_limits=initial, limit_changes=[change])
 
 
-def capacity_drop_scenario(base):
+def capacity_drop_scenario(base, drop=None):
     """The scenario's strategy under scripted limits: its own
     ``!ScriptedLimits`` when it has them, else ``capacity_drop_limits``.
     A strategy that takes limits allocates within them; beside one that
     does not, they are monitored (``monitored_limits``) and checked. A base
     without a strategy gets dynamic allocation."""
     allocation = base.allocation or DynamicNullSpace()
-    script = capacity_drop_limits(len(base.arms))
+    script = capacity_drop_limits(len(base.arms), drop)
     if hasattr(allocation, "limits"):
         if not isinstance(allocation.limits, ScriptedLimits):
             allocation = dataclasses.replace(allocation, limits=script)
@@ -227,7 +249,67 @@ def _carry_beam_cases(base, arguments):
 
 
 def _capacity_drop_cases(base, arguments):
-    return [("capacity-drop", capacity_drop_scenario(base))]
+    drop = None if arguments is None else capacity_drop_of(arguments, base)
+    return [("capacity-drop", capacity_drop_scenario(base, drop))]
+
+
+def capacity_drop_of(arguments, base) -> CapacityDrop | None:
+    """The CapacityDrop of capacity-drop's --arm, --component, --from, --to
+    and --at (None when none is given: the paper's drop).
+
+    Raises:
+        ValueError: naming the flag: an arm the scenario does not have, a
+            limit not finite and >= 0, a time not finite and >= 0.
+    """
+    flags = ("arm", "component", "start_value", "value", "at")
+    if all(getattr(arguments, flag, None) is None for flag in flags):
+        return None
+    names = [arm.name for arm in base.arms]
+    arm = arguments.arm if arguments.arm is not None else names[1]
+    if arm not in names:
+        raise ValueError(
+            f"--arm must name an arm of the scenario ({', '.join(names)}), got {arm!r}"
+        )
+    paper = CapacityDrop()
+    axis = arguments.component or paper.axis
+    start = arguments.start_value
+    if start is None and (arm, axis) == (names[1], paper.axis):
+        start = paper.start_value  # the paper's 40 N unless --from says otherwise
+    for flag, number in (("--from", start), ("--to", arguments.value),
+                         ("--at", arguments.at)):  # fmt: skip
+        if number is not None and not (math.isfinite(number) and number >= 0.0):
+            raise ValueError(f"{flag} must be finite and >= 0, got {number}")
+    return CapacityDrop(
+        arm=names.index(arm) + 1,
+        axis=axis,
+        start_value=start,
+        value=paper.value if arguments.value is None else arguments.value,
+        at=paper.at if arguments.at is None else arguments.at,
+    )
+
+
+def add_capacity_drop_arguments(command) -> None:
+    """capacity-drop's --beta/--lam and the drop's own flags (defaults: the
+    paper's: arm 2's f_z, 40 -> 12 N at 1 s)."""
+    add_weight_arguments(command)
+    command.add_argument(
+        "--arm", metavar="NAME", help="the arm whose limit drops (default: the second)"
+    )
+    command.add_argument(
+        "--component", choices=WRENCH_AXES, help="the wrench component (default: f_z)"
+    )
+    command.add_argument(
+        "--from", dest="start_value", type=float, metavar="X",
+        help="its limit before the drop, N or N·m (default: 40 N for the second"
+        " arm's f_z, else the untouched 50 N or 10 N·m)",
+    )  # fmt: skip
+    command.add_argument(
+        "--to", dest="value", type=float, metavar="X",
+        help="its limit after the drop, N or N·m (default: 12)",
+    )  # fmt: skip
+    command.add_argument(
+        "--at", type=float, metavar="S", help="when it drops, s (default: 1.0)"
+    )
 
 
 def _squeeze_box_cases(base, arguments):
@@ -318,11 +400,12 @@ EXPERIMENTS = {
         ),
         Experiment(
             "capacity-drop",
-            "arm 2's f_z limit falls from 40 N to 12 N at 1 s under the scenario's"
-            " strategy (default: dynamic allocation)",
+            "one arm's limit drops (default: arm 2's f_z, 40 N to 12 N at 1 s);"
+            " the scenario's strategy runs (dynamic allocation when it names"
+            " none)",
             _capacity_drop_cases,
             "capacity-drop",
-            add_weight_arguments,
+            add_capacity_drop_arguments,
             DynamicNullSpace(),
         ),
     )
