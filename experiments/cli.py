@@ -47,6 +47,7 @@ from coopdrake.experiments.stability_study import (
     run_stability_command,
 )
 from coopdrake.experiments.sweep import add_sweep_arguments, run_sweep_command
+from coopdrake.experiments.verbosity import add_verbosity_flags, configure
 
 #: What argparse takes for a negative number rather than an option:
 #: -1, -.5, -2.5e-3, -inf, -nan.
@@ -94,6 +95,7 @@ def make_parser() -> argparse.ArgumentParser:
         )
         add_flags(command, *CASE_FLAGS, out=DEFAULT_OUT / experiment.out_subfolder)
         experiment.add_arguments(command)
+        add_verbosity_flags(command)
         command.set_defaults(run=run_experiment)
     for add_arguments, run in (
         (add_sweep_arguments, run_sweep_command),
@@ -103,12 +105,15 @@ def make_parser() -> argparse.ArgumentParser:
         (add_robots_arguments, run_robots_command),
         (add_control_arguments, run_control_command),
     ):
-        add_arguments(commands, formatter_class=_HelpFormatter).set_defaults(run=run)
+        command = add_arguments(commands, formatter_class=_HelpFormatter)
+        add_verbosity_flags(command)
+        command.set_defaults(run=run)
     return parser
 
 
 def main(argv=None) -> int:
     arguments = make_parser().parse_args(argv)
+    configure(quiet=arguments.quiet, verbose=arguments.verbose)
     with StopRequests() as stop:
         try:
             return arguments.run(arguments, stop)

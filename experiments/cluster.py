@@ -16,6 +16,7 @@ import tempfile
 import time
 
 from coopdrake.experiments.interrupts import NEVER
+from coopdrake.experiments.verbosity import dask_log_level
 
 #: Dask settings of every sweep: a worker that dies takes its task along
 #: once, the second death fails the task (recorded), instead of Dask's
@@ -88,6 +89,7 @@ def local_cluster(workers: int, scratch: str):
     from dask.distributed import LocalCluster
     from distributed.utils import get_mp_context
 
+    logging.getLogger("distributed").setLevel(dask_log_level())  # after its import
     get_mp_context()  # sets Dask's own preload list once, which this replaces
     multiprocessing.get_context("forkserver").set_forkserver_preload(
         [
@@ -104,7 +106,9 @@ def local_cluster(workers: int, scratch: str):
         host="127.0.0.1",
         dashboard_address=None,
         scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-        silence_logs=logging.ERROR,
+        silence_logs=logging.INFO
+        if dask_log_level() <= logging.INFO
+        else logging.ERROR,
     )
 
 

@@ -80,6 +80,7 @@ from coopdrake.experiments.sweep import (
     run_sweep,
 )
 from coopdrake.experiments.tables import write_tables
+from coopdrake.experiments.verbosity import note
 
 #: The columns of comparison.csv before the metrics.
 CASE_COLUMNS = ("strategy", "scenario", "trial", "allocation", "command")
@@ -491,7 +492,7 @@ def run_compare_command(arguments, stop=NEVER) -> int:
         arguments.file, trials=arguments.trials, seed=arguments.seed,
         max_cases=arguments.max_cases,
     )  # fmt: skip
-    print(f"planning {len(study.sweep.cases):,} cases", flush=True)
+    note(f"planning {len(study.sweep.cases):,} cases")
     check_writable(arguments.out)
     with output_lock(arguments.out, "compare"):
         summary = run_sweep(
@@ -506,7 +507,7 @@ def run_compare_command(arguments, stop=NEVER) -> int:
             ),
             stop=stop,
         )
-    print(
+    print(  # the result: printed even with --quiet
         f"{summary['finished']} of {summary['cases']} cases finished;"
         f" wrote {arguments.out}/comparison.md"
     )

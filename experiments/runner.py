@@ -52,6 +52,7 @@ from coopdrake.experiments.outputs import (
     write_json,
 )
 from coopdrake.experiments.pipeline import plan_command
+from coopdrake.experiments.verbosity import note, quiet
 
 #: Exit codes of every command (143 after SIGTERM: INTERRUPTED_EXIT_CODES).
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -391,14 +392,14 @@ def run_experiment(arguments, stop=NEVER) -> int:
             arguments.out,
             html=not arguments.no_html,
             plots=not arguments.no_plots,
-            progress=Progress,
+            progress=None if quiet() else Progress,
             stop=stop,
         )
     if summary["cases"]:
         print(format_cases(summary["cases"]))
-    for note in summary["notes"]:
-        print(note)
-    print(f"wrote {arguments.out}/summary.json")
+    for text in summary["notes"]:
+        note(text)
+    note(f"wrote {arguments.out}/summary.json")
     for line in failed_checks(summary):
         print(f"coopdrake: {line}", file=sys.stderr)
     report_interruption(summary)

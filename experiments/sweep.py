@@ -91,6 +91,7 @@ from coopdrake.experiments.runner import (
     simulate_case,
 )
 from coopdrake.experiments.tables import write_tables
+from coopdrake.experiments.verbosity import note, quiet
 
 #: Commands a sweep can run: those that make one case from a scenario.
 SWEEP_COMMANDS = ("hold", "carry", "carry-beam", "capacity-drop")
@@ -467,7 +468,9 @@ def run_sweep(
     ]
     workers = workers or default_workers()
     interrupted, failed = None, 0
-    bar = tqdm(total=len(todo), file=sys.stderr, unit="case", desc="sweep")
+    bar = tqdm(
+        total=len(todo), file=sys.stderr, unit="case", desc="sweep", disable=quiet()
+    )
     try:
         if workers == 1 and scheduler is None:
             results = _serial_results(todo, tasks, stop)
@@ -613,7 +616,7 @@ def add_sweep_arguments(commands, *, formatter_class):
 
 def report_sweep(summary: dict, out: Path) -> int:
     """Prints the sweep's counts (and failures on stderr); its exit code."""
-    print(
+    print(  # the result: printed even with --quiet
         f"{summary['finished']} of {summary['cases']} cases finished,"
         f" {summary['failed']} failed ({summary['errors']} raised);"
         f" wrote {out}/results.parquet"
@@ -634,7 +637,7 @@ def report_sweep(summary: dict, out: Path) -> int:
 
 
 def _announce(count: int) -> None:
-    print(f"planning {count:,} cases", flush=True)
+    note(f"planning {count:,} cases")
 
 
 def run_sweep_command(arguments, stop=NEVER) -> int:

@@ -405,6 +405,8 @@ def test_workers_leave_each_model_file_s_summary_to_the_planning_process(tmp_pat
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
+    # Nor do Dask's INFO lines show without --verbose (57 of them did).
+    assert "INFO" not in result.stderr, result.stderr
     lines = [line for line in result.stderr.splitlines() if "panda_collision" in line]
     assert lines == [
         "WARNING:coopdrake.parsing:panda_collision.urdf: Drake's parser ignored"
