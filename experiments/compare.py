@@ -321,6 +321,12 @@ def comparison_rows(records: list[dict]) -> list[dict]:
         for name in names + extra:
             row[name] = metrics.get(name, math.nan)
         row["checks_passed"] = record["passed"]
+        row["failed_checks"] = ", ".join(
+            f"{name} = {check['value']:.4g} (limit {check['limit']:.4g})"
+            if isinstance(check["value"], int | float) else name
+            for name, check in summary.get("checks", {}).items()
+            if not check["passed"]
+        )  # fmt: skip
         row["case_id"] = record["case_id"]
         row["wall_seconds"] = record["wall_seconds"]
         row["error"] = record["error"]
@@ -352,32 +358,51 @@ def _cell(values: list[float], ideal: float | None) -> str:
 
 def comparison_table(rows: list[dict], study: Study) -> str:
     """comparison.md: per scenario, a row per strategy; each cell the ideal
-    value, then the median [5 %, 95 %] over the trials with errors."""
+    value, then the median [5 %, 95 %] over the trials with errors; the
+    ``checks`` column counts the trials whose checks all passed; then every
+    failed check by case."""
     lines = [
         "# Allocation strategies compared",
         "",
         f"{len(study.strategies)} strategies, {len(study.scenarios)} scenarios,"
         f" trial 0 ideal and {study.trials} error draws each (seed {study.seed}).",
-        "Each cell: ideal · median [5 %, 95 %] over the draws.",
+        "Each cell: ideal · median [5 %, 95 %] over the draws. checks: the",
+        "trials whose checks all passed, of those that ran. A failed check is a",
+        "finding about a strategy, not a failure of the study: the command",
+        "exits 0 (1 only when a case raised or a metric is not finite).",
     ]
-    header = "| strategy | " + " | ".join(METRICS) + " |"
-    units = "| | " + " | ".join(unit or "–" for unit in METRICS.values()) + " |"
+    header = "| strategy | checks | " + " | ".join(METRICS) + " |"
+    units = "| | | " + " | ".join(unit or "–" for unit in METRICS.values()) + " |"
     for entry in study.scenarios:
         lines += ["", f"## {entry.name} ({entry.command})", "", header, units]
-        lines.append("|---" * (len(METRICS) + 1) + "|")
+        lines.append("|---" * (len(METRICS) + 2) + "|")
         for strategy in study.strategies:
             mine = [
                 r for r in rows
                 if r["scenario"] == entry.name and r["strategy"] == strategy
                 and not r["error"]
             ]  # fmt: skip
-            cells = []
+            cells = [f"{sum(bool(r['checks_passed']) for r in mine)}/{len(mine)}"]
             for metric in METRICS:
                 ideal = [r[metric] for r in mine if r["trial"] == 0]
                 drawn = [r[metric] for r in mine if r["trial"] > 0]
                 cells.append(_cell(drawn, ideal[0] if ideal else None))
             lines.append(f"| {strategy} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + failed_check_lines(rows)) + "\n"
+
+
+def failed_check_lines(rows: list[dict]) -> list[str]:
+    """comparison.md's "Failed checks" section: one line per case with a
+    failed check, naming each with its value and limit."""
+    failed = [row for row in rows if not row["error"] and row["failed_checks"]]
+    lines = ["", "## Failed checks", ""]
+    if not failed:
+        return [*lines, "None: every check of every case passed."]
+    return lines + [
+        f"- {row['strategy']} on {row['scenario']}, trial {row['trial']}:"
+        f" {row['failed_checks']}"
+        for row in failed
+    ]
 
 
 def plot_metric(rows: list[dict], study: Study, metric: str, path: Path) -> None:
@@ -411,6 +436,8 @@ def plot_metric(rows: list[dict], study: Study, metric: str, path: Path) -> None
         ax.set_title(f"{entry.name} ({entry.command})", fontsize=10)
         unit = METRICS.get(metric, "")
         ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
+        if metric.startswith(("limit_ratio", "measured_limit_ratio")):
+            ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")  # the limit
         ax.grid(True, alpha=0.3)
     axes[0][0].legend(fontsize=8)
     save_figure(plt, figure, path)

@@ -4,10 +4,12 @@ files, and a study that fails only when a case cannot be measured."""
 
 import json
 import math
+import types
 
 import pyarrow.parquet as pq
 import pytest
 
+from coopdrake.experiments import compare
 from coopdrake.experiments.checks import limits_config
 from coopdrake.experiments.cli import main
 from coopdrake.experiments.compare import load_study, problems
@@ -89,6 +91,26 @@ def test_the_study_writes_its_table_csv_plots_and_record(drop_study):
     assert record["passed"] and record["problems"] == []
     assert record["strategies"]["qp"] == "!LimitQP"
     assert "drake" in record["versions"]
+
+
+def test_the_table_counts_passed_trials_and_names_every_failed_check(drop_study):
+    code, out = drop_study
+    assert code == 0  # a failed check is a finding about a strategy
+    table = (out / "comparison.md").read_text()
+    rows = rows_by_case(out)
+    for strategy in ("zero_offset", "moore_penrose", "dynamic", "qp"):
+        passed = sum(bool(rows[(strategy, "drop", t)]["checks_passed"]) for t in (0, 1))
+        assert f"| {strategy} | {passed}/2 |" in table, strategy
+    # The strategies that ignore limits fail the ideal drop's limit check.
+    assert "| zero_offset | 0/2 |" in table
+    failed = table.split("## Failed checks")[1]
+    lines = failed.splitlines()
+    line = next(text for text in lines if "zero_offset on drop, trial 0" in text)
+    ratio = rows[("zero_offset", "drop", 0)]["limit_ratio_settled"]
+    assert f"allocated_limit_ratio = {ratio:.4g} (limit 1)" in line
+    named = [text for text in lines if text.startswith("- ")]
+    failing = [key for key, row in rows.items() if not row["checks_passed"]]
+    assert len(named) == len(failing)
 
 
 def test_a_rerun_on_two_workers_gives_the_same_table_to_the_bit(tmp_path, drop_study):
@@ -273,3 +295,29 @@ trials: 0
     assert qp.max_rate == [9.0] * 3 + [1.0] * 3
     for allocation in (dynamic, qp):
         assert (allocation.beta, allocation.lam) == ([0.6, 0.4], [1.0, 0.0])
+
+
+@pytest.mark.parametrize("metric, line", [("limit_ratio_settled", True),
+                                          ("internal_force_N", False)])  # fmt: skip
+def test_the_limit_ratio_plots_draw_the_limit_at_1(monkeypatch, tmp_path, metric, line):
+    import coopdrake.experiments.figures as figures
+
+    drawn = []
+    monkeypatch.setattr(
+        figures, "save_figure", lambda plt, figure, path: drawn.append(figure)
+    )
+    study = types.SimpleNamespace(
+        scenarios=[types.SimpleNamespace(name="drop", command="capacity-drop")],
+        strategies={"a": None, "b": None},
+    )
+    rows = [
+        {"scenario": "drop", "strategy": s, "trial": t, "error": "", metric: value}
+        for s, t, value in (("a", 0, 1.4), ("a", 1, 1.3), ("b", 0, 0.6), ("b", 1, 0.7))
+    ]
+    compare.plot_metric(rows, study, metric, tmp_path / "p.png")
+    (figure,) = drawn
+    at_one = [
+        drawn_line for ax in figure.axes for drawn_line in ax.get_lines()
+        if list(drawn_line.get_ydata()) == [1.0, 1.0]
+    ]  # fmt: skip
+    assert bool(at_one) == line
