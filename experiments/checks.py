@@ -18,6 +18,7 @@ import numpy as np
 from coopdrake.diagrams import signals
 from coopdrake.diagrams.scenario import DynamicNullSpace
 from coopdrake.diagrams.signals import per_arm, per_arm_stack
+from coopdrake.systems.dynamic_allocator import MIN_WRENCH_LIMIT, lyapunov_value
 from coopdrake.systems.grasp import grasp_matrix
 
 
@@ -148,15 +149,35 @@ def clipped_fraction(log: dict, arm_names, after) -> float:
     return float(clipped[after].any(axis=1).mean()) if after.any() else 0.0
 
 
-def lyapunov_max_rise(log: dict) -> float:
-    """Largest rise of phi (errata item 5b) between consecutive samples over
-    which the wrench limits and the object wrench stay constant (only there
-    is phi non-increasing); 0 when it never rises."""
-    phi = log[signals.ALLOCATOR_LYAPUNOV_VALUE][:, 0]
-    constant = _unchanged(log[signals.WRENCH_LIMITS]) & _unchanged(
-        log[signals.DESIRED_OBJECT_WRENCH]
-    )
-    return float(np.diff(phi)[constant].max(initial=0.0))
+def lyapunov_max_rise(log: dict, epsilon: float) -> float:
+    """Largest rise of phi (errata item 5b) between consecutive samples, net
+    of the limits' drift, relative to phi; 0 when it never rises.
+
+    phi is non-increasing along the flow (20) at fixed limits. So each
+    sample pair is judged at the earlier sample's limits:
+    phi(h_tilde_{k+1}, hbar_k) - phi(h_tilde_k, hbar_k), over the pairs
+    where the object wrench stays constant and the limits drift by at most
+    LIMIT_DRIFT_PER_SAMPLE (a step is no drift), divided by phi_k (at least
+    1e-9 N). Configuration limits drift by ~1e-6 N while the arms settle,
+    and phi with them: the raw rise read 2.2e-7 on an ideal hold.
+    """
+    h_tilde = log[signals.ARM_WRENCHES]
+    hbar = np.maximum(log[signals.WRENCH_LIMITS], MIN_WRENCH_LIMIT)
+    candidates = _drifting(hbar) & _unchanged(log[signals.DESIRED_OBJECT_WRENCH])
+    largest = 0.0
+    for k in np.flatnonzero(candidates):
+        before = lyapunov_value(h_tilde[k], hbar[k], epsilon)
+        after = lyapunov_value(h_tilde[k + 1], hbar[k], epsilon)
+        largest = max(largest, (after - before) / max(before, 1e-9))
+    return largest
+
+
+def _drifting(limits) -> np.ndarray:
+    """Whether each consecutive pair of limit samples (T, 6N) changes by at
+    most LIMIT_DRIFT_PER_SAMPLE of itself (of 1 N when smaller); (T - 1,)."""
+    scale = np.maximum(1.0, np.abs(limits[1:]))
+    change = np.abs(np.diff(limits, axis=0))
+    return np.all(change <= LIMIT_DRIFT_PER_SAMPLE * scale, axis=1)
 
 
 def _unchanged(samples, relative: float = 1e-6) -> np.ndarray:
@@ -191,21 +212,23 @@ def f_z_shares(log: dict, samples) -> np.ndarray:
     return f_z / np.where(np.abs(total) > 1e-9, total, np.nan)
 
 
-#: A weakening arm's f_z limit counts as falling between two samples when it
-#: drops by more than this fraction of itself (of 1 N when smaller). An arm
+#: A limit that changes by at most this fraction of itself (of 1 N when
+#: smaller) between two samples drifts; more is a fall or a step. An arm
 #: settling after a carry drifts its configuration limits by up to 5e-5 a
 #: 10 ms sample, and every arm's limit drifts alike: the allocation's
-#: equilibrium then moves with all of them, so its share may rise by 1e-6.
-FALL_PER_SAMPLE = 1e-4
+#: equilibrium then moves with all of them, so a weakening arm's share may
+#: rise by 1e-6 while it drifts (share_rise_while_weakening), and phi moves
+#: with the limits (lyapunov_max_rise).
+LIMIT_DRIFT_PER_SAMPLE = 1e-4
 
 
 def share_rise_while_weakening(log: dict, index: int, stepped) -> float:
     """Largest rise of arm ``index``'s share of the allocated f_z
     (``f_z_shares``) between consecutive samples over which its f_z limit
-    falls (by more than FALL_PER_SAMPLE); 0 when it never rises there."""
+    falls (by more than LIMIT_DRIFT_PER_SAMPLE); 0 when it never rises there."""
     share = f_z_shares(log, stepped)[:, index]
     limit = log[signals.WRENCH_LIMITS][stepped][:, 6 * index + 2]
-    falling = np.diff(limit) < -FALL_PER_SAMPLE * np.maximum(1.0, limit[1:])
+    falling = np.diff(limit) < -LIMIT_DRIFT_PER_SAMPLE * np.maximum(1.0, limit[1:])
     return float(np.diff(share)[falling].max(initial=0.0))
 
 
@@ -320,7 +343,11 @@ def dynamic_allocation_checks(scenario, log: dict, arm_names, stepped) -> list[C
     checks = [
         Check("allocated_limit_ratio", allocated, bound),
         Check("measured_limit_ratio", measured, bound),
-        Check("lyapunov_rise", lyapunov_max_rise(log), scenario.checks.lyapunov_rise),
+        Check(
+            "lyapunov_rise",
+            lyapunov_max_rise(log, scenario.allocation.epsilon),
+            scenario.checks.lyapunov_rise,
+        ),
     ]
     weakening = weakening_arm(log, stepped)
     if weakening is not None:

@@ -84,10 +84,11 @@ class ChecksConfig:
     averaging_window_s: float = 1.0
     # Largest |G h - h_o| (N and N·m) of the allocated wrenches.
     grasp_residual: float = 1e-9
-    # Dynamic allocation: limits are checked this long after the last limit
-    # change (s); phi may rise by this much (round-off) between samples
-    # while the limits and the object wrench are constant.
+    # The limits are checked this long after the last limit change (s).
     limit_settle_s: float = 0.5
+    # Dynamic allocation: phi may rise by this fraction of itself (round-off)
+    # between samples, at the earlier sample's limits (net of their drift),
+    # while the object wrench is constant and the limits only drift.
     lyapunov_rise: float = 1e-9
 
 

@@ -187,3 +187,16 @@ def test_the_ur5_pair_carries_the_beam():
     summary = result.summary
     assert summary["passed"], summary["checks"]
     assert summary["object_position_error_m"] <= 0.005
+
+
+def test_an_ideal_dynamic_hold_on_configuration_limits_passes_its_checks():
+    # The xArm7s' configuration limits drift while the arms settle, and phi
+    # with them: its raw rise failed lyapunov_rise (2.2e-7 against 1e-9).
+    text = XARM7.read_text() + "allocation: !DynamicNullSpace {}\n"
+    scenario = planned(load_case_scenario(data=text), "hold", {"duration": 1.0})
+    _, result = simulate_case(scenario, name="hold")
+    summary = result.summary
+    assert summary["passed"], summary["checks"]
+    limits = result.log["wrench_limits"]
+    assert np.abs(np.diff(limits, axis=0)).max() > 0.0  # they do drift
+    assert summary["checks"]["lyapunov_rise"]["value"] <= 1e-9

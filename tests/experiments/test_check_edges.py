@@ -9,7 +9,7 @@ import pytest
 
 from coopdrake.diagrams import signals
 from coopdrake.experiments.checks import (
-    FALL_PER_SAMPLE,
+    LIMIT_DRIFT_PER_SAMPLE,
     MIN_REST_SAMPLES,
     WEAKENING_RATIO,
     Check,
@@ -21,6 +21,7 @@ from coopdrake.experiments.checks import (
     weakening_arm,
 )
 from coopdrake.experiments.settings import CaseScenario
+from coopdrake.systems.dynamic_allocator import lyapunov_value
 
 
 def test_a_check_passes_at_its_limit_and_fails_just_past_it_or_on_nan():
@@ -81,10 +82,10 @@ def test_an_arm_weakens_when_its_limit_ends_at_the_ratio_or_below(final, weakeni
 @pytest.mark.parametrize(
     "limit, fall, counted",
     [
-        (90.0, 0.999 * FALL_PER_SAMPLE * 90.0, False),  # a settling drift
-        (90.0, 1.001 * FALL_PER_SAMPLE * 90.0, True),  # a fall
-        (0.5, 1.001 * FALL_PER_SAMPLE, True),  # below 1 N: of 1 N
-        (0.5, 0.999 * FALL_PER_SAMPLE, False),
+        (90.0, 0.999 * LIMIT_DRIFT_PER_SAMPLE * 90.0, False),  # a settling drift
+        (90.0, 1.001 * LIMIT_DRIFT_PER_SAMPLE * 90.0, True),  # a fall
+        (0.5, 1.001 * LIMIT_DRIFT_PER_SAMPLE, True),  # below 1 N: of 1 N
+        (0.5, 0.999 * LIMIT_DRIFT_PER_SAMPLE, False),
     ],
 )
 def test_a_share_rise_counts_where_the_limit_falls_by_the_fraction(
@@ -112,20 +113,52 @@ def test_shares_are_nan_only_where_the_arms_carry_no_f_z():
     np.testing.assert_allclose(shares[2], [1.0, 0.0])
 
 
-def test_phi_rises_count_only_where_limits_and_wrench_hold_still():
-    samples = 5
-    phi = np.array([1.0, 0.9, 0.92, 0.99, 1.2])[:, None]  # rises 0.02, 0.07, 0.21
-    limits = np.full((samples, 12), 40.0)
-    limits[3:, 2] = 40.0 * (1 + 1e-6)  # a relative 1e-6 step: still unchanged
-    limits[4:, 2] = 39.0  # a change: the 0.21 rise does not count
+def settled_log(samples: int, drift: float) -> dict:
+    """Two arms holding 33.4 N at rest (h_tilde constant), their limits
+    falling by ``drift`` of themselves per sample, as configuration limits
+    do while the arms settle."""
+    h = np.tile([0.1, -0.2, 16.7, 0.3, 0.0, -0.1, -0.1, 0.2, 16.7, -0.3, 0.0, 0.1],
+                (samples, 1))  # fmt: skip
+    base = np.tile([60.0, 55.0, 70.0, 9.0, 8.0, 7.0], 2)
+    limits = base * (1.0 - drift) ** np.arange(samples)[:, None]
     wrench = np.tile([0.0, 0.0, 33.4, 0.0, 0.0, 0.0], (samples, 1))
-    log = {
-        signals.ALLOCATOR_LYAPUNOV_VALUE: phi,
-        signals.WRENCH_LIMITS: limits,
-        signals.DESIRED_OBJECT_WRENCH: wrench,
-    }
-    assert lyapunov_max_rise(log) == pytest.approx(0.07)
-    limits[3:4, 2] = 40.0 * (1 + 3e-6)  # beyond it: the 0.07 no longer counts
-    assert lyapunov_max_rise(log) == pytest.approx(0.02)
-    wrench[2:, 2] = 33.5  # and the 0.02 happens while the wrench steps
-    assert lyapunov_max_rise(log) == 0.0
+    return {signals.ARM_WRENCHES: h, signals.WRENCH_LIMITS: limits,
+            signals.DESIRED_OBJECT_WRENCH: wrench}  # fmt: skip
+
+
+def test_phi_s_rise_is_net_of_the_limits_drift():
+    log = settled_log(6, 1e-6)
+    pairs = zip(log[signals.ARM_WRENCHES], log[signals.WRENCH_LIMITS], strict=True)
+    phis = [lyapunov_value(h, hbar, 0.05) for h, hbar in pairs]
+    # The raw phi rises as the limits fall (the false alarm of 2.2e-7) ...
+    assert np.diff(phis).min() > 0.0
+    # ... but at fixed limits h_tilde did not move: no rise.
+    assert lyapunov_max_rise(log, 0.05) == 0.0
+
+
+def test_a_real_rise_of_phi_fails_relative_to_phi():
+    log = settled_log(6, 1e-6)
+    log[signals.ARM_WRENCHES][3:, 2] += 0.5  # h_tilde moves off the optimum
+    log[signals.ARM_WRENCHES][3:, 8] -= 0.5
+    h, hbar = log[signals.ARM_WRENCHES], log[signals.WRENCH_LIMITS]
+    before = lyapunov_value(h[2], hbar[2], 0.05)
+    expected = (lyapunov_value(h[3], hbar[2], 0.05) - before) / before
+    assert expected > 1e-3
+    assert lyapunov_max_rise(log, 0.05) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("drift, counted", [(0.999e-4, True), (1.001e-4, False)])
+def test_a_limit_step_is_no_drift(drift, counted):
+    log = settled_log(4, drift)
+    log[signals.ARM_WRENCHES][2:, 2] += 0.5
+    log[signals.ARM_WRENCHES][2:, 8] -= 0.5
+    assert (lyapunov_max_rise(log, 0.05) > 0.0) == counted
+
+
+def test_phi_s_rise_does_not_count_while_the_object_wrench_steps():
+    log = settled_log(4, 0.0)
+    log[signals.ARM_WRENCHES][2:, 2] += 0.5
+    log[signals.ARM_WRENCHES][2:, 8] -= 0.5
+    assert lyapunov_max_rise(log, 0.05) > 0.0
+    log[signals.DESIRED_OBJECT_WRENCH][2:, 2] = 33.5
+    assert lyapunov_max_rise(log, 0.05) == 0.0

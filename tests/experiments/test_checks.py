@@ -157,7 +157,10 @@ def test_dynamic_allocation_checks_limits_after_settling_and_phi():
 def test_phi_may_rise_only_while_limits_or_the_object_wrench_change():
     scenario = dynamic_scenario()
     log = clean_log(dynamic=True)
-    log["allocator.lyapunov_value"][80] += 0.1  # rise at 0.79 -> 0.8 s
+    # The check judges phi from the allocation and the limits: h_tilde moves
+    # away from the optimum at 0.79 -> 0.8 s, with the limits fixed.
+    log["arm_wrenches"][80:, 2] += 2.0
+    log["arm_wrenches"][80:, 8] -= 2.0
     assert "lyapunov_rise" in failed(log, scenario)
     log["wrench_limits"][80:, 8] = 12.0  # a limit changed at that sample
     log["wrench_limits"][81:, 8] = 11.0  # and again at the next
