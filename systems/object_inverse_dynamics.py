@@ -38,6 +38,13 @@ def object_wrench(mass, I_OO_O, R_WO, w_WO_W, w_dot_WO_W, a_WO_W, g_W) -> np.nda
     return np.concatenate((force, torque))
 
 
+#: Within this angle of pi (rad) the log map reads the axis from R's
+#: symmetric part (accurate to about delta^2 / 4 at pi - delta) rather than
+#: from vee(R - R^T) (to about eps / delta): the two meet near 1e-5 rad,
+#: both to ~3e-11.
+NEAR_HALF_TURN = 1e-5
+
+
 def rotation_vector(R) -> np.ndarray:
     """theta * axis of the rotation matrix R (3x3), rad; theta in [0, pi].
 
@@ -46,16 +53,17 @@ def rotation_vector(R) -> np.ndarray:
     """
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R).tolist()
     vee = np.array((r21 - r12, r02 - r20, r10 - r01))
-    cosine = max(-1.0, min(1.0, 0.5 * (r00 + r11 + r22 - 1.0)))
-    theta = math.acos(cosine)
+    cosine = 0.5 * (r00 + r11 + r22 - 1.0)
+    # atan2 of sin theta = |vee| / 2 and cos theta: acos(cosine) loses
+    # digits toward pi (4e-8 rad at pi - 1e-4 rad, measured).
+    sine = 0.5 * math.sqrt(float(vee @ vee))
+    theta = math.atan2(sine, cosine)
     if theta < 1e-4:
         return (0.5 + theta * theta / 12.0) * vee
-    if theta < math.pi - 1e-4:
-        return (theta / (2.0 * math.sin(theta))) * vee
-    # Near pi, acos loses half the digits (theta to ~1e-8 rad); atan2 of
-    # sin theta = |vee| / 2 and cos theta keeps them. The axis comes from the
-    # symmetric part, its sign from vee.
-    theta = math.atan2(0.5 * math.sqrt(float(vee @ vee)), cosine)
+    if theta < math.pi - NEAR_HALF_TURN:
+        return (theta / (2.0 * sine)) * vee
+    # Near pi vee vanishes: the axis comes from the symmetric part (to about
+    # (1 + cos theta) / 2), its sign from vee.
     R = np.asarray(R)
     B = (R + R.T) / 4.0 + np.eye(3) / 2.0  # (1 + cos) I / 2 + (1 - cos) a a^T / 2
     axis = B[np.argmax(np.diag(B))]

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import MultibodyForces, RotationalInertia, SpatialInertia
@@ -119,3 +120,38 @@ def test_bad_parameters_are_named(kwargs, message):
     mass, inertia = arguments.pop("mass"), arguments.pop("I_OO_O")
     with pytest.raises(ValueError, match=message):
         ObjectInverseDynamics(mass, inertia, **arguments)
+
+
+#: Skew axes whose largest component lies along x, y and z in turn (the
+#: near-pi branch reads the axis from the row of the largest diagonal).
+SKEW_AXES = ([0.9, -0.35, 0.25], [-0.3, 0.8, 0.52], [0.21, -0.44, -0.87])
+#: Angles at the edges of the log map's branches (small: < 1e-4 rad, near
+#: pi: > pi - 1e-4 rad) and between them.
+EDGE_ANGLES = (1e-9, 1e-6, 0.99e-4, 1.01e-4, 0.5, 2.9, np.pi - 1e-4,
+               np.pi - 1.01e-5, np.pi - 0.99e-5, np.pi - 1e-7)  # fmt: skip
+
+
+@pytest.mark.parametrize("angle", EDGE_ANGLES)
+@pytest.mark.parametrize("axis", SKEW_AXES)
+def test_rotation_vector_at_the_edges_of_its_branches(angle, axis):
+    axis = np.asarray(axis) / np.linalg.norm(axis)
+    R = RotationMatrix(AngleAxis(angle, axis)).matrix()
+    expected = angle * axis
+    found = rotation_vector(R)
+    # To round-off: 1e-15 of theta near 0, 1e-10 rad elsewhere (the
+    # branches meet near pi - 1e-5 rad at ~3e-11, NEAR_HALF_TURN).
+    tolerance = 1e-15 * angle if angle < 1e-3 else 1e-10
+    np.testing.assert_allclose(found, expected, rtol=0, atol=max(tolerance, 1e-22))
+
+
+@pytest.mark.parametrize("axis", SKEW_AXES)
+def test_a_half_turn_s_rotation_vector_turns_back_to_it(axis):
+    axis = np.asarray(axis) / np.linalg.norm(axis)
+    R = RotationMatrix(AngleAxis(np.pi, axis)).matrix()
+    found = rotation_vector(R)  # either sign of the axis is right
+    assert np.linalg.norm(found) == pytest.approx(np.pi, abs=1e-9)
+    assert abs(abs(found @ axis) - np.pi) <= 1e-8
+    back = RotationMatrix(
+        AngleAxis(np.linalg.norm(found), found / np.linalg.norm(found))
+    )
+    np.testing.assert_allclose(back.matrix(), R, atol=1e-12)
