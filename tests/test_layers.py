@@ -163,9 +163,13 @@ def spelled_signal_names(folders) -> list[str]:
 
 
 def test_the_readers_of_the_logs_name_signals_by_their_constants():
-    # Not systems/ and diagrams/: a system's port may share a signal's name.
+    # Not systems/, diagrams/ and examples/strategies/ (your own strategy is
+    # a system): a system's port may share a signal's name.
     readers = ["experiments", "analysis", "benchmarks", "examples"]
-    assert spelled_signal_names(readers) == []
+    found = spelled_signal_names(readers)
+    assert [
+        where for where in found if not where.startswith("examples/strategies/")
+    ] == []
 
 
 def test_the_signal_check_sees_a_spelled_name():
