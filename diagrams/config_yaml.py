@@ -249,7 +249,10 @@ def _check_scalar(node: yaml.Node, kind: type, where: str) -> None:
         float: got == "a number",
         int: got == "a number" and isinstance(_number(node), int),
         bool: got == "true or false",
-        str: isinstance(node, yaml.ScalarNode),
+        # A quoted scalar is text; a plain one must not read as a number or
+        # a boolean (Drake's loader refuses those for a string, naming only
+        # the key, not its path).
+        str: isinstance(node, yaml.ScalarNode) and (bool(node.style) or got == "text"),
     }[kind]
     if not fits:
         raise ValueError(f"{where or 'the file'} must be {SCALARS[kind]}, got {got}")

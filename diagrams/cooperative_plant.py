@@ -492,7 +492,8 @@ def grasp_frames(plant, object_instance, arms: list[ArmConfig]) -> list[RigidTra
         if distance < MIN_GRASP_SEPARATION:
             first, second = arms[i], arms[j]
             raise ValueError(
-                f"{first.name} and {second.name} grasp frames"
+                f"{arm_path(first.name)}.grasp_frame and"
+                f" {arm_path(second.name)}.grasp_frame: grasp frames"
                 f" {first.grasp_frame!r} and {second.grasp_frame!r} are"
                 f" {distance * 100:.3g} cm apart; grasps must be at least"
                 f" {MIN_GRASP_SEPARATION * 100:g} cm apart"

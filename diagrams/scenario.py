@@ -300,18 +300,19 @@ class ContactConfig:
 class ArmErrorsConfig:
     """What one arm's controller and sensor get wrong (all zero: nothing)."""
 
-    # Believed minus true grasp point (m, in O) and grasp orientation error
-    # (rotation vector, rad, in O).
+    # Believed minus true grasp point, m, in O.
     grasp_position: list[float] = field(default_factory=lambda: [0.0] * 3)
+    # The believed grasp orientation's error, a rotation vector, rad, in O.
     grasp_rotation: list[float] = field(default_factory=lambda: [0.0] * 3)
-    # Believed minus true base position (m, in W) and base orientation error
-    # (rotation vector, rad, in W).
+    # Believed minus true base position, m, in W.
     base_position: list[float] = field(default_factory=lambda: [0.0] * 3)
+    # The believed base orientation's error, a rotation vector, rad, in W.
     base_rotation: list[float] = field(default_factory=lambda: [0.0] * 3)
-    # Wrist sensor: constant bias and white-noise sigma, (f; t) in the tool
-    # frame, N and N·m; first-order low-pass cutoff (Hz; 0: none).
+    # The wrist sensor's constant bias, (f; t) in the tool frame, N and N·m.
     sensor_bias: list[float] = field(default_factory=lambda: [0.0] * 6)
+    # The wrist sensor's white-noise sigma, (f; t) in the tool frame.
     sensor_noise: list[float] = field(default_factory=lambda: [0.0] * 6)
+    # The wrist sensor's first-order low-pass cutoff, Hz (0: no filter).
     sensor_cutoff_hz: float = 0.0
     # Fractional error of the believed joint damping (0.2: 20 % more than
     # the description's; -1: none believed).

@@ -370,3 +370,34 @@ def test_an_override_of_beta_or_k_keeps_the_rest_of_the_allocation_block():
     assert made_static == WeightedInverse(beta=[0.55, 0.45])
     with pytest.raises(ValueError, match="allocation.beta: unknown key"):
         with_overrides(Scenario(allocation=MoorePenrose()), {"beta": [0.5, 0.5]})
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("3", "arms[left].tool_frame must be text, got a number"),
+        ("true", "arms[left].tool_frame must be text, got true or false"),
+        ("'3'", None),  # quoted: text
+        ("tool", None),
+    ],
+)
+def test_a_string_field_of_the_wrong_type_is_named_by_its_path(value, message):
+    text = f"arms:\n- name: left\n  tool_frame: {value}\n- name: right\n"
+    if message is None:
+        (arm, _) = load_scenario(data=text).arms
+        assert arm.tool_frame == value.strip("'")
+    else:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            load_scenario(data=text)
+
+
+def test_two_grasps_in_one_place_name_both_fields():
+    text = (
+        "arms:\n- name: left\n  grasp_frame: grasp2\n"
+        "- name: right\n  grasp_frame: grasp2\n"
+    )
+    with pytest.raises(ValueError) as raised:
+        resolve_scenario(load_scenario(data=text))
+    assert str(raised.value).startswith(
+        "arms[left].grasp_frame and arms[right].grasp_frame: grasp frames 'grasp2'"
+    )

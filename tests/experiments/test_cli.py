@@ -115,7 +115,8 @@ THREE_ARMS = """arms:
             ["hold"],
             "arms:\n- {name: arm1, grasp_frame: grasp1}\n"
             "- {name: arm2, grasp_frame: grasp1}\n",
-            "arm1 and arm2 grasp frames 'grasp1' and 'grasp1' are 0 cm apart",
+            "arms[arm1].grasp_frame and arms[arm2].grasp_frame: grasp frames"
+            " 'grasp1' and 'grasp1' are 0 cm apart",
         ),
         (
             ["hold"],
