@@ -26,6 +26,7 @@ f_N, t_N).
 import hashlib
 import importlib
 import importlib.util
+import inspect
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -96,6 +97,7 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
     factory = getattr(module, function_name, None)
     if not callable(factory):
         raise ValueError(f"{where}: module {module_name} has no {function_name}()")
+    _check_parameters(factory, function_name, p_OGs_O, config.parameters)
     try:
         system = factory(p_OGs_O, **config.parameters)
     except (Exception, SystemExit) as error:  # noqa: BLE001 - the user's code
@@ -114,6 +116,21 @@ def custom_allocator(config: Custom, p_OGs_O) -> LeafSystem:
                 f"{where}: the system needs an {kind} port {name!r} of size {size}"
             )
     return system
+
+
+def _check_parameters(factory, function_name: str, p_OGs_O, parameters) -> None:
+    """Raises ValueError when the factory's signature does not take
+    ``parameters`` as keyword arguments after the grasp points."""
+    try:
+        signature = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return  # a builtin without a signature: its call will tell
+    try:
+        signature.bind(p_OGs_O, **parameters)
+    except TypeError as error:
+        raise ValueError(
+            f"allocation.parameters do not fit {function_name}{signature}: {error}"
+        ) from error
 
 
 def _factory_module(name: str):

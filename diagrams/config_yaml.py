@@ -12,8 +12,14 @@ configuration.
 
 Everything here works on ``yaml.Node`` trees (``yaml.compose``), so Drake's
 tags (``!Rpy``) pass through untouched.
+
+A field typed ``PlainData`` (a custom strategy's ``parameters``) holds
+numbers, lists and mappings of those, in any shape. Drake's typed loader has
+no such type, so ``load_typed`` and ``dump_typed`` read and write those
+fields themselves, around it.
 """
 
+import copy
 import dataclasses
 import io
 import re
@@ -27,6 +33,10 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 #: A composed YAML document larger than this many nodes is refused: aliases
 #: make a few bytes of text expand into any number of values.
 MAX_NODES = 200_000
+
+#: The type of a field of plain data: a mapping of names to numbers, lists
+#: and mappings of those, any shape (``parameters: {shares: [0.8, 0.2]}``).
+PlainData = dict[str, object]
 
 _MAP = "tag:yaml.org,2002:map"
 _NULL = "tag:yaml.org,2002:null"
@@ -176,14 +186,21 @@ def _tag_name(option) -> str:
     return f"!{option.__name__}"
 
 
-def check_schema(node: yaml.Node, schema, where: str = "") -> None:
+def check_schema(node: yaml.Node, schema, where: str = "", found=None) -> None:
     """Raises ValueError naming the dotted path of the first unknown key or
     unknown tag in ``node`` for ``schema``, of a value that must be a
-    mapping and is not, or of numbers (``np.ndarray`` fields) that are not
-    numbers; types and values are left to ``yaml_load_typed`` and to the
-    validators."""
+    mapping and is not, of numbers (``np.ndarray`` fields) that are not
+    numbers, or of plain data (``PlainData`` fields) that is not numbers,
+    lists and mappings; types and values are left to ``yaml_load_typed``
+    and to the validators. ``found``, a list, collects the (mapping node,
+    key) of every ``PlainData`` field present."""
     if schema is np.ndarray:
         _check_numbers(node, where)
+        return
+    if schema == PlainData:
+        if not isinstance(node, yaml.MappingNode):
+            raise ValueError(f"{where or 'the file'} must map names to values")
+        _check_plain(node, where)
         return
     if _is_null(node, schema):
         return
@@ -196,10 +213,11 @@ def check_schema(node: yaml.Node, schema, where: str = "") -> None:
             raise ValueError(f"{where or 'the file'} must be a list")
         (item,) = typing.get_args(options[0]) or (None,)
         for index, child in enumerate(node.value):
-            check_schema(child, item, f"{where}[{item_label(child, index)}]")
+            path = f"{where}[{item_label(child, index)}]"
+            check_schema(child, item, path, found)
         return
     if typing.get_origin(schema) is dict:
-        _check_dict(node, schema, where)
+        _check_dict(node, schema, where, found)
         return
     structs = [option for option in options if field_types(option) is not None]
     if not structs or _is_null(node, schema):
@@ -209,7 +227,7 @@ def check_schema(node: yaml.Node, schema, where: str = "") -> None:
             f"{where or 'the file'} must be a mapping of keys to values, got"
             f" {_kind_of(node)}"
         )
-    _check_struct(node, structs, where)
+    _check_struct(node, structs, where, found)
 
 
 def _kind_of(node: yaml.Node) -> str:
@@ -285,7 +303,34 @@ def _check_numbers(node, where: str) -> None:
             raise ValueError(f"{where} must be numbers, got {_kind_of(value)}")
 
 
-def _check_dict(node, schema, where: str) -> None:
+def _check_plain(node: yaml.Node, where: str) -> None:
+    """Plain data: untagged numbers, lists and mappings of those."""
+    if node.tag.startswith("!"):
+        raise ValueError(f"{where} takes no tag, got {node.tag}")
+    if isinstance(node, yaml.MappingNode):
+        for key_node, child in node.value:
+            _check_plain(child, f"{where}.{key_node.value}")
+    elif isinstance(node, yaml.SequenceNode):
+        for index, child in enumerate(node.value):
+            _check_plain(child, f"{where}[{index}]")
+    elif _number(node) is None:
+        raise ValueError(
+            f"{where} must be a number, or a list or mapping of numbers, got"
+            f" {_kind_of(node)}"
+        )
+
+
+def plain_value(node: yaml.Node):
+    """The Python data of a checked plain-data node (``_check_plain``):
+    dicts, lists, ints and floats."""
+    if isinstance(node, yaml.MappingNode):
+        return {key.value: plain_value(child) for key, child in node.value}
+    if isinstance(node, yaml.SequenceNode):
+        return [plain_value(child) for child in node.value]
+    return _number(node)
+
+
+def _check_dict(node, schema, where: str, found) -> None:
     if not isinstance(node, yaml.MappingNode):
         if _is_null(node, schema):
             return
@@ -293,10 +338,10 @@ def _check_dict(node, schema, where: str) -> None:
     _, item = typing.get_args(schema) or (None, None)
     for key_node, child in node.value:
         path = f"{where}.{key_node.value}" if where else key_node.value
-        check_schema(child, item, path)
+        check_schema(child, item, path, found)
 
 
-def _check_struct(node, structs, where: str) -> None:
+def _check_struct(node, structs, where: str, found) -> None:
     """A mapping against one of ``structs`` (by its tag), key by key."""
     chosen = structs[0]
     if len(structs) > 1 or node.tag != _MAP:
@@ -317,8 +362,10 @@ def _check_struct(node, structs, where: str) -> None:
                 f"{path}: unknown key (the keys of {where or 'the file'} are"
                 f" {', '.join(fields)})"
             )
+        if fields[key] == PlainData and found is not None:
+            found.append((node, key))
         if fields[key] is not None:
-            check_schema(child, fields[key], path)
+            check_schema(child, fields[key], path, found)
 
 
 def check_keys(node: yaml.MappingNode, keys, where: str = "") -> None:
@@ -344,13 +391,65 @@ def load_typed(schema, node: yaml.MappingNode, *, defaults=None):
         raise ValueError(
             f"expands into more than {MAX_NODES} values (YAML aliases?); refused"
         )
-    check_schema(node, schema)
+    # Drake's loader reads a copy without the plain-data fields; they are
+    # set on what it returns (merged into the defaults' as Drake merges a
+    # dict).
+    without_plain, found = compose(to_text(node)), []
+    check_schema(without_plain, schema, found=found)
+    for mapping, key in found:
+        mapping_pop(mapping, key)
     try:
         if defaults is None:
-            return yaml_load_typed(schema=schema, data=to_text(node))
-        return yaml_load_typed(schema=schema, data=to_text(node), defaults=defaults)
+            loaded = yaml_load_typed(schema=schema, data=to_text(without_plain))
+        else:
+            loaded = yaml_load_typed(
+                schema=schema, data=to_text(without_plain), defaults=defaults
+            )
     except (RuntimeError, TypeError, ValueError, AssertionError) as error:
         raise ValueError(without_values(str(error))) from error
+    for owner, name, mapping in _plain_fields(loaded, node):
+        child = None if mapping is None else mapping_get(mapping, name)
+        if child is not None:
+            setattr(owner, name, {**getattr(owner, name), **plain_value(child)})
+    return loaded
+
+
+def dump_typed(value) -> str:
+    """``yaml_dump_typed`` of ``value``, its plain-data fields included;
+    ``load_typed`` reads it back."""
+    blank = copy.deepcopy(value)
+    for owner, name, _ in _plain_fields(blank, None):
+        setattr(owner, name, {})
+    tree = compose(yaml_dump_typed(blank))
+    for (owner, name, _), (_, _, mapping) in zip(
+        _plain_fields(value, None), _plain_fields(blank, tree), strict=True
+    ):
+        mapping_set(mapping, name, value_node(getattr(owner, name)))
+    return to_text(tree)
+
+
+def _plain_fields(value, node):
+    """(owner, field name, owner's YAML mapping or None) of every
+    ``PlainData`` field below ``value`` (dataclasses, lists and dicts of
+    them), walking ``node``, the YAML of ``value``, alongside."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        mapping = node if isinstance(node, yaml.MappingNode) else None
+        hints = typing.get_type_hints(type(value))
+        for item in dataclasses.fields(value):
+            if hints[item.name] == PlainData:
+                yield value, item.name, mapping
+            else:
+                child = None if mapping is None else mapping_get(mapping, item.name)
+                yield from _plain_fields(getattr(value, item.name), child)
+    elif isinstance(value, list):
+        nodes = node.value if isinstance(node, yaml.SequenceNode) else []
+        for index, item in enumerate(value):
+            yield from _plain_fields(item, nodes[index] if index < len(nodes) else None)
+    elif isinstance(value, dict):
+        mapping = node if isinstance(node, yaml.MappingNode) else None
+        for key, item in value.items():
+            child = None if mapping is None else mapping_get(mapping, str(key))
+            yield from _plain_fields(item, child)
 
 
 def without_values(message: str) -> str:
@@ -373,7 +472,7 @@ def override_node(base, overrides: dict) -> yaml.MappingNode:
         ValueError: naming a path that indexes past the end of a list or
             into something that is not a list.
     """
-    base_tree = compose(yaml_dump_typed(base))
+    base_tree = compose(dump_typed(base))
     tree = yaml.MappingNode(_MAP, [])
     for path, value in overrides.items():
         _set_path(tree, base_tree, str(path).split("."), value_node(value), str(path))

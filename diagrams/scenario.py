@@ -20,12 +20,13 @@ from pathlib import Path
 
 import yaml
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_dump_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from coopdrake.diagrams.config_yaml import (
+    PlainData,
     compose,
+    dump_typed,
     load_typed,
     mapping_get,
     mapping_pop,
@@ -231,7 +232,7 @@ class MinimumEffort:
 @dataclass
 class Custom:
     """A strategy of your own: ``factory`` ("module:function", importable,
-    or "path/to/file.py:function", relative to the scenario file) is called
+    or "path/to/file.py:function", relative to the file that names it) is called
     as factory(p_OGs_O, **parameters), with the (N, 3) believed
     grasp points (m, in O), and returns a LeafSystem on the strategies'
     port contract (``diagrams/allocation.py``): input ``object_wrench`` (6,
@@ -242,7 +243,8 @@ class Custom:
     checked against them either way."""
 
     factory: str = ""
-    parameters: dict[str, float] = field(default_factory=dict)
+    # Keyword arguments of the factory: numbers, lists and mappings of those.
+    parameters: PlainData = field(default_factory=dict)
     # The wrench limits of the strategy (fed, logged and checked).
     limits: LimitsConfig = field(default_factory=ConfigurationLimits)
 
@@ -442,7 +444,7 @@ def require_resolved(scenario: Scenario, builder: str) -> None:
 
 def scenario_to_yaml(scenario: Scenario) -> str:
     """The scenario as YAML text; ``load_scenario(data=...)`` reads it back."""
-    return yaml_dump_typed(scenario)
+    return dump_typed(scenario)
 
 
 def yaml_error_message(error: yaml.YAMLError) -> str:
@@ -662,7 +664,13 @@ def _resolve_model_paths(scenario: Scenario, folder: Path) -> None:
     scenario.package_paths = [
         str((folder / path).resolve()) for path in scenario.package_paths
     ]
-    allocation = scenario.allocation
+    resolve_factory_path(scenario.allocation, folder)
+
+
+def resolve_factory_path(allocation, folder: Path) -> None:
+    """Makes a ``!Custom`` strategy's factory file (``path/to/file.py:
+    function``, relative to the file that names it, in ``folder``)
+    absolute, in place; any other allocation is left as it is."""
     if isinstance(allocation, Custom):
         module, _, function = allocation.factory.rpartition(":")
         if module.endswith(".py") and not Path(module).is_absolute():

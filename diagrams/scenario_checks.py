@@ -230,10 +230,23 @@ def _validate_allocation(allocation, count: int) -> None:
             bool(module) and bool(function),
             "allocation.factory must be module:function",
         )
+        _check_plain_numbers(allocation.parameters, "allocation.parameters")
+
+
+def _check_plain_numbers(value, where: str) -> None:
+    """Plain data (a mapping of names to numbers, lists and mappings of
+    those) whose every number is finite."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _check_plain_numbers(item, f"{where}.{key}")
+    elif isinstance(value, list | tuple):
+        for index, item in enumerate(value):
+            _check_plain_numbers(item, f"{where}[{index}]")
+    else:
+        number = isinstance(value, int | float) and not isinstance(value, bool)
         _require(
-            all(math.isfinite(value) for value in allocation.parameters.values()),
-            "allocation.parameters must be finite numbers, got"
-            f" {allocation.parameters}",
+            number and math.isfinite(value),
+            f"{where} must be a finite number, got {value!r}",
         )
 
 

@@ -51,6 +51,7 @@ from coopdrake.diagrams.config_yaml import (
 from coopdrake.diagrams.scenario import (
     AllocationConfig,
     ConfigurationLimits,
+    resolve_factory_path,
     yaml_error_message,
 )
 from coopdrake.experiments.cluster import check_case_count, check_engine_arguments
@@ -180,6 +181,8 @@ def read_study(node, text: str, folder: Path, trials, seed) -> Study:
                 paths = path_mappings(entry, ["overrides"], where)
                 overrides[key.value] = paths["overrides"]
     study_file = load_typed(StudyFile, node)
+    for strategy in study_file.strategies.values():
+        resolve_factory_path(strategy, folder)  # relative to the study file
     trials = study_file.trials if trials is None else trials
     seed = study_file.seed if seed is None else seed
     for name, value in (("trials", trials), ("seed", seed)):

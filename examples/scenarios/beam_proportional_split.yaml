@@ -6,4 +6,4 @@
 #   coopdrake capacity-drop --scenario examples/scenarios/beam_proportional_split.yaml
 allocation: !Custom
   factory: ../strategies/proportional_split.py:proportional_split
-  parameters: {share1: 0.8, share2: 0.2}
+  parameters: {shares: [0.8, 0.2]}

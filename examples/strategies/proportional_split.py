@@ -1,12 +1,12 @@
 """A custom allocation strategy, as a template: the object wrench split in
-fixed proportions, one share per arm (``share1``, ``share2``, ...).
+fixed proportions, one share per arm (``shares: [0.8, 0.2]``).
 
 The scenario names it by its file, relative to the scenario file, so no
 ``PYTHONPATH`` is needed (examples/scenarios/beam_proportional_split.yaml):
 
     allocation: !Custom
       factory: ../strategies/proportional_split.py:proportional_split
-      parameters: {share1: 0.8, share2: 0.2}
+      parameters: {shares: [0.8, 0.2]}
 
 The split is the weighted generalized inverse of eq. (12) with beta =
 lambda = the shares, so G h = h_o holds exactly; the system declares the
@@ -50,13 +50,13 @@ class ProportionalSplit(LeafSystem):
         output.set_value([np.max(np.abs(self._split(context)) / limits)])
 
 
-def proportional_split(p_OGs_O, **shares) -> ProportionalSplit:
-    """The factory: ``share1`` ... ``shareN``, each in (0, 1), summing to 1.
+def proportional_split(p_OGs_O, shares) -> ProportionalSplit:
+    """The factory: ``shares``, one per arm in arm order, each in (0, 1),
+    summing to 1.
 
     Raises:
-        ValueError: naming the shares that are missing or extra.
+        ValueError: when there is not one share per arm.
     """
-    names = [f"share{index}" for index in range(1, len(p_OGs_O) + 1)]
-    if sorted(shares) != sorted(names):
-        raise ValueError(f"needs parameters {', '.join(names)}, got {sorted(shares)}")
-    return ProportionalSplit(p_OGs_O, [shares[name] for name in names])
+    if len(shares) != len(p_OGs_O):
+        raise ValueError(f"needs one share per arm ({len(p_OGs_O)}), got {len(shares)}")
+    return ProportionalSplit(p_OGs_O, shares)

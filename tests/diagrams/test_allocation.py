@@ -172,7 +172,19 @@ def test_your_own_strategy_runs_in_hold(tmp_path, monkeypatch):
             "!Custom {factory: 'my_allocation:wrong_size'}",
             "'grasp_wrenches' of size 12",
         ),
-        ("!Custom {factory: 'my_allocation:make', parameters: {speed: 1}}", "failed"),
+        (
+            "!Custom {factory: 'my_allocation:make', parameters: {speed: 1}}",
+            "allocation.parameters do not fit make(p_OGs_O, length_m=1.0): got an"
+            " unexpected keyword argument 'speed'",
+        ),
+        (
+            "!Custom {factory: 'my_allocation:wrong_size', parameters: {k: [1]}}",
+            "do not fit wrong_size(p_OGs_O): got an unexpected keyword argument 'k'",
+        ),
+        (
+            "!Custom {factory: 'my_allocation:make', parameters: {length_m: [1]}}",
+            "my_allocation:make failed: TypeError",
+        ),
         ("!Custom {factory: 'my_allocation'}", "must be module:function"),
         ("!MoorePenrose {length_m: 0.0}", "allocation.length_m must be finite and > 0"),
         ("!NoSuchStrategy {}", "allocation: unknown tag !NoSuchStrategy"),

@@ -401,3 +401,54 @@ def test_two_grasps_in_one_place_name_both_fields():
     assert str(raised.value).startswith(
         "arms[left].grasp_frame and arms[right].grasp_frame: grasp frames 'grasp2'"
     )
+
+
+#: Parameters of every shape a factory may take, with ints, floats and
+#: signs that a conversion to float, a dropped level or a reordered list
+#: would change.
+SHAPED_PARAMETERS = {
+    "shares": [0.8, 0.2],
+    "gains": {"k_p": 50, "k_d": [1.5, -2.0], "nested": {"deep": [[1, 2], [3]]}},
+    "scale": -3e-9,
+    "count": 3,
+}
+
+
+def test_parameters_of_any_shape_load_dump_and_override():
+    text = (
+        "allocation: !Custom\n  factory: m:f\n  parameters:\n    shares: [0.8, 0.2]\n"
+        "    gains: {k_p: 50, k_d: [1.5, -2.0], nested: {deep: [[1, 2], [3]]}}\n"
+        "    scale: -3e-9\n    count: 3\n"
+    )
+    scenario = load_scenario(data=text)
+    parameters = scenario.allocation.parameters
+    assert parameters == SHAPED_PARAMETERS
+    assert isinstance(parameters["count"], int)  # not made a float
+    assert isinstance(parameters["scale"], float)  # YAML 1.1 text, a number
+    # Scenario's == compares YAML texts, which a lost field would leave equal.
+    reloaded = load_scenario(data=scenario_to_yaml(scenario)).allocation
+    assert reloaded.parameters == SHAPED_PARAMETERS
+    layered = with_overrides(scenario, {"allocation.parameters.shares": [0.3, 0.7]})
+    assert layered.allocation.parameters == {**SHAPED_PARAMETERS, "shares": [0.3, 0.7]}
+    assert scenario.allocation.parameters["shares"] == [0.8, 0.2]  # base unchanged
+    assert with_overrides(scenario, {"duration": 1.0}).allocation == scenario.allocation
+
+
+@pytest.mark.parametrize(
+    "parameters, message",
+    [
+        ("{shares: [0.8, x]}", "allocation.parameters.shares[1] must be a number, or"),
+        ("{gains: {k: true}}", "allocation.parameters.gains.k must be a number, or a"),
+        ("{rot: !Rpy {deg: [0, 0, 1]}}", "allocation.parameters.rot takes no tag"),
+        ("[0.8, 0.2]", "allocation.parameters must map names to values"),
+        (
+            "{gains: {k: [1, .nan]}}",
+            "allocation.parameters.gains.k[1] must be a finite",
+        ),
+        ("{k: .inf}", "allocation.parameters.k must be a finite number, got inf"),
+    ],
+)
+def test_parameters_that_are_not_numbers_are_named_by_their_path(parameters, message):
+    text = f"allocation: !Custom {{factory: 'm:f', parameters: {parameters}}}\n"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        load_scenario(data=text)

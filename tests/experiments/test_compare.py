@@ -5,6 +5,7 @@ files, and a study that fails only when a case cannot be measured."""
 import json
 import math
 import types
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -16,6 +17,8 @@ from coopdrake.experiments.compare import load_study, problems
 from coopdrake.experiments.metrics import METRICS
 from coopdrake.experiments.settings import load_case_scenario
 from tests.commands import coopdrake, interrupt_after_first_case
+
+ROOT = Path(__file__).resolve().parents[2]
 
 STRATEGIES = """strategies:
   zero_offset: !WeightedInverse {}
@@ -321,3 +324,26 @@ def test_the_limit_ratio_plots_draw_the_limit_at_1(monkeypatch, tmp_path, metric
         if list(drawn_line.get_ydata()) == [1.0, 1.0]
     ]  # fmt: skip
     assert bool(at_one) == line
+
+
+def test_a_custom_strategy_of_a_study_finds_its_file_and_shaped_parameters(
+    tmp_path, monkeypatch
+):
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "studies").mkdir()
+    source = ROOT / "examples/strategies/proportional_split.py"
+    (tmp_path / "lab/split.py").write_text(source.read_text())
+    text = (
+        "strategies:\n  split: !Custom\n"
+        "    factory: ../lab/split.py:proportional_split\n"
+        "    parameters: {shares: [0.7, 0.3]}\n"
+        "scenarios:\n  beam: {command: hold}\ntrials: 0\n"
+    )
+    monkeypatch.chdir(tmp_path)  # where ../lab is not the lab
+    (case,) = load_study(write_study(tmp_path / "studies", text)).sweep.cases
+    allocation = load_case_scenario(data=case.scenario_yaml).allocation
+    assert allocation.factory == f"{tmp_path}/lab/split.py:proportional_split"
+    assert allocation.parameters == {"shares": [0.7, 0.3]}
+    bad = text.replace("[0.7, 0.3]", "[0.7, 0.2, 0.1]")
+    with pytest.raises(ValueError, match=r"needs one share per arm \(2\), got 3"):
+        load_study(write_study(tmp_path / "studies", bad))
