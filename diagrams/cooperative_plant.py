@@ -580,7 +580,7 @@ def build_cooperative_plant(
     if scenario.contact is None:
         _weld_grasps(plant, models, object_body, X_OGs)
     else:
-        contacts = _fingertip_contacts(X_OGs, scenario.contact.fingertip_radius)
+        contacts = _fingertip_contacts(X_OGs, scenario.contact, X_WO)
         X_OGs = contacts.X_OFs
         set_friction(plant, scene_graph, scenario.contact.mu)
     plant.Finalize()
@@ -659,18 +659,23 @@ class FingertipContacts:
     """Point-contact grasps, from the object's contact frames (origin on the
     face, z along its inner normal): the contact points p_OCs_O (N, 3, m),
     the inner unit normals normals_O (N, 3) and the fingertip centers'
-    targets X_OFs (one radius outside, the tool aligned with O)."""
+    targets X_OFs (one radius outside, the tool aligned with W at the initial
+    pose: a point contact carries no torque, so a turned object leaves the
+    fingers as they were)."""
 
     p_OCs_O: np.ndarray
     normals_O: np.ndarray
     X_OFs: list[RigidTransform]
 
 
-def _fingertip_contacts(X_OCs, radius: float) -> FingertipContacts:
+def _fingertip_contacts(X_OCs, contact, X_WO: RigidTransform) -> FingertipContacts:
+    """The contacts of frames X_OCs for ``contact`` (its fingertip radius),
+    the object at X_WO."""
     p_OCs_O = np.array([X_OC.translation() for X_OC in X_OCs])
     normals_O = np.array([X_OC.rotation().matrix()[:, 2] for X_OC in X_OCs])
+    radius, R_OW = contact.fingertip_radius, X_WO.rotation().inverse()
     X_OFs = [
-        RigidTransform(p_OC - radius * normal)
+        RigidTransform(R_OW, p_OC - radius * normal)
         for p_OC, normal in zip(p_OCs_O, normals_O, strict=True)
     ]
     return FingertipContacts(p_OCs_O, normals_O, X_OFs)

@@ -284,6 +284,12 @@ class ContactConfig:
     # parameterless choice (MultibodyPlantConfig's contact approximation).
     method: str = "socp"
     hold_margin: float = 1.5
+    # Moving forces: "minimum_norm" (W^+ F_O) or "paper_shares" (f_i =
+    # alpha_i f_t, eqs. 15-28, which may need the object turned: errata item
+    # C6), and whether to turn the object's initial pose by the nearest
+    # rotation that lets the paper's shares apply the resultant at rest.
+    moving_forces: str = "minimum_norm"
+    reorient: bool = False
     # Radius of the fingertip spheres (m), as in the arm models.
     fingertip_radius: float = 0.02
     # The fingertips take the object over from its support in this time (s).

@@ -25,7 +25,7 @@ from coopdrake.diagrams.scenario import (
     ScriptedLimits,
     arm_path,
 )
-from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
+from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS, MOVING_FORCE_MODES
 from coopdrake.systems.wrench_convention import WRENCH_AXES
 
 
@@ -375,6 +375,16 @@ def _validate_contact(contact: ContactConfig) -> None:
     _require(
         contact.method in HOLD_FORCE_METHODS,
         f"contact.method must be one of {', '.join(HOLD_FORCE_METHODS)}",
+    )
+    _require(
+        contact.moving_forces in MOVING_FORCE_MODES,
+        f"contact.moving_forces must be one of {', '.join(MOVING_FORCE_MODES)},"
+        f" got {contact.moving_forces!r}",
+    )
+    _require(
+        not contact.reorient or contact.moving_forces == "paper_shares",
+        "contact.reorient needs contact.moving_forces paper_shares (the minimum-"
+        "norm forces apply every resultant they can in any orientation)",
     )
     _require(
         math.isfinite(contact.hold_margin) and contact.hold_margin >= 0.0,

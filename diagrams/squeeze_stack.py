@@ -29,6 +29,7 @@ from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from coopdrake.diagrams import signals
+from coopdrake.diagrams.contact_planning import check_holdable, reorientations
 from coopdrake.diagrams.cooperative_plant import (
     ControllerArm,
     CooperativePlant,
@@ -49,10 +50,8 @@ from coopdrake.diagrams.stack import (
 )
 from coopdrake.systems.contact_force_allocator import ContactForceAllocator
 from coopdrake.systems.contact_force_sensor import ContactForceSensor
-from coopdrake.systems.contact_forces import eta_from_mu, hold_force
-from coopdrake.systems.grasp import point_contact_grasp_matrix
+from coopdrake.systems.contact_forces import eta_from_mu
 from coopdrake.systems.grasp_handover import GraspHandover
-from coopdrake.systems.object_trajectory_source import minimum_jerk
 
 
 @dataclass
@@ -130,60 +129,6 @@ def contact_stiffness(stiffness, normal_W) -> np.ndarray:
     return K
 
 
-def object_wrenches_to_hold(
-    scenario: Scenario, mass: float, gravity_W
-) -> list[np.ndarray]:
-    """F_O at rest and at the carry's largest up and down accelerations, for
-    an object of ``mass`` (kg) under gravity ``gravity_W`` (m/s^2, in W)."""
-    accelerations = [0.0]
-    carry = scenario.carry
-    if carry is not None:
-        times = np.linspace(carry.start, carry.start + carry.duration, 41)
-        s_ddot = [minimum_jerk(t, carry.start, carry.duration)[2] for t in times]
-        accelerations += [min(s_ddot), max(s_ddot)]
-    R_OW = scenario.X_WO.GetDeterministicValue().rotation().inverse().matrix()
-    displacement = np.zeros(3) if carry is None else np.asarray(carry.displacement)
-    return [
-        np.r_[mass * R_OW @ (a * displacement - gravity_W), np.zeros(3)]
-        for a in accelerations
-    ]
-
-
-def check_holdable(scenario: Scenario, cooperative: CooperativePlant) -> dict:
-    """Raises ValueError when no squeeze can hold the object through the
-    scenario's motion with the allocator's friction coefficient; returns the
-    squeeze (N, the hold force's normal parts summed) of both methods at
-    rest."""
-    contact = scenario.contact
-    eta = eta_from_mu(contact.believed_mu)
-    W_pinv = np.linalg.pinv(point_contact_grasp_matrix(cooperative.p_OCs_O))
-    squeeze = {}
-    for F_O in object_wrenches_to_hold(
-        scenario, cooperative.object_mass, cooperative.gravity_W
-    ):
-        f_moving = (W_pinv @ F_O).reshape(-1, 3)
-        for method in ("socp", "paper"):
-            result = hold_force(
-                cooperative.p_OCs_O, cooperative.normals_O, eta, f_moving, method
-            )
-            if not result.feasible and method == contact.method:
-                raise ValueError(
-                    f"no squeeze can hold {object_name(scenario)} with allocator"
-                    f" mu {contact.believed_mu:g} (method {method}): {result.reason}"
-                )
-            if method not in squeeze:
-                squeeze[method] = (
-                    float(np.sum(result.forces * cooperative.normals_O))
-                    if result.feasible
-                    else None
-                )
-    return squeeze
-
-
-def object_name(scenario: Scenario) -> str:
-    return scenario.object_model.rsplit("/", 1)[-1].removesuffix(".sdf")
-
-
 def add_contact_sensor(builder, cooperative: CooperativePlant) -> ContactForceSensor:
     """The ``contact_sensor`` of the fingertips on the object, connected to
     the plant's contact results and body poses."""
@@ -216,14 +161,18 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
     and loggers) of a resolved ``scenario`` with ``contact``.
 
     Raises:
-        ValueError: for a scenario without ``contact``, or when no squeeze
-            can hold the object (``check_holdable``).
+        ValueError: for a scenario without ``contact``, when the moving
+            forces miss a resultant of the carry or no squeeze can hold it
+            (``check_holdable``), or when ``contact.reorient`` finds no turn
+            that holds (``reorientations``) or that the arms reach.
     """
     if scenario.contact is None:
         raise ValueError("build_squeeze_stack needs a scenario with contact")
     require_resolved(scenario, "build_squeeze_stack")
     builder = DiagramBuilder()
     cooperative = build_cooperative_plant(builder, scenario)
+    if scenario.contact.reorient:
+        builder, cooperative, scenario = _reoriented_plant(scenario, cooperative)
     check_holdable(scenario, cooperative)
     trajectory, inverse_dynamics = add_object_motion(
         builder, scenario, cooperative.object_model()
@@ -252,6 +201,19 @@ def build_squeeze_stack(scenario: Scenario, *, meshcat=None) -> SqueezeStack:
         builder, outputs, scenario, cooperative, meshcat, "squeeze_stack"
     )
     return SqueezeStack(diagram, cooperative, visualizer, scenario, logs)
+
+
+def _reoriented_plant(scenario: Scenario, cooperative: CooperativePlant):
+    """(builder, cooperative plant, scenario) of the first of
+    ``reorientations`` whose grasps the arms reach."""
+    unreached = []
+    for turned in reorientations(scenario, cooperative):
+        builder = DiagramBuilder()
+        try:
+            return builder, build_cooperative_plant(builder, turned), turned
+        except ValueError as error:
+            unreached.append(str(error))
+    raise ValueError(f"--reorient: no turned grasp is reached: {'; '.join(unreached)}")
 
 
 def _add_fingertip_controllers(builder, scenario, cooperative, trajectory, handover):
@@ -300,6 +262,7 @@ def _add_contact_allocation(builder, scenario, cooperative, inverse_dynamics):
             eta_from_mu(contact.believed_mu),
             method=contact.method,
             hold_margin=contact.hold_margin,
+            moving_forces=contact.moving_forces,
         ),
     )
     wrench = inverse_dynamics.get_output_port_desired_object_wrench()

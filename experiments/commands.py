@@ -17,8 +17,8 @@ writes them, and ``experiments/cli.py`` only parses and dispatches.
 - ``capacity-drop``: the scenario's strategy (default: dynamic allocation)
   under scripted limits; arm 2's f_z limit falls from 40 N to 12 N at
   t = 1 s (errata item 5b).
-- ``squeeze-box``: two fingertips squeeze a box (or a wedge) with friction
-  and lift it (point contacts).
+- ``squeeze-box``: two fingertips squeeze a box (or a wedge, or the paper's
+  object A) with friction and lift it (point contacts).
 """
 
 import dataclasses
@@ -26,6 +26,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from coopdrake.diagrams.contact_planning import object_name
 from coopdrake.diagrams.scenario import (
     CarryConfig,
     ContactConfig,
@@ -37,11 +38,10 @@ from coopdrake.diagrams.scenario import (
     WeightedInverse,
     default_fingertip_arms,
 )
-from coopdrake.diagrams.squeeze_stack import object_name
 from coopdrake.experiments.flags import add_flags
 from coopdrake.models import model_url
 from coopdrake.systems.argument_checks import as_compensation_weights, as_load_shares
-from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS
+from coopdrake.systems.contact_forces import HOLD_FORCE_METHODS, MOVING_FORCE_MODES
 from coopdrake.systems.wrench_convention import WRENCH_AXES
 
 #: The three load distributions of Sec. V (Figs. 5-7): (beta, lambda).
@@ -53,7 +53,7 @@ SECTION_V_CASES = (
 #: Capacity drop: limits 50 N / 10 N·m per axis, arm 2's f_z 40 -> 12 N at 1 s.
 CAPACITY_DROP_TIME = 1.0
 #: squeeze-box's objects: model file and fingertip contact frames.
-SQUEEZE_OBJECTS = ("box", "wedge")
+SQUEEZE_OBJECTS = ("box", "wedge", "object_a")
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,8 @@ class ContactOptions:
     hold_margin: float | None = None
     mu: float | None = None
     allocator_mu: float | None = None
+    moving_forces: str | None = None
+    reorient: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -188,6 +190,8 @@ def squeeze_box_scenario(base: Scenario, options: ContactOptions) -> Scenario:
             ("hold_margin", options.hold_margin),
             ("mu", options.mu),
             ("allocator_mu", options.allocator_mu),
+            ("moving_forces", options.moving_forces),
+            ("reorient", options.reorient),
         )
         if value is not None
     }
@@ -321,6 +325,8 @@ def _squeeze_box_cases(base, arguments):
             hold_margin=arguments.hold_margin,
             mu=arguments.mu,
             allocator_mu=arguments.allocator_mu,
+            moving_forces=arguments.moving_forces,
+            reorient=arguments.reorient or None,
         )
     scenario = squeeze_box_scenario(base, options)
     return [(f"squeeze-{object_name(scenario)}", scenario)]
@@ -356,6 +362,18 @@ def add_contact_arguments(command) -> None:
         type=float,
         metavar="MU",
         help="the friction coefficient the allocator believes (default: --mu)",
+    )
+    command.add_argument(
+        "--moving-forces",
+        choices=MOVING_FORCE_MODES,
+        help="the moving forces: the minimum-norm ones, or the paper's shares of"
+        " the resultant force (default: minimum_norm)",
+    )
+    command.add_argument(
+        "--reorient",
+        action="store_true",
+        help="with --moving-forces paper_shares: turn the object by the nearest"
+        " rotation with which the shares apply the resultant",
     )
 
 

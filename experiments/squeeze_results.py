@@ -14,7 +14,7 @@ fingertip centers; forces in N, lengths in m.
 import numpy as np
 
 from coopdrake.diagrams import signals
-from coopdrake.diagrams.squeeze_stack import check_holdable
+from coopdrake.diagrams.contact_planning import check_holdable
 from coopdrake.experiments.checks import Check, non_finite_count, position_errors
 from coopdrake.experiments.figures import pyplot, write_figure
 

@@ -11,13 +11,25 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from coopdrake.systems.argument_checks import as_points
 from coopdrake.systems.contact_forces import (
+    MOVING_FORCE_MODES,
     HoldForceSolver,
+    allocate_moving_forces,
     check_contacts,
 )
 from coopdrake.systems.grasp import point_contact_grasp_matrix
 
 #: |W f_m - F_O| (N, N·m) above which the moving part cannot realise F_O.
 WRENCH_RESIDUAL_TOLERANCE = 1e-6
+
+
+def _check_options(hold_margin: float, moving_forces: str) -> None:
+    if not (np.isfinite(hold_margin) and hold_margin >= 0.0):
+        raise ValueError(f"hold_margin must be finite and >= 0, got {hold_margin}")
+    if moving_forces not in MOVING_FORCE_MODES:
+        raise ValueError(
+            f"moving_forces must be one of {', '.join(MOVING_FORCE_MODES)}, got"
+            f" {moving_forces!r}"
+        )
 
 
 class ContactForceAllocator(LeafSystem):
@@ -36,7 +48,8 @@ class ContactForceAllocator(LeafSystem):
     - ``object_wrench`` (6): F_O = (f; t) the contacts must produce
       about O, expressed in O, N and N·m.
     - ``contact_forces`` (3N): f_i = f_i^m + S f_i^h, expressed in O, N:
-      f^m = W^+ F_O (precomputed pseudo-inverse), f^h the least hold force
+      f^m = W^+ F_O (precomputed pseudo-inverse) or, with ``paper_shares``,
+      alpha_i f (eqs. 15-28, ``paper_shares``), f^h the least hold force
       for that f^m (``HoldForceSolver``: the exact SOCP of problem (7) with
       Clarabel, or the paper's direction method) and S the hold margin.
     - ``hold_forces`` (3N): S f^h, N, in O.
@@ -55,10 +68,19 @@ class ContactForceAllocator(LeafSystem):
         eta: 1 / sqrt(1 + mu^2), scalar or (N,) (eq. 4).
         method: "socp" or "paper".
         hold_margin: S >= 0, the factor on the hold force.
+        moving_forces: "minimum_norm" or "paper_shares" (then F_O's moment
+            is met only in orientations that balance it: errata item C6).
     """
 
     def __init__(
-        self, p_OCs_O, normals, eta, *, method: str = "socp", hold_margin: float = 1.0
+        self,
+        p_OCs_O,
+        normals,
+        eta,
+        *,
+        method: str = "socp",
+        hold_margin: float = 1.0,
+        moving_forces: str = "minimum_norm",
     ):
         super().__init__()
         self._p_OCs_O = as_points(p_OCs_O, "p_OCs_O")
@@ -73,9 +95,9 @@ class ContactForceAllocator(LeafSystem):
         self._hold_force = HoldForceSolver(
             self._p_OCs_O, self._normals, self._eta, method
         )
-        if not (np.isfinite(hold_margin) and hold_margin >= 0.0):
-            raise ValueError(f"hold_margin must be finite and >= 0, got {hold_margin}")
+        _check_options(hold_margin, moving_forces)
         self._hold_margin = float(hold_margin)
+        self._moving_forces = moving_forces
         self._count = count
         self._W = point_contact_grasp_matrix(self._p_OCs_O)
         self._W_pinv = np.linalg.pinv(self._W)
@@ -129,7 +151,9 @@ class ContactForceAllocator(LeafSystem):
         # (a carry), often to the same value: solve only when it changed.
         if np.array_equal(value.get_value()[-6:], F_O):
             return
-        f_moving = (self._W_pinv @ F_O).reshape(-1, 3)
+        f_moving = allocate_moving_forces(
+            self._moving_forces, F_O, self._p_OCs_O, self._W_pinv, self._hold_force
+        )
         realisable = np.abs(self._W @ f_moving.ravel() - F_O).max() <= (
             WRENCH_RESIDUAL_TOLERANCE * max(1.0, np.abs(F_O).max())
         )

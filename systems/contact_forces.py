@@ -469,3 +469,39 @@ def hold_force(p_OCs_O, normals, eta, f_moving, method: str = "socp") -> HoldFor
     """The least hold force for moving forces ``f_moving`` by ``method``, once
     (``HoldForceSolver``)."""
     return HoldForceSolver(p_OCs_O, normals, eta, method).solve(f_moving)
+
+
+#: The moving forces: the minimum-norm ones through W (any resultant the
+#: contacts can apply), or the paper's shares of the resultant force
+#: (eqs. 15-28), whose moment depends on the object's orientation (errata
+#: item C6).
+MOVING_FORCE_MODES = ("minimum_norm", "paper_shares")
+
+
+def paper_shares(F_t, p_OCs_O, hold: HoldForceSolver) -> np.ndarray:
+    """The shares alpha (N,) of eqs. (18)-(28) with Q_i = I, as Sec. 5.2 takes
+    them: for the hold wrenches F_i^h of the least hold force (``hold``) of
+    equal shares, in one pass (hold wrenches normal to F_t, as for a lift
+    across the contact line, keep the shares equal; no hold force: equal)."""
+    p_OCs_O = as_points(p_OCs_O, "p_OCs_O")
+    count = p_OCs_O.shape[0]
+    equal = np.full(count, 1.0 / count)
+    F_t = np.asarray(F_t, dtype=float)
+    held = hold.solve(np.outer(equal, F_t[:3]))
+    if not held.feasible:
+        return equal
+    F_h = contact_wrenches(p_OCs_O, held.forces)
+    return moving_force_shares(F_t, F_h, np.broadcast_to(np.eye(6), (count, 6, 6)))
+
+
+def allocate_moving_forces(mode: str, F_t, p_OCs_O, W_pinv, hold: HoldForceSolver):
+    """The moving forces f_i^m (N, 3), N, for the resultant F_t by ``mode``
+    (``MOVING_FORCE_MODES``): W^+ F_t (``W_pinv``, the pseudo-inverse of the
+    point-contact grasp matrix), or alpha_i f_t (``paper_shares``)."""
+    if mode == "minimum_norm":
+        return (W_pinv @ F_t).reshape(-1, 3)
+    if mode == "paper_shares":
+        return np.outer(paper_shares(F_t, p_OCs_O, hold), np.asarray(F_t)[:3])
+    raise ValueError(
+        f"moving forces must be one of {', '.join(MOVING_FORCE_MODES)}, got {mode!r}"
+    )

@@ -1,8 +1,15 @@
 import numpy as np
 import pytest
+from scipy.optimize import minimize
 
 from coopdrake.systems.contact_force_allocator import ContactForceAllocator
-from coopdrake.systems.contact_forces import friction_cone_margin
+from coopdrake.systems.contact_forces import (
+    HoldForceSolver,
+    contact_wrenches,
+    friction_cone_margin,
+    hold_force,
+    paper_shares,
+)
 from coopdrake.systems.grasp import point_contact_grasp_matrix
 
 P_OCS_O = np.array([[-1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
@@ -109,3 +116,58 @@ def test_a_new_wrench_is_solved_anew_and_an_equal_one_is_not():
     port.FixValue(context, [0.0, 0.0, 20.0, 0.0, 0.0, 0.0])
     np.testing.assert_allclose(forces.Eval(context)[[2, 5]], 10.0, rtol=1e-9)
     assert dut.get_output_port_feasible().Eval(context)[0] == 1.0
+
+
+def test_paper_shares_cannot_apply_object_a_s_lift_unturned():
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5, moving_forces="paper_shares")
+    forces, feasible = evaluate(dut, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    # Equal shares leave (0, 0, 0.5) N·m unbalanced (errata item C6).
+    assert feasible == 0.0
+    np.testing.assert_allclose(forces, [[0, 0.5, 0], [0, 0.5, 0]], atol=1e-15)
+
+
+def test_paper_shares_apply_object_a_s_lift_turned_by_90_degrees():
+    # R_WO = R_z(90 deg): the lift (0, 1, 0) in W is (1, 0, 0) in O, along
+    # the contact line. The equal shares' squeeze (beta = 0.5 N) has hold
+    # wrenches along F_t, +-0.5, so eqs. (25)-(27) give alpha = (0, 1): the
+    # whole lift on contact 2, which the squeeze beta = 1 N must cancel (its
+    # cone admits it only as zero); contact 1 carries (1, 0, 0).
+    F_O = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    shares = paper_shares(F_O, P_OCS_O, HoldForceSolver(P_OCS_O, NORMALS, 0.5))
+    np.testing.assert_allclose(shares, [0.0, 1.0], atol=1e-6)
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5, moving_forces="paper_shares")
+    forces, feasible = evaluate(dut, F_O)
+    assert feasible == 1.0
+    np.testing.assert_allclose(forces, [[1.0, 0, 0], [0, 0, 0]], atol=1e-6)
+
+
+def test_paper_shares_minimize_the_cost_of_eq_18_for_the_equal_shares_hold():
+    # A resultant not normal to the squeeze: d_i = f . f_i^h = +-0.3 beta, so
+    # the shares differ. Oracle: eq. (18) with Q_i = I minimized by SLSQP
+    # over the simplex, for the hold wrenches of equal shares.
+    F_t = np.array([0.3, 1.0, 0.0, 0.0, 0.0, 0.0])
+    solver = HoldForceSolver(P_OCS_O, NORMALS, 0.5)
+    equal_hold = hold_force(P_OCS_O, NORMALS, 0.5, np.outer([0.5, 0.5], F_t[:3]))
+    F_h = contact_wrenches(P_OCS_O, equal_hold.forces)
+
+    def cost(alpha):
+        return 0.5 * sum(
+            np.sum((a * F_t + F) ** 2) for a, F in zip(alpha, F_h, strict=True)
+        )
+
+    oracle = minimize(
+        cost,
+        [0.5, 0.5],
+        method="SLSQP",
+        bounds=[(0, 1)] * 2,
+        constraints=[{"type": "eq", "fun": lambda alpha: alpha.sum() - 1}],
+        options={"ftol": 1e-14},
+    ).x
+    shares = paper_shares(F_t, P_OCS_O, solver)
+    assert abs(shares[0] - shares[1]) > 0.1
+    np.testing.assert_allclose(shares, oracle, atol=1e-6)
+
+
+def test_a_moving_force_mode_is_named():
+    with pytest.raises(ValueError, match="moving_forces must be one of minimum_norm"):
+        ContactForceAllocator(P_OCS_O, NORMALS, 0.5, moving_forces="even")
