@@ -12,8 +12,10 @@ that ``tests/data/equivalent_mutants.json`` lists as equivalent (matched
 by module, operator and the mutated line's text, when they survive), each
 with its reason.
 
-Results go to ``.mutation/<module>.json`` (the surviving mutants with their
-line) and one line per module and per package on stdout. Cosmic-ray edits
+Results go to ``tests/data/mutation/<module>.json`` (kept in the
+repository, so that a score outlives the checkout that measured it: the
+surviving mutants with their line) and one line per module and per package
+on stdout. Cosmic-ray edits
 the module on disk while it runs, so run it in a checkout of its own (a
 clone with its own ``pip install -e '.[test]'``), never where other tests
 run; the file is checked against its original at the end and restored if
@@ -36,7 +38,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EQUIVALENTS = ROOT / "tests/data/equivalent_mutants.json"
-RESULTS = ROOT / ".mutation"
+RESULTS = ROOT / "tests/data/mutation"
+#: A killed run's backup of the module it was mutating (not kept).
+BACKUPS = ROOT / ".mutation"
 #: Seconds a mutant's tests may take before it counts as killed (a mutant
 #: that loops forever).
 DEFAULT_TIMEOUT_S = 300.0
@@ -96,8 +100,8 @@ def cosmic_ray(*arguments) -> subprocess.CompletedProcess:
 
 def restore_if_killed(module: Path) -> None:
     """Puts back the original of ``module`` that a killed run left in
-    RESULTS (cosmic-ray restores a file only when its run ends)."""
-    backup = RESULTS / (str(module).replace("/", ".") + ".original")
+    BACKUPS (cosmic-ray restores a file only when its run ends)."""
+    backup = BACKUPS / (str(module).replace("/", ".") + ".original")
     if backup.exists():
         (ROOT / module).write_bytes(backup.read_bytes())
         backup.unlink()
@@ -126,10 +130,10 @@ def fork_server(folder: Path, timeout: float):
 def run_module(module: Path, tests: list[Path], timeout: float, server: Path) -> dict:
     """Runs every mutant of ``module`` against ``tests``, each in a fork of
     ``server``; its record."""
-    RESULTS.mkdir(exist_ok=True)
+    BACKUPS.mkdir(exist_ok=True)
     restore_if_killed(module)
     original = (ROOT / module).read_bytes()
-    backup = RESULTS / (str(module).replace("/", ".") + ".original")
+    backup = BACKUPS / (str(module).replace("/", ".") + ".original")
     backup.write_bytes(original)
     test_command = " ".join(
         [
@@ -220,34 +224,76 @@ def modules_of(targets: list[str]) -> list[Path]:
 
 def write_docs(records: list[dict]) -> None:
     """The score and equivalent-mutant tables of docs/testing.md, from
-    ``records`` (every module's, sorted by module)."""
+    ``records`` (every module's, sorted by module); a row already there for
+    a module with no record (measured before records were kept) stays."""
     docs = ROOT / "docs/testing.md"
+    text = docs.read_text()
+    recorded = {record["module"] for record in records}
+    kept = [row for row in table_rows(text) if row["module"] not in recorded]
     rows = ["| module | killed | mutants (counted) | equivalent | run time |",
             "|---|---|---|---|---|"]  # fmt: skip
-    packages = defaultdict(Counter)
-    for record in records:
-        outcomes = Counter(record["outcomes"])
-        packages[record["module"].split("/")[0]].update(outcomes)
-        rows.append(_row(f"`{record['module']}`", outcomes, len(record["equivalent"]),
-                         f"{record['seconds'] / 60:.0f} min"))  # fmt: skip
+    packages, equivalents = defaultdict(Counter), Counter()
+    entries = [
+        (r["module"], Counter(r["outcomes"]), len(r["equivalent"]),
+         f"{r['seconds'] / 60:.0f} min")
+        for r in records
+    ]  # fmt: skip
+    entries += [(r["module"], r["outcomes"], r["equivalent"], r["time"]) for r in kept]
+    for module, outcomes, equivalent, time_text in sorted(entries, key=lambda e: e[0]):
+        packages[module.split("/")[0]].update(outcomes)
+        equivalents[module.split("/")[0]] += equivalent
+        rows.append(_row(f"`{module}`", outcomes, equivalent, time_text))
     for package, outcomes in sorted(packages.items()):
-        equivalent = sum(
-            len(r["equivalent"]) for r in records if r["module"].startswith(package)
-        )
-        rows.append(_row(f"**{package}/ (these modules)**", outcomes, equivalent, ""))
+        name = f"**{package}/ (these modules)**"
+        rows.append(_row(name, outcomes, equivalents[package], ""))
     reasons = [
+        line
+        for line in _section(text, "equivalents")
+        if any(line.startswith(f"- `{row['module']}` ") for row in kept)
+    ] + [
         f"- `{r['module']}` line {e['line_number']}, {e['operator']}: `{e['line']}`."
         f" {e['reason']}"
         for r in records
         for e in r["equivalent"]
     ]
-    text = docs.read_text()
     for name, lines in (("scores", rows), ("equivalents", reasons)):
         begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
         head, _, rest = text.partition(begin)
         _, _, tail = rest.partition(end)
         text = "\n".join([head + begin, *lines, end + tail])
     docs.write_text(text)
+
+
+def _section(text: str, name: str) -> list[str]:
+    """The lines between ``<!-- name:begin -->`` and ``<!-- name:end -->``."""
+    _, _, rest = text.partition(f"<!-- {name}:begin -->")
+    return rest.partition(f"<!-- {name}:end -->")[0].strip("\n").splitlines()
+
+
+def table_rows(text: str) -> list[dict]:
+    """The module rows of docs/testing.md's score table: module, outcomes
+    (killed, survived and the rest, back from the score and the counts),
+    equivalent count and run time."""
+    pattern = re.compile(
+        r"^\| `(?P<module>[^`]+)` \| (?P<score>[\d.]+) % \| (?P<counted>\d+)"
+        r"(?: \(\+(?P<other>\d+) not run or incompetent\))? \| (?P<equivalent>\d+)"
+        r" \| (?P<time>[^|]*) \|$"
+    )
+    rows = []
+    for line in _section(text, "scores"):
+        match = pattern.match(line)
+        if match is None:
+            continue
+        counted = int(match["counted"])
+        killed = round(float(match["score"]) / 100 * counted)
+        outcomes = Counter(killed=killed, survived=counted - killed)
+        if match["other"]:
+            outcomes["not run"] = int(match["other"])
+        rows.append({
+            "module": match["module"], "outcomes": outcomes,
+            "equivalent": int(match["equivalent"]), "time": match["time"].strip(),
+        })  # fmt: skip
+    return rows
 
 
 def _row(name: str, outcomes: Counter, equivalent: int, time_text: str) -> str:
@@ -272,7 +318,7 @@ def main(argv=None) -> int:
     )  # fmt: skip
     parser.add_argument(
         "--docs", action="store_true",
-        help="then rewrite docs/testing.md's tables from every record in .mutation/",
+        help="then rewrite docs/testing.md's tables from every record kept",
     )  # fmt: skip
     arguments = parser.parse_args(argv)
     try:
@@ -297,6 +343,7 @@ def main(argv=None) -> int:
     ):
         for module, tests in plan.items():
             record = run_module(module, tests, arguments.timeout, server)
+            RESULTS.mkdir(parents=True, exist_ok=True)
             out = RESULTS / (str(module).replace("/", ".") + ".json")
             out.write_text(json.dumps(record, indent=1) + "\n")
             packages[module.parts[0]].update(record["outcomes"])
