@@ -7,7 +7,9 @@ passed, how many samples were at rest (the last
 commanded motion), the fields of its kind of stack (for welded grasps: the
 mean desired and measured wrench of each arm at rest, (f; t) on the object
 at its grasp, in the object frame, N and N·m), the real-time factor and the
-resolved scenario as YAML text.
+resolved scenario as YAML text. A simulation that a system stops (a
+RuntimeError, such as a solver that fails) keeps its log to that time, is
+checked on it, fails, and says why in ``error``: one line, no traceback.
 
 Files per case (prefix = case name): ``.png`` plots, ``.npz`` (every logged
 signal, plus ``columns``: JSON naming each signal's columns with units and
@@ -91,14 +93,23 @@ def simulate_stack(stack: Stack, *, name: str, progress=None, stop=NEVER) -> Cas
         stack.visualizer.StartRecording()
     duration = scenario.duration
     start = time.perf_counter()
-    for now in np.linspace(0.0, duration, max(2, int(duration / 0.1) + 1))[1:]:
-        simulator.AdvanceTo(now)
-        stop.check()
-        if progress is not None:
-            progress(now, duration)
+    error = None
+    try:
+        for now in np.linspace(0.0, duration, max(2, int(duration / 0.1) + 1))[1:]:
+            simulator.AdvanceTo(now)
+            stop.check()
+            if progress is not None:
+                progress(now, duration)
+    except RuntimeError as failure:  # a system that cannot go on (a solver)
+        error = (
+            f"the simulation stopped at t = {simulator.get_context().get_time():.4g}"
+            f" s: {' '.join(str(failure).split())}"
+        )
     wall = time.perf_counter() - start
     log = logged_signals(stack.logs, simulator.get_context())
     summary = summarize(case_kind(scenario), stack, log, name=name, wall_seconds=wall)
+    if error is not None:
+        summary |= {"passed": False, "error": error}
     return CaseResult(name, summary, log)
 
 
@@ -336,12 +347,18 @@ def record_run(
 
 
 def failed_checks(summary: dict) -> list[str]:
-    """One line per failed check: case, check, value, limit."""
+    """One line per failed check: case, check, value, limit; first, a
+    case's simulation error, if it stopped early."""
 
     def number(value) -> str:
         return f"{value:.4g}" if isinstance(value, float | int) else str(value)
 
-    return [
+    errors = [
+        f"check failed: case {case['name']}: {case['error']}"
+        for case in summary["cases"]
+        if "error" in case
+    ]
+    return errors + [
         f"check failed: case {case['name']}: {name} = {number(check['value'])}"
         f" (limit {number(check['limit'])})"
         for case in summary["cases"]

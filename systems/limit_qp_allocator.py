@@ -82,6 +82,10 @@ class LimitQPProgram:
         if self._rate is not None:
             rate_lower, rate_upper = h_prev - self._rate, h_prev + self._rate
         lower, upper = np.maximum(lower, rate_lower), np.minimum(upper, rate_upper)
+        if np.all(lower <= h_ref) and np.all(h_ref <= upper):
+            # y = 0 is feasible, so it is the least |y|: no solve (and none of
+            # the solver's round-off).
+            return h_ref.copy(), False
         if np.all(lower <= upper):
             self._hard_box.UpdateLowerBound(lower - h_ref)
             self._hard_box.UpdateUpperBound(upper - h_ref)
@@ -100,6 +104,8 @@ class LimitQPProgram:
         self._soft_lower.UpdateLowerBound(-hbar - h_ref)
         self._soft_lower.UpdateUpperBound(infinite)
         result = self._solver.Solve(self._soft, None, self._options)
+        if not result.is_success():  # the tight tolerances, out of reach?
+            result = self._solver.Solve(self._soft)
         if not result.is_success():
             raise RuntimeError(
                 f"LimitQP: the soft program failed too ({result.get_solution_result()})"

@@ -503,3 +503,55 @@ def test_an_unset_allocation_is_the_command_s_default_and_recorded(
 def test_a_command_refuses_a_flag_it_does_not_honour(arguments, message):
     code, _, stderr = coopdrake(*arguments)
     assert code == 2 and f"unrecognized arguments: {message}" in stderr
+
+
+def test_a_solver_that_fails_mid_run_fails_the_case_in_one_line(tmp_path, monkeypatch):
+    from coopdrake.systems import limit_qp_allocator
+
+    solve = limit_qp_allocator.LimitQPProgram.solve
+    calls = []
+
+    def failing_after_200(self, *arguments):
+        calls.append(None)
+        if len(calls) > 200:
+            raise RuntimeError("LimitQP: the soft program failed too (kNumerical)")
+        return solve(self, *arguments)
+
+    monkeypatch.setattr(limit_qp_allocator.LimitQPProgram, "solve", failing_after_200)
+    path = beam_with(tmp_path, "qp.yaml", "allocation: !LimitQP {}\n")
+    result = coopdrake(
+        "hold", "--scenario", path, "--duration", "0.5", "--out", tmp_path / "out",
+        "--no-html", "--no-plots",
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert "Traceback" not in result.stderr
+    (case,) = json.loads((tmp_path / "out/summary.json").read_text())["cases"]
+    assert not case["passed"]
+    # The allocator updates once per 1 ms step from t = 0: call 201 is at 0.2 s.
+    assert case["error"] == (
+        "the simulation stopped at t = 0.2 s: LimitQP: the soft program failed"
+        " too (kNumerical)"
+    )
+    assert f"coopdrake: check failed: case hold: {case['error']}" in (
+        result.stderr.splitlines()
+    )
+
+
+def test_limit_qp_carries_the_heavy_reach_out_without_a_solver_failure(tmp_path):
+    # Clarabel failed here (kSolverSpecificError at its 1e-12 tolerances),
+    # in steps where h_ref is inside every limit and the least move is none.
+    text = (BEAM.parent / "plate_reach_out_heavy.yaml").read_text()
+    head, _, rest = text.partition("allocation: !DynamicNullSpace")
+    tail = rest[rest.index("\ncarry:") :]
+    path = tmp_path / "heavy_limit_qp.yaml"
+    path.write_text(
+        head + "allocation: !LimitQP {limits: !ConfigurationLimits {}}" + tail
+    )
+    result = coopdrake(
+        "hold", "--scenario", path, "--out", tmp_path / "out",
+        "--no-html", "--no-plots",
+    )  # fmt: skip
+    assert result.returncode in (0, 1), result.stderr
+    (case,) = json.loads((tmp_path / "out/summary.json").read_text())["cases"]
+    assert "error" not in case
+    assert case["checks"]["torque_clipped_fraction"]["value"] == 0.0

@@ -99,3 +99,16 @@ def test_the_system_starts_at_the_reference_and_moves_inside_the_limits():
     simulator.AdvanceTo(0.01)
     data = log.FindLog(simulator.get_context()).data()
     assert np.all(np.abs(data[:, 1:]) <= LIMITS[:, None] * (1 + 1e-6))
+
+
+def test_an_allocation_inside_the_limits_is_the_weighted_inverse_to_the_bit():
+    # Three unequal grasps; h_ref inside every limit, at one edge exactly.
+    p_OGs_O = np.array([[0.3, -0.4, 0.05], [-0.2, 0.35, 0.0], [0.1, 0.05, -0.1]])
+    F = np.array([12.4, -7.2, 735.75, 3.0, -1.0, 0.5])
+    h_ref = allocate_wrench(F, p_OGs_O, [0.2, 0.5, 0.3])
+    hbar = np.abs(h_ref) * 1.5 + 1.0
+    hbar[2] = abs(h_ref[2])  # the edge is inside (|h| <= hbar)
+    h, infeasible = LimitQPProgram(p_OGs_O).solve(h_ref, hbar, h_ref)
+    assert not infeasible
+    assert np.array_equal(h, h_ref)
+    assert h is not h_ref  # a copy: the caller's h_ref stays its own
