@@ -6,9 +6,9 @@ fields and tagged unions (``limits: !ScriptedLimits {...}``). Before it runs,
 ``check_schema`` walks the composed YAML against the schema so that an
 unknown key or tag is reported with its dotted path (``dynamic_allocation.
 limits: unknown tag !NoSuchLimits (one of !ConfigurationLimits,
-!ScriptedLimits)``); ``override_node`` turns dotted-path overrides into a
-YAML tree that ``yaml_load_typed(..., defaults=base)`` layers onto a loaded
-configuration.
+!ScriptedLimits, !JointTorqueLimits)``); ``override_node`` turns dotted-path
+overrides into a YAML tree that ``yaml_load_typed(..., defaults=base)``
+layers onto a loaded configuration.
 
 Everything here works on ``yaml.Node`` trees (``yaml.compose``), so Drake's
 tags (``!Rpy``) pass through untouched.

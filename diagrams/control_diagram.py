@@ -332,7 +332,8 @@ def rated_force(arm, controller_plant) -> float | None:
 
 def _add_wrench_limits(builder, limits, arms, believed):
     """The 6N wrench limits of ``limits`` (a LimitsConfig): scripted, or each
-    arm's PayloadLimits (from the believed controller plant and grasp
+    arm's PayloadLimits (with ``JointTorqueLimits``, its box scaled to its
+    joints' margin; from the believed controller plant and grasp
     orientation, at the arm's state, the force capped at each arm's
     ``payload_kg``; ``arms``: their ArmConfigs and state ports)."""
     configs, states = arms
@@ -353,6 +354,7 @@ def _add_wrench_limits(builder, limits, arms, believed):
                 controller.tool_frame,
                 RotationMatrix(believed.X_OGs[index].rotation()),
                 max_force=rated_force(configs[index], controller.plant),
+                margin=getattr(limits, "margin", None),
             ),
         )
         builder.Connect(state, payload_limits.get_input_port_arm_state())

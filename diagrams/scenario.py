@@ -172,8 +172,19 @@ class ScriptedLimits:
         )
 
 
+@dataclass
+class JointTorqueLimits:
+    """ConfigurationLimits' per-axis box, scaled down each step until every
+    corner of it keeps every joint torque within (1 - margin) of its effort
+    limit, the arm's own weight included (errata item 4b): a wrench anywhere
+    in the box, all components at once, saturates no joint."""
+
+    # The fraction of each joint's effort limit kept in reserve, in [0, 1).
+    margin: float = 0.02
+
+
 #: The wrench-limit models of the dynamic allocator, by YAML tag.
-LimitsConfig = ConfigurationLimits | ScriptedLimits
+LimitsConfig = ConfigurationLimits | ScriptedLimits | JointTorqueLimits
 
 
 @dataclass

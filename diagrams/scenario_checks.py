@@ -19,6 +19,7 @@ from coopdrake.diagrams.scenario import (
     DynamicNullSpace,
     ErrorsConfig,
     ImpedanceConfig,
+    JointTorqueLimits,
     LimitQP,
     MoorePenrose,
     Scenario,
@@ -253,6 +254,13 @@ def _check_plain_numbers(value, where: str) -> None:
 def validate_limits(limits_config, count: int, where: str) -> None:
     """Checks scripted limits (their size, values and changes); raises
     ValueError naming ``where`` (the field's dotted path)."""
+    if isinstance(limits_config, JointTorqueLimits):
+        margin = limits_config.margin
+        _require(
+            math.isfinite(margin) and 0.0 <= margin < 1.0,
+            f"{where}.margin must be in [0, 1) (a fraction of each effort limit),"
+            f" got {margin}",
+        )
     if not isinstance(limits_config, ScriptedLimits):
         return
     limits = limits_config.initial_limits

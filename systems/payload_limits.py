@@ -95,6 +95,25 @@ def _per_axis_capacity(J: np.ndarray, effort: np.ndarray) -> np.ndarray:
     return ratios.min(axis=1)
 
 
+def joint_torque_box_scale(J, effort_limits, tau_g, box, margin: float) -> float:
+    """s in [0, 1] such that every corner of the box s b^0 keeps every joint
+    within (1 - margin) of its limit, the arm's own weight included (errata
+    item 4b): s = min(1, min_j ((1 - margin) tau_max_j - |tau_g_j|) /
+    sum_k |J_kj| b^0_k), floored at 0.
+
+    Args:
+        J: (6, n) tool Jacobian along the box's axes, tau = J^T h.
+        effort_limits: tau_max (n,), N·m; tau_g: (n,) gravity forces, N·m.
+        box: b^0 (6,), finite, >= 0, N and N·m (errata item 4's, capped).
+        margin: the fraction of each limit kept in reserve, in [0, 1).
+    """
+    demand = np.abs(J).T @ box  # each joint's torque at the box's worst corner
+    room = (1.0 - margin) * effort_limits - np.abs(tau_g)
+    ratios = np.full(demand.shape, np.inf)
+    np.divide(room, demand, out=ratios, where=demand > 0.0)
+    return float(np.clip(ratios.min(), 0.0, 1.0))
+
+
 def eq14_capacity(J, tau_max) -> np.ndarray:
     """|J^-T tau_max| (6,), eq. (14) as printed, for a square (6, 6) J only."""
     J, tau_max = _checked(J, tau_max)
@@ -121,7 +140,9 @@ class PayloadLimits(LeafSystem):
       object frame O (R_OT given) -- the frame and order of the allocated
       arm wrenches. The effort counted is what the arm's own weight leaves
       at q; capped at ``max_limit`` where no joint resists an axis, and the
-      force components at ``max_force``.
+      force components at ``max_force``. With ``margin``, that box scaled
+      down until each of its corners keeps every joint within (1 - margin)
+      of its limit (``joint_torque_box_scale``).
 
     Args:
         controller_plant: a finalized MultibodyPlant of this arm alone.
@@ -131,6 +152,8 @@ class PayloadLimits(LeafSystem):
         max_limit: cap (N and N·m) for axes no joint resists.
         max_force: cap (N) of each force component (a vendor's rated
             payload times g); None: none.
+        margin: None (the per-axis box), or the fraction in [0, 1) of each
+            effort limit that every corner of the scaled box keeps free.
     """
 
     def __init__(
@@ -140,8 +163,12 @@ class PayloadLimits(LeafSystem):
         R_OT: RotationMatrix | None = None,
         max_limit: float = 1e4,
         max_force: float | None = None,
+        margin: float | None = None,
     ):
         super().__init__()
+        if margin is not None and not 0.0 <= margin < 1.0:
+            raise ValueError(f"margin must be in [0, 1), got {margin}")
+        self._margin = margin
         effort_limits = check_controller_plant(controller_plant)
         self._plant = controller_plant
         self._tool_frame = tool_frame
@@ -187,10 +214,14 @@ class PayloadLimits(LeafSystem):
             @ self._tool_frame.CalcRotationMatrixInWorld(plant_context).matrix().T
         )
         tau_g = self._plant.CalcGravityGeneralizedForces(plant_context)
-        capacity = _per_axis_capacity(
-            rotated_in_wrench_order(R_OW, J_V_WT_W), effort_left(self._tau_max, tau_g)
-        )
-        output.set_value(np.minimum(capacity, self._caps, out=capacity))
+        J_O = rotated_in_wrench_order(R_OW, J_V_WT_W)
+        capacity = _per_axis_capacity(J_O, effort_left(self._tau_max, tau_g))
+        np.minimum(capacity, self._caps, out=capacity)
+        if self._margin is not None:
+            capacity *= joint_torque_box_scale(
+                J_O, self._tau_max, tau_g, capacity, self._margin
+            )
+        output.set_value(capacity)
 
 
 def scripted_wrench_limits(initial_limits, changes=(), *, end_time: float = 1e6):

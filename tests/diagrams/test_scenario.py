@@ -55,7 +55,7 @@ from coopdrake.systems.static_allocation import zero_offset_weights
         (
             "dynamic_allocation: {limits: !NoSuchLimits {}}\n",
             "allocation.limits: unknown tag !NoSuchLimits (one of"
-            " !ConfigurationLimits, !ScriptedLimits)",
+            " !ConfigurationLimits, !ScriptedLimits, !JointTorqueLimits)",
         ),
         (
             "allocation: !DynamicNullSpace {limits: !ScriptedLimits {initial: [1]}}\n",

@@ -555,3 +555,39 @@ def test_limit_qp_carries_the_heavy_reach_out_without_a_solver_failure(tmp_path)
     (case,) = json.loads((tmp_path / "out/summary.json").read_text())["cases"]
     assert "error" not in case
     assert case["checks"]["torque_clipped_fraction"]["value"] == 0.0
+
+
+def test_joint_torque_limits_shrink_each_arm_s_box_by_one_factor(tmp_path):
+    logs = {}
+    for limits in ("!ConfigurationLimits {}", "!JointTorqueLimits {margin: 0.1}"):
+        path = beam_with(
+            tmp_path,
+            "limits.yaml",
+            f"allocation: !DynamicNullSpace {{limits: {limits}}}\n",
+        )
+        out = tmp_path / limits.split()[0][1:]
+        result = coopdrake(
+            "hold", "--scenario", path, "--duration", "0.3", "--out", out,
+            "--no-html", "--no-plots",
+        )  # fmt: skip
+        assert result.returncode in (0, 1), result.stderr
+        with np.load(out / "hold.npz") as log:
+            logs[limits] = log["wrench_limits"].reshape(-1, 2, 6)
+    per_axis, scaled = logs.values()
+    ratio = scaled / per_axis
+    # One factor per arm and sample, below 1, the same on every axis (to the
+    # 1e-8 by which the two runs' arm states differ).
+    np.testing.assert_allclose(ratio, ratio[:, :, :1].repeat(6, axis=2), rtol=1e-6)
+    assert 0.0 < ratio.min() and ratio.max() < 1.0
+
+
+def test_a_joint_torque_margin_outside_0_1_is_named(tmp_path):
+    path = beam_with(
+        tmp_path,
+        "bad.yaml",
+        "allocation: !DynamicNullSpace {limits: !JointTorqueLimits {margin: 1.0}}\n",
+    )
+    result = coopdrake("hold", "--scenario", path, "--out", tmp_path / "out")
+    assert result.returncode == 2
+    assert "allocation.limits.margin must be in [0, 1)" in result.stderr
+    assert result.stderr.strip().count("\n") == 0

@@ -7,10 +7,11 @@ from pydrake.multibody.plant import MultibodyPlant
 from coopdrake.systems.payload_limits import (
     PayloadLimits,
     eq14_capacity,
+    joint_torque_box_scale,
     payload_capacity,
     wrench_limit_profile,
 )
-from tests.oracles import capacity_by_inverse_dynamics
+from tests.oracles import capacity_by_inverse_dynamics, inverse_dynamics_torques
 
 L1, L2 = 0.5, 0.3  # m
 TAU_MAX = np.array([10.0, 4.0])  # N·m
@@ -188,14 +189,19 @@ def test_the_capacity_is_the_effort_the_arm_s_weight_leaves_at_the_edge():
         payload_capacity(J, tau_max, tau_g[:6])
 
 
-def test_the_system_leaves_gravity_and_caps_the_force_at_the_rating():
+def planar_arm_in_its_plane_s_gravity():
+    """(plant, tool frame, q, R_OT): the planar arm with gravity in its plane,
+    at a posture and tool orientation that align no axes."""
     plant = MultibodyPlant(0.0)
     Parser(plant).AddModelsFromString(PLANAR_ARM_SDF, "sdf")
-    plant.mutable_gravity_field().set_gravity_vector([0.0, -9.81, 0.0])  # in plane
+    plant.mutable_gravity_field().set_gravity_vector([0.0, -9.81, 0.0])
     plant.Finalize()
-    tool = plant.GetFrameByName("tool")
-    q = np.array([0.3, 0.6])
     R_OT = RotationMatrix(RollPitchYaw(0.4, -0.9, 1.3))
+    return plant, plant.GetFrameByName("tool"), np.array([0.3, 0.6]), R_OT
+
+
+def test_the_system_leaves_gravity_and_caps_the_force_at_the_rating():
+    plant, tool, q, R_OT = planar_arm_in_its_plane_s_gravity()
     expected = np.minimum(capacity_by_inverse_dynamics(plant, tool, q, R_OT), 1e4)
     dut = PayloadLimits(plant, tool, R_OT)
     context = dut.CreateDefaultContext()
@@ -212,3 +218,55 @@ def test_the_system_leaves_gravity_and_caps_the_force_at_the_rating():
     for bad in (0.0, -1.0, np.inf, np.nan):
         with pytest.raises(ValueError, match="max_force must be finite and > 0 N"):
             PayloadLimits(plant, tool, max_force=bad)
+
+
+def corners(box: np.ndarray) -> np.ndarray:
+    """Every corner of the box |h_k| <= box_k (64, 6)."""
+    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6)).reshape(6, -1).T
+    return signs * box
+
+
+def test_no_corner_of_the_joint_torque_box_saturates_a_joint():
+    generator = np.random.default_rng(11)
+    J = generator.normal(size=(6, 7))
+    tau_max = np.array([87.0, 87.0, 60.0, 40.0, 12.0, 12.0, 9.0])
+    tau_g = np.array([-5.0, 40.0, 0.0, -19.0, 1.0, 3.0, -0.5])
+    box = payload_capacity(J, tau_max, tau_g)
+    margin = 0.05
+    s = joint_torque_box_scale(J, tau_max, tau_g, box, margin)
+    assert 0.0 < s < 1.0
+    # The torque that holds the arm is -tau_g; each corner adds J^T h.
+    torques = -tau_g + corners(s * box) @ J
+    usage = np.abs(torques) / ((1.0 - margin) * tau_max)
+    assert usage.max() == pytest.approx(1.0, abs=1e-12)  # one joint at its edge
+    # Item 4's box alone saturates a joint at some corner.
+    assert (np.abs(-tau_g + corners(box) @ J) / tau_max).max() > 1.0
+    # Room everywhere: 1. No room at a joint: 0. Nothing resisted: 1.
+    assert joint_torque_box_scale(J, 1e6 * tau_max, tau_g, box, margin) == 1.0
+    starved = tau_g.copy()
+    starved[3] = -tau_max[3]
+    assert joint_torque_box_scale(J, tau_max, starved, box, margin) == 0.0
+    assert joint_torque_box_scale(0 * J, tau_max, tau_g, box, margin) == 1.0
+
+
+def test_the_system_s_joint_torque_box_is_held_by_inverse_dynamics():
+    plant, tool, q, R_OT = planar_arm_in_its_plane_s_gravity()
+    margin = 0.1
+    dut = PayloadLimits(plant, tool, R_OT, margin=margin)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port_arm_state().FixValue(context, np.r_[q, 0.0, 0.0])
+    box = dut.get_output_port_wrench_limits().Eval(context)
+    # Axes no joint resists keep their cap; every corner of the rest holds.
+    resisted = box < 1e4 * (1 - 1e-12)
+    inner = np.where(resisted, box, 0.0)
+    usage = [
+        np.abs(inverse_dynamics_torques(plant, tool, q, R_OT, h))
+        / ((1 - margin) * TAU_MAX)
+        for h in corners(inner)
+    ]
+    assert np.max(usage) == pytest.approx(1.0, abs=1e-9)
+    per_axis = np.minimum(capacity_by_inverse_dynamics(plant, tool, q, R_OT), 1e4)
+    assert np.all(box <= per_axis * (1 + 1e-12))
+    for bad in (-0.1, 1.0, np.nan):
+        with pytest.raises(ValueError, match=r"margin must be in \[0, 1\)"):
+            PayloadLimits(plant, tool, margin=bad)
