@@ -29,6 +29,7 @@ from coopdrake.diagrams.scenario import Scenario, require_resolved
 from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.stack import (
     arm_columns,
+    connect_actuation,
     create_stack_context,
     finish_stack,
     object_columns,
@@ -187,9 +188,12 @@ def build_cooperative_stack(
         )
         reading = add_wrist_wrench_reading(builder, scenario, cooperative, index)
         builder.Connect(reading.in_T, control.get_input_port_wrist_wrench(index))
-        builder.Connect(
+        connect_actuation(
+            builder,
             control.get_output_port_joint_torques(index),
             cooperative.get_input_port_arm_actuation(index),
+            scenario,
+            arm.name,
         )
         if reading.modelled:
             outputs[per_arm(arm.name, signals.TRUE_WRENCH)] = reading.true_O

@@ -410,6 +410,10 @@ class Scenario:
     # Simulated time (s), plant time step (s).
     duration: float = 5.0
     time_step: float = 1e-3
+    # The controllers' period (s), a multiple of time_step (0: time_step):
+    # their torques computed at t_k are applied over [t_k, t_k +
+    # control_period).
+    control_period: float = 0.0
     # Drake's plant settings (AddMultibodyPlant); its time_step is the one
     # above, and unset fields are the stack's choice (``unset_plant_config``).
     plant_config: MultibodyPlantConfig = field(default_factory=unset_plant_config)

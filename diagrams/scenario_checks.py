@@ -57,6 +57,7 @@ def validate_scenario(scenario: Scenario) -> None:
         f" ({scenario.time_step:g} s): the plant never steps otherwise",
     )
     _positive_finite(scenario.log_period, "log_period")
+    _validate_control_period(scenario)
     _validate_run_size(scenario)
     _validate_plant_config(scenario)
     _validate_simulator_config(scenario.simulator_config)
@@ -81,6 +82,19 @@ def validate_scenario(scenario: Scenario) -> None:
     _validate_errors(scenario.errors, names)
     if scenario.contact is not None:
         _validate_contact(scenario.contact)
+
+
+def _validate_control_period(scenario: Scenario) -> None:
+    period, step = scenario.control_period, scenario.time_step
+    if period == 0.0:  # the plant's step
+        return
+    _positive_finite(period, "control_period")
+    steps = period / step
+    _require(
+        steps >= 1.0 - 1e-9 and abs(steps - round(steps)) <= 1e-9 * steps,
+        f"control_period ({period:g} s) must be a whole number of time_steps"
+        f" ({step:g} s), got {steps:.6g}",
+    )
 
 
 #: Plant steps (duration / time_step) and log samples (duration /

@@ -37,12 +37,14 @@ from coopdrake.diagrams.cooperative_plant import (
 )
 from coopdrake.diagrams.errors import believed_joint_damping
 from coopdrake.diagrams.scenario import Scenario, require_resolved
+from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.stack import (
     XYZ,
     ArmControl,
     add_arm_controller,
     add_object_motion,
     arm_columns,
+    connect_actuation,
     create_stack_context,
     finish_stack,
     object_columns,
@@ -243,7 +245,13 @@ def _add_fingertip_controllers(builder, scenario, cooperative, trajectory, hando
                 trajectory.get_output_port_grasp_spatial_velocity(index),
             ),
             desired_wrench_port=handover.get_output_port_desired_wrench(index),
-            actuation_port=cooperative.get_input_port_arm_actuation(index),
+        )
+        connect_actuation(
+            builder,
+            ports[per_arm(arm.name, signals.JOINT_TORQUES)],
+            cooperative.get_input_port_arm_actuation(index),
+            scenario,
+            arm.name,
         )
         outputs |= ports
     return outputs

@@ -29,6 +29,7 @@ from coopdrake.diagrams.errors import has_sensor_noise
 from coopdrake.diagrams.scenario import Scenario
 from coopdrake.diagrams.signals import per_arm
 from coopdrake.diagrams.visualization import add_recording_visualizer
+from coopdrake.systems.control_sample_hold import ControlSampleHold
 from coopdrake.systems.controller_plant import joint_names
 from coopdrake.systems.impedance_controller import (
     CartesianGains,
@@ -170,6 +171,21 @@ class ArmControl:
         return joint_names(self.controller.plant)
 
 
+def connect_actuation(builder, torques, actuation_port, scenario, name: str) -> None:
+    """``torques`` to ``actuation_port``: directly when the scenario's
+    control_period is its plant step (or 0), else through a
+    ``<name>.sample_hold`` (``ControlSampleHold``) at control_period."""
+    period = scenario.control_period or scenario.time_step
+    if period <= scenario.time_step * (1.0 + 1e-9):
+        builder.Connect(torques, actuation_port)
+        return
+    hold = builder.AddNamedSystem(
+        f"{name}.sample_hold", ControlSampleHold(torques.size(), period)
+    )
+    builder.Connect(torques, hold.get_input_port())
+    builder.Connect(hold.get_output_port(), actuation_port)
+
+
 def add_arm_controller(
     builder,
     control: ArmControl,
@@ -178,12 +194,11 @@ def add_arm_controller(
     impedance,
     targets,
     desired_wrench_port,
-    actuation_port=None,
 ):
     """The ``<arm>.impedance`` controller of ``control``, wired from the
     arm's ``state_port``, its ``targets`` (desired tool pose and spatial
-    velocity ports) and ``desired_wrench_port``, and to ``actuation_port``
-    when given (the control diagram exports its torques instead);
+    velocity ports) and ``desired_wrench_port`` (its torques go to the
+    plant by ``connect_actuation``, or out of the control diagram);
     ``impedance`` gives the null-space gains.
 
     Returns:
@@ -217,8 +232,6 @@ def add_arm_controller(
         (desired_wrench_port, controller.get_input_port_desired_wrench()),
     ):
         builder.Connect(source, sink)
-    if actuation_port is not None:
-        builder.Connect(torques, actuation_port)
     name = control.name
     return controller, {
         per_arm(name, signals.ARM_STATE): state_port,

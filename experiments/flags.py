@@ -35,6 +35,11 @@ FLAGS = {
         {"type": float, "metavar": "S"},
         "logger sampling period (default: the scenario's, 0.01 s)",
     ),
+    "control-period": (
+        {"type": float, "metavar": "S"},
+        "the controllers' period, a whole number of plant steps (default: the"
+        " scenario's; not set there: the plant's step, 0.001 s)",
+    ),
     "out": ({"type": Path, "metavar": "DIR"}, "output folder"),
     "no-html": ({"action": "store_true"}, "write no Meshcat replay (.html)"),
     "no-plots": ({"action": "store_true"}, "write no plots (.png)"),
@@ -77,7 +82,10 @@ FLAGS = {
 }
 
 #: The flags of the commands that simulate cases.
-CASE_FLAGS = ("scenario", "duration", "log-period", "out", "no-html", "no-plots")
+CASE_FLAGS = (
+    "scenario", "duration", "log-period", "control-period", "out", "no-html",
+    "no-plots",
+)  # fmt: skip
 #: The flags of the commands that run on the sweep engine.
 ENGINE_FLAGS = (
     "out",

@@ -87,6 +87,13 @@ def lcm_scenario(arguments):
         raise ValueError("scenario: contact: the LCM processes run welded grasps only")
     arm_channels(base)
     ((_, scenario),) = plan_command(arguments, "hold", base)
+    if (scenario.control_period or scenario.time_step) > scenario.time_step * (
+        1.0 + 1e-9
+    ):
+        raise ValueError(
+            f"control_period ({scenario.control_period:g} s): the LCM processes"
+            f" command every time_step ({scenario.time_step:g} s) only"
+        )
     return scenario
 
 

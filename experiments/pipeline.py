@@ -100,9 +100,10 @@ def case_from_yaml(text: str) -> CaseScenario:
 
 
 def run_overrides(arguments) -> dict:
-    """``--duration`` and ``--log-period`` as overrides of every case."""
+    """``--duration``, ``--log-period`` and ``--control-period`` as
+    overrides of every case."""
     overrides = {}
-    for key in ("duration", "log_period"):
+    for key in ("duration", "log_period", "control_period"):
         value = getattr(arguments, key, None)
         if value is None:
             continue
@@ -116,7 +117,8 @@ def plan_command(arguments, command: str | None = None, base=None):
     """The cases of a command line that runs one experiment (the case
     commands; ``command``: the experiment the LCM processes run, ``hold``):
     its ``--scenario`` (or ``base``, already loaded from it),
-    ``--beta``/``--lam``, ``--duration`` and ``--log-period``."""
+    ``--beta``/``--lam``, ``--duration``, ``--log-period`` and
+    ``--control-period``."""
     if base is None:
         base = load_base(arguments.scenario)
     command = command or arguments.command
