@@ -171,3 +171,49 @@ def test_paper_shares_minimize_the_cost_of_eq_18_for_the_equal_shares_hold():
 def test_a_moving_force_mode_is_named():
     with pytest.raises(ValueError, match="moving_forces must be one of minimum_norm"):
         ContactForceAllocator(P_OCS_O, NORMALS, 0.5, moving_forces="even")
+
+
+def test_a_zero_margin_commands_the_moving_forces_alone():
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5, hold_margin=0.0)
+    forces, feasible = evaluate(dut, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    assert feasible == 1.0
+    np.testing.assert_allclose(forces, [[0, 2 / 3, 0], [0, 1 / 3, 0]], atol=1e-12)
+
+
+def test_a_zero_wrench_first_is_solved_and_held_feasible():
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5)
+    forces, feasible = evaluate(dut, np.zeros(6))
+    assert feasible == 1.0 and dut.get_output_port_feasible().size() == 1
+    # No squeeze is needed; the SOCP's interior point leaves 4e-5 N at the
+    # cones' apex.
+    np.testing.assert_allclose(forces, 0.0, atol=1e-4)
+
+
+@pytest.mark.parametrize(("moment", "feasible"), [(2.5e-6, 1.0), (3.5e-6, 0.0)])
+def test_the_residual_tolerance_scales_with_the_wrench(moment, feasible):
+    # A moment about the contact line, which no point force applies; the
+    # tolerance is 1e-6 times the largest component, here 3 N.
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5)
+    _, found = evaluate(dut, [0.0, 3.0, 0.0, moment, 0.0, 0.0])
+    assert found == feasible
+
+
+def test_normals_of_another_shape_are_named():
+    with pytest.raises(ValueError, match=r"normals must have shape \(2, 3\), one per"):
+        ContactForceAllocator(P_OCS_O, NORMALS[:1], 0.5)
+
+
+def test_an_equal_wrench_is_not_solved_again(monkeypatch):
+    calls = []
+    solve = HoldForceSolver.solve
+    monkeypatch.setattr(
+        HoldForceSolver, "solve", lambda self, f: calls.append(1) or solve(self, f)
+    )
+    dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5)
+    context = dut.CreateDefaultContext()
+    port = dut.get_input_port_object_wrench()
+    for F_O, solves in (([0, 1.0, 0, 0, 0, 0], 1), ([0, 1.0, 0, 0, 0, 0], 1),
+                        ([0, 2.0, 0, 0, 0, 0], 2)):  # fmt: skip
+        port.FixValue(context, F_O)
+        dut.get_output_port_contact_forces().Eval(context)
+        assert len(calls) == solves

@@ -5,6 +5,8 @@ squares on the balance from many starts decides whether an orientation
 exists, and SLSQP on the turn's rotation vector finds the smallest turn.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import AngleAxis
@@ -134,7 +136,9 @@ def test_the_special_cases_and_the_edge_of_the_lever(F_t, exists, targets, reaso
         np.testing.assert_allclose(np.cross(R_p, F_t[:3]), F_t[3:], atol=1e-9)
 
 
-@pytest.mark.parametrize("a", [[0.0, 0.6, 0.8], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+@pytest.mark.parametrize(
+    "a", [[0.0, 0.6, 0.8], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.3, -0.5, 0.7]]
+)
 def test_the_smallest_turn_of_opposite_directions_is_a_half_turn(a):
     a = np.array(a)
     R = smallest_turn(a, -a)
@@ -319,3 +323,53 @@ def test_the_closed_form_agrees_with_a_search_over_so3_on_200_cases():
                 np.testing.assert_allclose(
                     np.cross(R_WO.multiply(p), F_t[:3]), F_t[3:], atol=1e-9
                 )
+
+
+# |p| = 0.65 m and |f_t| = 20 N: the balance tolerance is 1e-9 * |p| |f_t|
+# = 1.3e-8 N·m, and the lever's slack tolerance / |f_t| = 6.5e-10 m.
+P_EDGE = np.array([0.39, 0.0, 0.52])
+F_EDGE = np.array([0.0, 0.0, 20.0])
+
+
+@pytest.mark.parametrize(
+    ("along", "lever", "exists"),
+    [
+        (0.5e-8, 0.65, True),  # along f_t, within 1.3e-8 N·m
+        (3e-8, 0.65, False),  # past it
+        (0.0, 0.65 + 3e-10, True),  # a lever within the slack: one target
+        (0.0, 0.65 + 3e-9, False),  # past it
+    ],
+)
+def test_the_tolerances_scale_with_the_lever_and_the_force(along, lever, exists):
+    tau = np.array([0.0, lever * 20.0, along])  # |tau_perp| / |f| = lever
+    found, why, targets = balancing_targets(P_EDGE, np.r_[F_EDGE, tau])
+    assert found == exists, why
+    if exists:
+        (v,) = targets  # one target, of length |p|, along f x tau
+        np.testing.assert_allclose(v, [-0.65, 0.0, 0.0], atol=1e-9)
+        assert np.linalg.norm(v) == pytest.approx(0.65, rel=1e-12)
+
+
+def test_a_nearer_target_is_returned_alone():
+    # Targets v = (0.2, +-0.458, 0) m from q = R_z(0.4) (0.5, 0, 0): turns of
+    # 0.76 and 1.56 rad, less than a radian apart.
+    R_now = RotationMatrix.MakeZRotation(0.4)
+    answer = reorientation([0.5, 0.0, 0.0], [0, 1, 0, 0, 0, 0.2], R_now)
+    angles = [
+        np.arccos(np.clip(R_now.multiply([0.5, 0, 0]) @ v / 0.25, -1, 1))
+        for v in answer.targets_W
+    ]
+    assert 0.0 < abs(angles[0] - angles[1]) < 1.0
+    assert len(answer.nearest) == 1
+    assert answer.turn_angle == pytest.approx(min(angles), abs=1e-12)
+
+
+def test_the_answers_cannot_be_changed():
+    answer = reorientation([0.5, 0.0, 0.0], F_T_HOLD)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        answer.exists = False
+    grasp = turned_grasp(
+        P_OCS_O, NORMALS, 0.5, EQUAL_SHARES, F_T_HOLD, answer.nearest[0]
+    )
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        grasp.balance_residual = 0.0
