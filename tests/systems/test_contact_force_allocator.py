@@ -189,12 +189,15 @@ def test_a_zero_wrench_first_is_solved_and_held_feasible():
     np.testing.assert_allclose(forces, 0.0, atol=1e-4)
 
 
-@pytest.mark.parametrize(("moment", "feasible"), [(2.5e-6, 1.0), (3.5e-6, 0.0)])
-def test_the_residual_tolerance_scales_with_the_wrench(moment, feasible):
+@pytest.mark.parametrize(
+    ("force", "moment", "feasible"),
+    [(3.0, 2.5e-6, 1.0), (3.0, 3.5e-6, 0.0), (0.5, 0.8e-6, 1.0), (0.5, 1.5e-6, 0.0)],
+)
+def test_the_residual_tolerance_scales_with_the_wrench(force, moment, feasible):
     # A moment about the contact line, which no point force applies; the
-    # tolerance is 1e-6 times the largest component, here 3 N.
+    # tolerance is 1e-6 times the largest component, and 1e-6 below 1.
     dut = ContactForceAllocator(P_OCS_O, NORMALS, 0.5)
-    _, found = evaluate(dut, [0.0, 3.0, 0.0, moment, 0.0, 0.0])
+    _, found = evaluate(dut, [0.0, force, 0.0, moment, 0.0, 0.0])
     assert found == feasible
 
 

@@ -137,7 +137,14 @@ def test_the_special_cases_and_the_edge_of_the_lever(F_t, exists, targets, reaso
 
 
 @pytest.mark.parametrize(
-    "a", [[0.0, 0.6, 0.8], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.3, -0.5, 0.7]]
+    "a",
+    [
+        [0.0, 0.6, 0.8],
+        [0.0, 0.0, 1.0],
+        [-1.0, 0.0, 0.0],
+        [0.3, -0.5, 0.7],  # a x e_x is not a unit vector
+        [0.6, -0.8, 0.1],  # the world axis least along a is z
+    ],
 )
 def test_the_smallest_turn_of_opposite_directions_is_a_half_turn(a):
     a = np.array(a)
@@ -145,6 +152,8 @@ def test_the_smallest_turn_of_opposite_directions_is_a_half_turn(a):
     np.testing.assert_allclose(R.multiply(a), -a, atol=1e-15)
     assert R.ToAngleAxis().angle() == pytest.approx(np.pi)
     assert np.array_equal(smallest_turn(a, 2 * a).matrix(), np.eye(3))
+    x = np.array([1.0, 0.0, 0.0])  # a . b is exactly 1 here
+    assert np.array_equal(smallest_turn(x, 3 * x).matrix(), np.eye(3))
 
 
 def turn_angle(R_WO: RotationMatrix, R_WO_now: RotationMatrix) -> float:
@@ -373,3 +382,30 @@ def test_the_answers_cannot_be_changed():
     )
     with pytest.raises(dataclasses.FrozenInstanceError):
         grasp.balance_residual = 0.0
+
+
+@pytest.mark.parametrize(
+    ("p", "F_t", "exists"),
+    [
+        # Along f_t only (no lever): the tolerance is 1e-9 |p| |f_t| =
+        # 1.3e-8 N·m at |p| |f_t| = 13 N·m ...
+        (P_EDGE, [0, 0, 20, 0, 0, 0.5e-8], True),
+        (P_EDGE, [0, 0, 20, 0, 0, 1.7e-8], False),
+        # ... and 1e-9 N·m below 1 N·m.
+        ([0.1, 0, 0], [0, 0, 2, 0, 0, 0.8e-9], True),
+        ([0.1, 0, 0], [0, 0, 2, 0, 0, 1.5e-9], False),
+    ],
+)
+def test_the_tolerance_along_f_t_is_relative_above_1_n_m_only(p, F_t, exists):
+    found, why, _ = balancing_targets(p, F_t)
+    assert found == exists, why
+
+
+def test_at_the_edges_of_the_tolerance_the_documented_side_wins():
+    # |p| |f_t| exactly the tolerance (1e-9 N·m): no moment, every orientation.
+    assert balancing_targets([1e-9, 0, 0], [0, 0, 1, 0, 0, 0])[2] is None
+    # |tau_t| exactly the tolerance with no moment: still balanced.
+    assert balancing_targets([0, 0, 0], [0, 0, 1, 1e-9, 0, 0])[0]
+    # tau_t along f_t by exactly the tolerance: not rejected.
+    found, _, targets = balancing_targets([0.5, 0, 0], [0, 0, 2, 0, 0, 1e-9])
+    assert found and len(targets) == 2
