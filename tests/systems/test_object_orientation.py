@@ -144,6 +144,7 @@ def test_the_special_cases_and_the_edge_of_the_lever(F_t, exists, targets, reaso
         [-1.0, 0.0, 0.0],
         [0.3, -0.5, 0.7],  # a x e_x is not a unit vector
         [0.6, -0.8, 0.1],  # the world axis least along a is z
+        [0.1, 0.2, 0.3],  # a . -a rounds to -0.9999999999999999
     ],
 )
 def test_the_smallest_turn_of_opposite_directions_is_a_half_turn(a):
