@@ -95,3 +95,24 @@ def test_reorient_says_why_it_cannot(tmp_path, arguments, message):
     result, summary = squeeze(tmp_path, *arguments, "--reorient")
     assert result.returncode == 2 and summary is None
     assert message in result.stderr and result.stderr.strip().count("\n") == 0
+
+
+def test_an_object_held_off_its_plane_exits_2_at_rest(tmp_path):
+    # The box's contact line moved 0.03 m along x: it, the center of mass
+    # and the vertical lift are not in one plane, so the weight has a moment
+    # about the line that no two point contacts apply.
+    from coopdrake.models import PACKAGE_XML
+
+    box = (PACKAGE_XML.parent / "box.sdf").read_text()
+    moved = box.replace('"box">0 -0.15 0.03', '"box">0.03 -0.15 0.03')
+    moved = moved.replace('"box">0 0.15 0.03', '"box">0.03 0.15 0.03')
+    assert moved.count("0.03 -0.15 0.03") == 1 and moved.count("0.03 0.15 0.03") == 1
+    (tmp_path / "box_off_plane.sdf").write_text(moved)
+    base = squeeze_box_scenario(CaseScenario(), ContactOptions())
+    off = dataclasses.replace(base, object_model="box_off_plane.sdf")
+    (tmp_path / "off.yaml").write_text(scenario_to_yaml(off))
+    result, summary = squeeze(tmp_path / "out", "--scenario", tmp_path / "off.yaml")
+    assert result.returncode == 2 and summary is None
+    line = result.stderr.strip()
+    assert line.count("\n") == 0
+    assert "at t = 0 s no contact forces on box_off_plane can apply" in line
