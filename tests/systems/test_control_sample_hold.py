@@ -43,5 +43,6 @@ def test_the_sampling_instants_and_a_bad_period():
     assert is_sampling_instant(0.006, 0.002) and is_sampling_instant(0.0, 0.002)
     assert not is_sampling_instant(0.005, 0.002)
     assert is_sampling_instant(3 * 0.1 + 1e-12, 0.1)
-    with pytest.raises(ValueError, match="period must be > 0 s"):
-        ControlSampleHold(2, 0.0)
+    for bad in (0.0, -0.002):
+        with pytest.raises(ValueError, match="period must be > 0 s"):
+            ControlSampleHold(2, bad)

@@ -90,7 +90,11 @@ def test_eq_14_agrees_only_for_an_uncoupled_arm():
     "J, tau_max, message",
     [
         (np.ones((5, 2)), [1.0, 1.0], r"J must have shape \(6, n\)"),
+        (np.ones((7, 2)), [1.0, 1.0], r"J must have shape \(6, n\)"),
+        (np.ones(6), [1.0], r"J must have shape \(6, n\)"),
+        (np.ones((6, 2, 1)), [1.0, 1.0], r"J must have shape \(6, n\)"),
         (np.ones((6, 2)), [1.0], r"tau_max must have shape \(2,\)"),
+        (np.ones((6, 2)), [1.0, 1.0, 1.0], r"tau_max must have shape \(2,\)"),
         (np.ones((6, 2)), [1.0, 0.0], "tau_max must be finite and > 0"),
         (np.ones((6, 2)), [1.0, -3.0], "tau_max must be finite and > 0"),
         (np.full((6, 2), np.nan), [1.0, 1.0], "J must be finite"),
@@ -185,8 +189,9 @@ def test_the_capacity_is_the_effort_the_arm_s_weight_leaves_at_the_edge():
     np.testing.assert_array_equal(
         payload_capacity(J, tau_max), payload_capacity(J, tau_max, np.zeros(7))
     )
-    with pytest.raises(ValueError, match=r"tau_g must have shape \(7,\)"):
-        payload_capacity(J, tau_max, tau_g[:6])
+    for wrong in (tau_g[:6], np.r_[tau_g, 0.0]):
+        with pytest.raises(ValueError, match=r"tau_g must have shape \(7,\)"):
+            payload_capacity(J, tau_max, wrong)
 
 
 def planar_arm_in_its_plane_s_gravity():
@@ -247,6 +252,21 @@ def test_no_corner_of_the_joint_torque_box_saturates_a_joint():
     starved[3] = -tau_max[3]
     assert joint_torque_box_scale(J, tau_max, starved, box, margin) == 0.0
     assert joint_torque_box_scale(0 * J, tau_max, tau_g, box, margin) == 1.0
+    # A joint no wrench loads does not bind, even with no room left.
+    idle = J.copy()
+    idle[:, 2] = 0.0
+    no_room = tau_g.copy()
+    no_room[2] = -tau_max[2]
+    assert joint_torque_box_scale(idle, tau_max, no_room, box, margin) == (
+        joint_torque_box_scale(idle, tau_max, tau_g, box, margin)
+    )
+    # Small efforts (every joint's demand below 1 N·m) bind all the same.
+    small = joint_torque_box_scale(J, tau_max / 100, tau_g / 100, box / 100, margin)
+    assert (np.abs(J).T @ (box / 100)).max() < 1.0
+    usage = np.abs(-tau_g / 100 + corners(small * box / 100) @ J) / (
+        (1.0 - margin) * tau_max / 100
+    )
+    assert usage.max() == pytest.approx(1.0, abs=1e-12)
 
 
 def test_the_system_s_joint_torque_box_is_held_by_inverse_dynamics():
@@ -267,6 +287,7 @@ def test_the_system_s_joint_torque_box_is_held_by_inverse_dynamics():
     assert np.max(usage) == pytest.approx(1.0, abs=1e-9)
     per_axis = np.minimum(capacity_by_inverse_dynamics(plant, tool, q, R_OT), 1e4)
     assert np.all(box <= per_axis * (1 + 1e-12))
-    for bad in (-0.1, 1.0, np.nan):
+    for bad in (-0.1, 1.0, 1.5, np.nan):
         with pytest.raises(ValueError, match=r"margin must be in \[0, 1\)"):
             PayloadLimits(plant, tool, margin=bad)
+    PayloadLimits(plant, tool, margin=0.0)  # no reserve: allowed
