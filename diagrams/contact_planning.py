@@ -114,10 +114,11 @@ def _missed_message(scenario, cooperative, t, F_O, missed) -> str:
             " contacts apply no moment about a line through two of them: are the"
             " contacts, the center of mass and the lift in one plane?)"
         )
-    answer = _paper_reorientation(scenario, cooperative, F_O)
+    answer, shares = _paper_reorientation(scenario, cooperative, F_O)
+    shares_text = ", ".join(f"{share:.3g}" for share in shares)
     head = (
         f"at t = {t:.4g} s the paper's moving forces (shares"
-        f" {_shares_text(scenario, cooperative, F_O)}) leave {missed:.3g} N·m"
+        f" {shares_text}) leave {missed:.3g} N·m"
         f" of the object wrench unbalanced with {name} as it is turned"
     )
     if not answer.exists:
@@ -141,22 +142,17 @@ def _paper_solver(scenario, cooperative) -> HoldForceSolver:
     )
 
 
-def _shares_text(scenario, cooperative, F_O) -> str:
-    shares = paper_shares(
-        F_O, cooperative.p_OCs_O, _paper_solver(scenario, cooperative)
-    )
-    return ", ".join(f"{share:.3g}" for share in shares)
-
-
 def _paper_reorientation(scenario, cooperative, F_O):
-    """Step 2 for F_O (in O) with the paper's shares, in W."""
+    """Step 2 for F_O (in O) with the paper's shares, in W: (the answer,
+    the shares)."""
     R_WO = scenario.X_WO.GetDeterministicValue().rotation()
     shares = paper_shares(
         F_O, cooperative.p_OCs_O, _paper_solver(scenario, cooperative)
     )
     R = R_WO.matrix()
     F_t_W = np.r_[R @ F_O[:3], R @ F_O[3:]]
-    return reorientation(share_point(cooperative.p_OCs_O, shares), F_t_W, R_WO)
+    p_OP_O = share_point(cooperative.p_OCs_O, shares)
+    return reorientation(p_OP_O, F_t_W, R_WO), shares
 
 
 def _turn_text(R_WO: RotationMatrix, R_WO_now: RotationMatrix) -> str:
@@ -174,7 +170,7 @@ def reorientations(scenario: Scenario, cooperative: CooperativePlant) -> list:
     name = object_name(scenario)
     mass, gravity_W = cooperative.object_mass, cooperative.gravity_W
     _, F_O = carry_resultants(scenario, mass, gravity_W)[0]
-    answer = _paper_reorientation(scenario, cooperative, F_O)
+    answer, _ = _paper_reorientation(scenario, cooperative, F_O)
     if not answer.exists:
         raise ValueError(
             f"--reorient: no orientation lets the paper's moving forces hold {name}"
